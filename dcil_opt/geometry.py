@@ -1,0 +1,91 @@
+"""Planar geometry written once for every backend: footprints, point-line and point-polyline distances.
+
+Conventions (all lengths in m): a directed line or polyline has its *left* side positive, i.e. a
+signed distance is positive where the 2D cross product ``(b - a) x (p - a)`` is non-negative.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import math
+
+from .ops import Array, ArrayOps
+
+# Guards the projection of a point onto a degenerate (zero-length) segment; user polylines with
+# such segments are rejected at validation, this only keeps padded data finite.
+SEGMENT_LENGTH_EPS = 1e-12
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """Circles that cover a body: centres at ``offsets`` (m) along the heading, common ``radius`` (m)."""
+
+    offsets: tuple[float, ...]
+    radius: float
+
+    def __post_init__(self) -> None:
+        if not self.offsets:
+            raise ValueError("Footprint.offsets must name at least one circle")
+        if not all(math.isfinite(o) for o in self.offsets):
+            raise ValueError(f"Footprint.offsets must be finite, got {self.offsets}")
+        if not (math.isfinite(self.radius) and self.radius >= 0):
+            raise ValueError(f"Footprint.radius must be >= 0 m, got {self.radius}")
+
+    @classmethod
+    def single_circle(cls, radius: float) -> "Footprint":
+        return cls(offsets=(0.0,), radius=radius)
+
+    @classmethod
+    def vehicle(cls, length: float, width: float, n_circles: int = 4) -> "Footprint":
+        """``n_circles`` equal circles along a ``length`` x ``width`` rectangle (DESIGN §3).
+
+        Centres at ``-L/2 + (2i - 1) L / (2n)``, radius ``sqrt((L / 2n)^2 + (W / 2)^2)``.
+        """
+        half_cell = length / (2 * n_circles)
+        offsets = tuple(-length / 2 + (2 * i - 1) * half_cell for i in range(1, n_circles + 1))
+        return cls(offsets=offsets, radius=math.hypot(half_cell, width / 2))
+
+    def centres(self, x: Array, y: Array, heading: Array, ops: ArrayOps) -> tuple[Array, Array]:
+        """Circle centres, shape ``(..., n_circles)`` each, for poses given as ``(..., 1)`` arrays."""
+        cos_h, sin_h = ops.cos(heading), ops.sin(heading)
+        centres_x = ops.concatenate([x + offset * cos_h for offset in self.offsets], axis=-1)
+        centres_y = ops.concatenate([y + offset * sin_h for offset in self.offsets], axis=-1)
+        return centres_x, centres_y
+
+
+def signed_distance_to_line(
+    px: Array, py: Array, line: Array, ops: ArrayOps
+) -> Array:
+    """Signed distance of points ``(px, py)`` to the infinite line through ``line[..., 0, :]`` and
+    ``line[..., 1, :]``; positive on the line's left. ``line`` has shape ``(..., 2, 2)``; the
+    point arrays broadcast against ``line[..., 0, 0:1]``.
+    """
+    ax, ay = line[..., 0, 0:1], line[..., 0, 1:2]
+    dx, dy = line[..., 1, 0:1] - ax, line[..., 1, 1:2] - ay
+    cross = dx * (py - ay) - dy * (px - ax)
+    return cross / ops.hypot(dx, dy)
+
+
+def signed_distance_to_polyline(
+    px: Array, py: Array, polyline: Array, ops: ArrayOps
+) -> Array:
+    """Signed distance of each point to a polyline, positive on its left.
+
+    ``px``, ``py``: ``(..., n_points)``; ``polyline``: ``(..., n_vertices, 2)``. For every point
+    the closest segment is selected anew (as the paper does at every correction step); the
+    distance is the Euclidean distance to that segment and its sign the side of that segment.
+    """
+    ax, ay = polyline[..., :-1, 0], polyline[..., :-1, 1]
+    dx, dy = polyline[..., 1:, 0] - ax, polyline[..., 1:, 1] - ay
+    # Points on axis -2, segments on axis -1.
+    rel_x = px[..., :, None] - ax[..., None, :]
+    rel_y = py[..., :, None] - ay[..., None, :]
+    length_sq = ops.maximum(dx * dx + dy * dy, SEGMENT_LENGTH_EPS)[..., None, :]
+    along = ops.clip((rel_x * dx[..., None, :] + rel_y * dy[..., None, :]) / length_sq, 0.0, 1.0)
+    off_x = rel_x - along * dx[..., None, :]
+    off_y = rel_y - along * dy[..., None, :]
+    distance = ops.hypot(off_x, off_y)
+    cross = dx[..., None, :] * rel_y - dy[..., None, :] * rel_x
+    signed = ops.where_nonnegative(cross, distance, -distance)
+    return ops.select_at_min(distance, signed)

@@ -1,0 +1,278 @@
+"""Array namespaces: the small math vocabulary in which dynamics and constraints are written once.
+
+Every model function in dcil_opt takes plain array *components* and an ``ops`` namespace and uses
+only arithmetic operators, indexing with ``[..., i]`` / ``[..., None]`` and the methods below. The
+same function then evaluates with
+
+* :data:`NUMPY` on ``float`` arrays (simulator, metrics, reports),
+* :data:`TORCH` on tensors batched on leading axes (training, correction), and
+* :data:`CASADI` on NumPy *object* arrays whose elements are CasADi ``SX``/``MX`` scalars
+  (IPOPT, QP linearisation). Object arrays give CasADi expressions NumPy's broadcasting, so the
+  code path is identical to the numeric one.
+
+Rule for model code: never reduce an array to a bare scalar with indexing (a bare CasADi scalar
+combined with an object array silently turns into a CasADi matrix). Use ``x[..., i:i+1]`` or the
+reductions here, which always return arrays.
+"""
+
+from __future__ import annotations
+
+import operator
+from abc import ABC, abstractmethod
+from typing import Any, Sequence
+
+import casadi as ca
+import numpy as np
+import torch
+
+Array = Any
+"""An ``np.ndarray`` (float or CasADi object dtype) or a ``torch.Tensor``."""
+
+# sqrt(x^2 + EPS) keeps distances differentiable at 0 (a robot spawned on an obstacle centre);
+# 1e-12 shifts a 1 m distance by 5e-13 m.
+DISTANCE_EPS = 1e-12
+
+
+class ArrayOps(ABC):
+    """The math namespace one backend provides; see the module docstring."""
+
+    name: str
+
+    @abstractmethod
+    def sin(self, x: Array) -> Array: ...
+
+    @abstractmethod
+    def cos(self, x: Array) -> Array: ...
+
+    @abstractmethod
+    def tan(self, x: Array) -> Array: ...
+
+    @abstractmethod
+    def atan(self, x: Array) -> Array: ...
+
+    @abstractmethod
+    def sqrt(self, x: Array) -> Array: ...
+
+    @abstractmethod
+    def maximum(self, a: Array, b: Array | float) -> Array: ...
+
+    @abstractmethod
+    def minimum(self, a: Array, b: Array | float) -> Array: ...
+
+    @abstractmethod
+    def where_nonnegative(self, condition: Array, a: Array | float, b: Array | float) -> Array:
+        """``a`` where ``condition >= 0``, else ``b`` (elementwise, broadcasting)."""
+
+    @abstractmethod
+    def stack(self, arrays: Sequence[Array], axis: int = -1) -> Array: ...
+
+    @abstractmethod
+    def concatenate(self, arrays: Sequence[Array], axis: int = -1) -> Array: ...
+
+    @abstractmethod
+    def sum(self, x: Array, axis: int = -1, keepdims: bool = False) -> Array: ...
+
+    @abstractmethod
+    def select_at_min(self, keys: Array, values: Array) -> Array:
+        """``values`` at the position of the smallest ``keys`` along the last axis (first on ties)."""
+
+    @abstractmethod
+    def flatten_trailing(self, x: Array, n_axes: int) -> Array:
+        """Merge the last ``n_axes`` axes into one."""
+
+    def relu(self, x: Array) -> Array:
+        return self.maximum(x, 0.0)
+
+    def hypot(self, dx: Array, dy: Array) -> Array:
+        """Euclidean norm of (dx, dy), smoothed at zero by :data:`DISTANCE_EPS`."""
+        return self.sqrt(dx * dx + dy * dy + DISTANCE_EPS)
+
+    def clip(self, x: Array, lower: float, upper: float) -> Array:
+        return self.minimum(self.maximum(x, lower), upper)
+
+
+class NumpyOps(ArrayOps):
+    name = "numpy"
+
+    def sin(self, x):
+        return np.sin(x)
+
+    def cos(self, x):
+        return np.cos(x)
+
+    def tan(self, x):
+        return np.tan(x)
+
+    def atan(self, x):
+        return np.arctan(x)
+
+    def sqrt(self, x):
+        return np.sqrt(x)
+
+    def maximum(self, a, b):
+        return np.maximum(a, b)
+
+    def minimum(self, a, b):
+        return np.minimum(a, b)
+
+    def where_nonnegative(self, condition, a, b):
+        return np.where(condition >= 0, a, b)
+
+    def stack(self, arrays, axis=-1):
+        return np.stack(np.broadcast_arrays(*arrays), axis=axis)
+
+    def concatenate(self, arrays, axis=-1):
+        return np.concatenate(arrays, axis=axis)
+
+    def sum(self, x, axis=-1, keepdims=False):
+        return np.sum(x, axis=axis, keepdims=keepdims)
+
+    def select_at_min(self, keys, values):
+        keys, values = np.broadcast_arrays(keys, values)
+        index = np.argmin(keys, axis=-1)[..., None]
+        return np.take_along_axis(values, index, axis=-1)[..., 0]
+
+    def flatten_trailing(self, x, n_axes):
+        return np.reshape(x, x.shape[: x.ndim - n_axes] + (-1,))
+
+
+class TorchOps(ArrayOps):
+    name = "torch"
+
+    def sin(self, x):
+        return torch.sin(x)
+
+    def cos(self, x):
+        return torch.cos(x)
+
+    def tan(self, x):
+        return torch.tan(x)
+
+    def atan(self, x):
+        return torch.atan(x)
+
+    def sqrt(self, x):
+        return torch.sqrt(x)
+
+    def maximum(self, a, b):
+        return torch.clamp(a, min=b) if not torch.is_tensor(b) else torch.maximum(a, b)
+
+    def minimum(self, a, b):
+        return torch.clamp(a, max=b) if not torch.is_tensor(b) else torch.minimum(a, b)
+
+    def where_nonnegative(self, condition, a, b):
+        return torch.where(condition >= 0, a, b)
+
+    def stack(self, arrays, axis=-1):
+        return torch.stack(torch.broadcast_tensors(*arrays), dim=axis)
+
+    def concatenate(self, arrays, axis=-1):
+        return torch.cat(list(arrays), dim=axis)
+
+    def sum(self, x, axis=-1, keepdims=False):
+        return torch.sum(x, dim=axis, keepdim=keepdims)
+
+    def select_at_min(self, keys, values):
+        keys, values = torch.broadcast_tensors(keys, values)
+        index = torch.argmin(keys, dim=-1, keepdim=True)
+        return torch.gather(values, -1, index).squeeze(-1)
+
+    def flatten_trailing(self, x, n_axes):
+        return x.reshape(*x.shape[: x.dim() - n_axes], -1)
+
+
+def _elementwise(function, n_inputs: int):
+    """Lift a CasADi scalar function to object arrays, always returning an array."""
+    lifted = np.frompyfunc(function, n_inputs, 1)
+
+    def apply(*args):
+        return as_object_array(lifted(*args))
+
+    return apply
+
+
+def as_object_array(value: Any) -> np.ndarray:
+    """Wrap a CasADi scalar (or an object array) as an object ndarray, never a bare scalar."""
+    if isinstance(value, np.ndarray):
+        return value.astype(object, copy=False)
+    wrapped = np.empty((), dtype=object)
+    wrapped[()] = value
+    return wrapped
+
+
+class CasadiOps(ArrayOps):
+    """CasADi SX or MX scalars held in NumPy object arrays."""
+
+    name = "casadi"
+
+    sin = staticmethod(_elementwise(ca.sin, 1))
+    cos = staticmethod(_elementwise(ca.cos, 1))
+    tan = staticmethod(_elementwise(ca.tan, 1))
+    atan = staticmethod(_elementwise(ca.atan, 1))
+    sqrt = staticmethod(_elementwise(ca.sqrt, 1))
+    maximum = staticmethod(_elementwise(ca.fmax, 2))
+    minimum = staticmethod(_elementwise(ca.fmin, 2))
+    _less = staticmethod(_elementwise(operator.lt, 2))
+    _if_else = staticmethod(_elementwise(ca.if_else, 3))
+
+    def where_nonnegative(self, condition, a, b):
+        return self._if_else(self._less(condition, 0.0), b, a)
+
+    def stack(self, arrays, axis=-1):
+        return np.stack(np.broadcast_arrays(*[as_object_array(a) for a in arrays]), axis=axis)
+
+    def concatenate(self, arrays, axis=-1):
+        return np.concatenate([as_object_array(a) for a in arrays], axis=axis)
+
+    def sum(self, x, axis=-1, keepdims=False):
+        return as_object_array(np.sum(x, axis=axis, keepdims=keepdims))
+
+    def select_at_min(self, keys, values):
+        keys, values = np.broadcast_arrays(as_object_array(keys), as_object_array(values))
+        best_key, best_value = keys[..., 0], values[..., 0]
+        # Strict "<" keeps the first minimum, like numpy/torch argmin.
+        for j in range(1, keys.shape[-1]):
+            better = self._less(keys[..., j], best_key)
+            best_key = self._if_else(better, keys[..., j], best_key)
+            best_value = self._if_else(better, values[..., j], best_value)
+        return as_object_array(best_value)
+
+    def flatten_trailing(self, x, n_axes):
+        return np.reshape(x, x.shape[: x.ndim - n_axes] + (-1,))
+
+
+NUMPY = NumpyOps()
+TORCH = TorchOps()
+CASADI = CasadiOps()
+
+
+def symbolic_to_array(symbol: ca.SX | ca.MX) -> np.ndarray:
+    """A CasADi column vector as a 1-D object array of its scalar elements."""
+    elements = np.empty(symbol.numel(), dtype=object)
+    for i in range(symbol.numel()):
+        elements[i] = symbol[i]
+    return elements
+
+
+def array_to_symbolic(array: np.ndarray, kind: type = ca.SX) -> ca.SX | ca.MX:
+    """A (flattened) object array of CasADi scalars as a column vector of ``kind``."""
+    flat = as_object_array(array).ravel()
+    if flat.size == 0:
+        return kind(0, 1)
+    return ca.vertcat(*flat)
+
+
+def take_last(array: Array, index: np.ndarray) -> Array:
+    """``array[..., index]`` for an integer index array of any shape, for every backend."""
+    if torch.is_tensor(array):
+        return array[..., torch.from_numpy(index).to(array.device)]
+    return array[..., index]
+
+
+def ops_for(x: Array) -> ArrayOps:
+    """The namespace that evaluates ``x``."""
+    if torch.is_tensor(x):
+        return TORCH
+    if isinstance(x, np.ndarray) and x.dtype == object:
+        return CASADI
+    return NUMPY

@@ -1,0 +1,202 @@
+"""Direct transcription of a planning step into one parametric NLP (paper §IV-A, DESIGN §1).
+
+    min_y   w_imitation * d(y_ref, y) + w_task * J(y, p)
+    s.t.    h(y, p) = 0     x_0 = x_init,  x_{k+1} = x_k + dt f_c(x_k, u_k)
+            g(y, p) <= 0    the constraint groups, in order
+
+:class:`TrajectoryNLP` knows nothing of solvers. Every function takes y ``(..., n_y)`` and p
+``(..., n_p)`` of one backend (NumPy, torch, or CasADi object arrays; see :mod:`dcil_opt.ops`) and
+is batched on the leading axes. :meth:`TrajectoryNLP.casadi` builds the CasADi functions once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Callable, Mapping, Sequence
+
+import casadi as ca
+import numpy as np
+
+from .constraints import ConstraintGroup, Trajectory
+from .dynamics import Dynamics
+from .ops import Array, ArrayOps, array_to_symbolic, ops_for, symbolic_to_array
+from .parameters import ParameterBlock, ParameterLayout, TrajectoryLayout
+
+TaskCost = Callable[[Trajectory, Mapping[str, Array], ArrayOps], Array]
+"""A world's task cost J: ``(trajectory, parameter views, ops) -> (..., 1)``."""
+
+
+def imitation_distance_terms(trajectory: Trajectory, reference_states: Array, ops: ArrayOps) -> Array:
+    """Paper Eq. (loss): sum over k = 1..H of position error squared and heading error measured on
+    the unit circle, ``(cos a - cos b)^2 + (sin a - sin b)^2``. Returns ``(..., 1)``."""
+    states, reference = trajectory.states[..., 1:, :], reference_states[..., 1:, :]
+    dx = states[..., 0:1] - reference[..., 0:1]
+    dy = states[..., 1:2] - reference[..., 1:2]
+    dcos = ops.cos(states[..., 2:3]) - ops.cos(reference[..., 2:3])
+    dsin = ops.sin(states[..., 2:3]) - ops.sin(reference[..., 2:3])
+    per_step = dx * dx + dy * dy + dcos * dcos + dsin * dsin
+    return ops.sum(per_step, axis=-2)
+
+
+@dataclass(frozen=True)
+class CasadiFunctions:
+    """Compiled CasADi functions of one NLP, all of signature ``(y, p)``."""
+
+    objective: ca.Function
+    equalities: ca.Function
+    inequalities: ca.Function
+    jacobian_equalities: ca.Function
+    jacobian_inequalities: ca.Function
+
+
+class TrajectoryNLP:
+    """The transcribed NLP of one world structure; build once, evaluate many times."""
+
+    def __init__(
+        self,
+        dynamics: Dynamics,
+        horizon: int,
+        dt: float,
+        groups: Sequence[ConstraintGroup],
+        task_cost: TaskCost,
+        task_blocks: Sequence[ParameterBlock] = (),
+    ):
+        if not (isinstance(horizon, int) and horizon >= 1):
+            raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be > 0 s, got {dt!r}")
+        names = [group.name for group in groups]
+        if len(set(names)) != len(names):
+            raise ValueError(f"constraint group names must be unique, got {names}")
+        self.dynamics = dynamics
+        self.horizon = horizon
+        self.dt = float(dt)
+        self.groups = tuple(groups)
+        self.task_cost_terms = task_cost
+        self.variables = TrajectoryLayout(horizon, dynamics.n_x, dynamics.n_u)
+        common = [
+            ParameterBlock("initial_state", (dynamics.n_x,), "measured state x_init"),
+            ParameterBlock("previous_control", (dynamics.n_u,), "control applied before k = 0"),
+            ParameterBlock("reference_states", (horizon + 1, dynamics.n_x), "y_ref states for d"),
+            ParameterBlock("objective_weights", (2,), "[w_imitation, w_task]"),
+        ]
+        group_blocks = [block for group in groups for block in group.parameter_blocks()]
+        self.parameters = ParameterLayout([*common, *group_blocks, *task_blocks])
+        sizes = [group.size(horizon) for group in groups]
+        offsets = np.cumsum([0, *sizes])
+        self.group_slices: dict[str, slice] = {
+            group.name: slice(int(offsets[i]), int(offsets[i + 1])) for i, group in enumerate(groups)
+        }
+        self.inequality_labels: list[str] = [label for g in groups for label in g.labels(horizon)]
+
+    # --- sizes -----------------------------------------------------------------------------
+    @property
+    def n_y(self) -> int:
+        return self.variables.size
+
+    @property
+    def n_p(self) -> int:
+        return self.parameters.size
+
+    @property
+    def n_h(self) -> int:
+        return (self.horizon + 1) * self.dynamics.n_x
+
+    @property
+    def n_g(self) -> int:
+        return len(self.inequality_labels)
+
+    @property
+    def group_names(self) -> tuple[str, ...]:
+        return tuple(group.name for group in self.groups)
+
+    # --- evaluation ------------------------------------------------------------------------
+    def trajectory(self, y: Array) -> Trajectory:
+        return Trajectory(*self.variables.split(y))
+
+    def unroll(self, initial_state: Array, controls: Array, ops: ArrayOps | None = None) -> Array:
+        """Completion: states ``(..., H + 1, n_x)`` from x_init ``(..., n_x)`` and controls
+        ``(..., H, n_u)`` by iterating the discrete dynamics (differentiable in torch)."""
+        ops = ops or ops_for(controls)
+        states = [initial_state]
+        for k in range(self.horizon):
+            states.append(self.dynamics.step(states[-1], controls[..., k, :], self.dt, ops))
+        return ops.stack(states, axis=-2)
+
+    def equalities(self, y: Array, p: Array) -> Array:
+        """h(y, p): ``x_0 - x_init`` then ``x_{k+1} - f(x_k, u_k)``, shape ``(..., n_h)``."""
+        ops = ops_for(y)
+        params = self.parameters.unpack(p)
+        states, controls = self.variables.split(y)
+        successors = self.dynamics.step(states[..., :-1, :], controls, self.dt, ops)
+        start = states[..., 0:1, :] - params["initial_state"][..., None, :]
+        residual = ops.concatenate([start, states[..., 1:, :] - successors], axis=-2)
+        return ops.flatten_trailing(residual, 2)
+
+    def group_values(self, y: Array, p: Array) -> dict[str, Array]:
+        """Each group's values ``(..., size)``, keyed by group name."""
+        ops = ops_for(y)
+        params = self.parameters.unpack(p)
+        trajectory = self.trajectory(y)
+        return {group.name: group.evaluate(trajectory, params, ops) for group in self.groups}
+
+    def inequalities(self, y: Array, p: Array) -> Array:
+        """g(y, p), shape ``(..., n_g)``, groups concatenated in order; feasible where <= 0."""
+        return ops_for(y).concatenate(list(self.group_values(y, p).values()), axis=-1)
+
+    def imitation_distance(self, y: Array, p: Array) -> Array:
+        """d(y_ref, y) of DESIGN §5 against the ``reference_states`` block, shape ``(...,)``."""
+        ops = ops_for(y)
+        reference = self.parameters.unpack(p)["reference_states"]
+        return imitation_distance_terms(self.trajectory(y), reference, ops)[..., 0]
+
+    def task_cost(self, y: Array, p: Array) -> Array:
+        """The world's task cost J(y, p), shape ``(...,)``."""
+        ops = ops_for(y)
+        return self.task_cost_terms(self.trajectory(y), self.parameters.unpack(p), ops)[..., 0]
+
+    def objective(self, y: Array, p: Array) -> Array:
+        """``w_imitation * d + w_task * J`` with the weights from p, shape ``(...,)``."""
+        ops = ops_for(y)
+        params = self.parameters.unpack(p)
+        trajectory = self.trajectory(y)
+        weights = params["objective_weights"]
+        imitation = imitation_distance_terms(trajectory, params["reference_states"], ops)
+        task = self.task_cost_terms(trajectory, params, ops)
+        return (weights[..., 0:1] * imitation + weights[..., 1:2] * task)[..., 0]
+
+    def violations(self, y: np.ndarray, p: np.ndarray) -> dict[str, float]:
+        """Largest violation per group (0 when satisfied) and the equality residual ``dynamics``
+        (largest |h|), for one NumPy (y, p)."""
+        values = self.group_values(np.asarray(y, float), np.asarray(p, float))
+        result = {name: float(max(0.0, np.max(v))) if v.size else 0.0 for name, v in values.items()}
+        result["dynamics"] = float(np.max(np.abs(self.equalities(np.asarray(y, float), p))))
+        return result
+
+    # --- CasADi ----------------------------------------------------------------------------
+    def symbolic(self, kind: type = ca.SX) -> tuple[ca.SX | ca.MX, ...]:
+        """``(y, p, objective, h, g)`` as CasADi expressions of ``kind`` (SX or MX)."""
+        y = kind.sym("y", self.n_y)
+        p = kind.sym("p", self.n_p)
+        y_arr, p_arr = symbolic_to_array(y), symbolic_to_array(p)
+        objective = array_to_symbolic(self.objective(y_arr, p_arr), kind)
+        h = array_to_symbolic(self.equalities(y_arr, p_arr), kind)
+        g = array_to_symbolic(self.inequalities(y_arr, p_arr), kind)
+        return y, p, objective, h, g
+
+    @cached_property
+    def casadi(self) -> CasadiFunctions:
+        """CasADi (SX) functions of the NLP and its Jacobians, built on first use."""
+        y, p, objective, h, g = self.symbolic(ca.SX)
+
+        def function(name: str, output: ca.SX) -> ca.Function:
+            return ca.Function(name, [y, p], [output], ["y", "p"], [name])
+
+        return CasadiFunctions(
+            objective=function("objective", objective),
+            equalities=function("h", h),
+            inequalities=function("g", g),
+            jacobian_equalities=function("jac_h", ca.jacobian(h, y)),
+            jacobian_inequalities=function("jac_g", ca.jacobian(g, y)),
+        )

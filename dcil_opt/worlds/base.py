@@ -1,0 +1,151 @@
+"""What every world provides: its NLP structure, its task cost and its instance schema."""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import replace
+from functools import lru_cache
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+
+from ..dynamics import Dynamics
+from ..transcription import TrajectoryNLP
+from ..types import Observation, ProblemInstance
+from ..validation import InstanceError, read_integer, read_number, read_rows, read_vector
+
+# Fields every world's instance JSON accepts (DESIGN §10).
+COMMON_FIELDS = {"world", "horizon", "dt", "state", "previous_control", "reference", "measurement"}
+
+
+class World(ABC):
+    """A world's fixed structure (frozen dataclass subclasses; hashable, so the NLP is cached)."""
+
+    name: ClassVar[str]
+    horizon: int
+    dt: float
+
+    @property
+    @abstractmethod
+    def dynamics(self) -> Dynamics: ...
+
+    @abstractmethod
+    def build_nlp(self) -> TrajectoryNLP:
+        """Transcribe this structure; use :meth:`nlp` to get the cached one."""
+
+    def nlp(self) -> TrajectoryNLP:
+        """The world's NLP, built once per structure."""
+        return _cached_nlp(self)
+
+    @classmethod
+    @abstractmethod
+    def instance_from_fields(cls, data: Mapping[str, Any]) -> ProblemInstance:
+        """Parse and validate instance JSON (DESIGN §10); raises :class:`InstanceError`."""
+
+    @abstractmethod
+    def instance_fields(self, instance: ProblemInstance) -> dict[str, Any]:
+        """The JSON fields of an instance of this world (inverse of :meth:`instance_from_fields`)."""
+
+    def _check_structure(self) -> None:
+        if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) or self.horizon < 1:
+            raise ValueError(f"{type(self).__name__}.horizon must be an integer >= 1, got {self.horizon!r}")
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"{type(self).__name__}.dt must be > 0 s, got {self.dt!r}")
+
+    def base_parameters(
+        self,
+        state: np.ndarray,
+        previous_control: np.ndarray | None,
+        reference_states: np.ndarray | None,
+    ) -> dict[str, np.ndarray]:
+        """The blocks every world shares; the objective is d when a reference is given, else J."""
+        n_x, n_u = self.dynamics.n_x, self.dynamics.n_u
+        state = np.asarray(state, float).reshape(n_x)
+        if reference_states is None:
+            reference, weights = np.tile(state, (self.horizon + 1, 1)), [0.0, 1.0]
+        else:
+            reference, weights = np.asarray(reference_states, float), [1.0, 0.0]
+        control = np.zeros(n_u) if previous_control is None else np.asarray(previous_control, float)
+        return {
+            "initial_state": state,
+            "previous_control": control.reshape(n_u),
+            "reference_states": reference,
+            "objective_weights": np.array(weights),
+        }
+
+    def structure_from_fields(self, data: Mapping[str, Any], **counts: int):
+        """This structure with the instance's horizon, dt and constraint counts."""
+        horizon = read_integer(data, "horizon", self.horizon, minimum=1)
+        dt = read_number(data, "dt", self.dt, positive=True)
+        return replace(self, horizon=horizon, dt=dt, **counts)
+
+    def common_fields(self, data: Mapping[str, Any]) -> dict[str, Any]:
+        """Parse state, previous control, reference and measurement (shared by every world)."""
+        n_x, n_u = self.dynamics.n_x, self.dynamics.n_u
+        if "state" not in data:
+            raise InstanceError("state", f"is required ({n_x} numbers: {list(self.dynamics.state_names)})")
+        reference = data.get("reference")
+        reference_states = None
+        if reference is not None:
+            if not isinstance(reference, Mapping):
+                raise InstanceError("reference", "must be an object with a 'states' list")
+            if set(reference) - {"states"}:
+                raise InstanceError(f"reference.{sorted(set(reference) - {'states'})[0]}", "unknown field")
+            if "states" not in reference:
+                raise InstanceError("reference.states", "is required")
+            reference_states = read_rows(reference["states"], "reference.states", n_x)
+            if reference_states.shape[0] != self.horizon + 1:
+                raise InstanceError(
+                    "reference.states",
+                    f"must have horizon + 1 = {self.horizon + 1} rows, got {reference_states.shape[0]}",
+                )
+        observation = None
+        if data.get("measurement") is not None:
+            measurement = data["measurement"]
+            if not isinstance(measurement, list):
+                raise InstanceError("measurement", f"must be a list of numbers, got {measurement!r}")
+            observation = Observation(measurement=read_vector(measurement, "measurement", len(measurement)))
+        return {
+            "state": read_vector(data["state"], "state", n_x),
+            "previous_control": (
+                read_vector(data["previous_control"], "previous_control", n_u)
+                if data.get("previous_control") is not None
+                else None
+            ),
+            "reference_states": reference_states,
+            "observation": observation,
+        }
+
+    def common_instance_fields(self, instance: ProblemInstance) -> dict[str, Any]:
+        params = instance.parameters
+        fields: dict[str, Any] = {
+            "world": self.name,
+            "horizon": self.horizon,
+            "dt": self.dt,
+            "state": params["initial_state"].tolist(),
+            "previous_control": params["previous_control"].tolist(),
+        }
+        if instance.has_reference:
+            fields["reference"] = {"states": params["reference_states"].tolist()}
+        if instance.observation is not None and instance.observation.measurement is not None:
+            fields["measurement"] = np.asarray(instance.observation.measurement, float).tolist()
+        return fields
+
+
+# Dummy obstacles fill unused slots this far (m) from the robot: their constraints stay inactive.
+DUMMY_OBSTACLE_DISTANCE = 1.0e3
+
+
+def padded_obstacles(obstacles: Any, state: np.ndarray, n_slots: int) -> np.ndarray:
+    """Obstacles ``[x, y, radius]`` (m), at most ``n_slots``, padded with far-away zero-radius dummies."""
+    obstacles = np.asarray(obstacles, float).reshape(-1, 3)
+    if obstacles.shape[0] > n_slots:
+        raise ValueError(f"got {obstacles.shape[0]} obstacles, the structure has {n_slots} slots")
+    dummy = [state[0] + DUMMY_OBSTACLE_DISTANCE, state[1] + DUMMY_OBSTACLE_DISTANCE, 0.0]
+    return np.vstack([obstacles, np.tile(dummy, (n_slots - obstacles.shape[0], 1))])
+
+
+@lru_cache(maxsize=64)
+def _cached_nlp(world: World) -> TrajectoryNLP:
+    return world.build_nlp()

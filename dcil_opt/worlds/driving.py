@@ -1,0 +1,213 @@
+"""Driving world (paper SDE, DESIGN §3): kinematic bicycle in a lane corridor with stop lines."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Mapping, Sequence
+
+import numpy as np
+
+from ..constraints import (
+    ControlBounds,
+    LaneCorridor,
+    ObstacleClearance,
+    StateBound,
+    StateBounds,
+    StopLine,
+    Trajectory,
+)
+from ..dynamics import KinematicBicycle
+from ..geometry import Footprint, signed_distance_to_polyline
+from ..ops import ArrayOps
+from ..transcription import TrajectoryNLP
+from ..types import Observation, ProblemInstance
+from ..validation import (
+    InstanceError,
+    check_known_fields,
+    read_number,
+    read_polyline,
+    read_rows,
+)
+from .base import COMMON_FIELDS, World, padded_obstacles
+
+DRIVING_FIELDS = {"lane_left", "lane_right", "stop_line", "v_max", "obstacles"}
+
+
+@dataclass(frozen=True)
+class DrivingWorld(World):
+    """Structure of the driving NLP; defaults are the paper's numbers (Lincoln MKZ, H = 20)."""
+
+    name: ClassVar[str] = "driving"
+
+    horizon: int = 20
+    dt: float = 0.2  # s
+    vehicle: KinematicBicycle = field(default_factory=KinematicBicycle)
+    n_footprint_circles: int = 4
+    n_segments: int = 10  # per lane boundary polyline
+    n_obstacles: int = 0  # other road users as circles; none in the paper's "Empty" scenario
+    obstacle_margin: float = 0.1  # m
+    acceleration_bounds: tuple[float, float] = (-8.0, 4.0)  # a, m/s^2
+    steering_bounds: tuple[float, float] = (-1.0, 1.0)  # delta, rad
+    speed_limit: float = 8.33  # default v_max, m/s
+    far_stop_line_distance: float = 1.0e3  # m ahead, when no light demands a stop
+    # Task cost weights ("follow the lane centre at the speed limit, comfortably").
+    lateral_weight: float = 1.0  # per m^2 of offset from the lane centre, per step
+    speed_weight: float = 0.5  # per (m/s)^2 below/above v_max, per step
+    acceleration_weight: float = 0.05  # per (m/s^2)^2
+    steering_weight: float = 0.5  # per rad^2
+    jerk_weight: float = 0.01  # per (m/s^3)^2
+    steering_rate_weight: float = 0.5  # per (rad/s)^2
+    collision_alpha: float = 1.0  # paper: alpha_c
+    stop_line_alpha: float = 2.0  # paper: alpha_s
+    kinematic_alpha: float = 1.0  # paper: alpha_k
+
+    def __post_init__(self) -> None:
+        self._check_structure()
+        for name, minimum in (("n_footprint_circles", 1), ("n_segments", 1), ("n_obstacles", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+                raise ValueError(f"DrivingWorld.{name} must be an integer >= {minimum}, got {value!r}")
+        if not self.speed_limit > 0:
+            raise ValueError(f"DrivingWorld.speed_limit must be > 0 m/s, got {self.speed_limit!r}")
+
+    @property
+    def dynamics(self) -> KinematicBicycle:
+        return self.vehicle
+
+    @property
+    def footprint(self) -> Footprint:
+        return Footprint.vehicle(self.vehicle.length, self.vehicle.width, self.n_footprint_circles)
+
+    def build_nlp(self) -> TrajectoryNLP:
+        footprint = self.footprint
+        groups = [
+            ControlBounds(
+                self.dynamics.control_names,
+                (self.acceleration_bounds[0], self.steering_bounds[0]),
+                (self.acceleration_bounds[1], self.steering_bounds[1]),
+                alpha=self.kinematic_alpha,
+            ),
+            StateBounds(
+                (StateBound("v", self.dynamics.index("v"), 0.0, "v_max"),),
+                alpha=self.kinematic_alpha,
+            ),
+            LaneCorridor(footprint, self.n_segments, alpha=self.collision_alpha),
+            StopLine(footprint, alpha=self.stop_line_alpha),
+        ]
+        if self.n_obstacles:
+            groups.append(
+                ObstacleClearance(footprint, self.n_obstacles, self.obstacle_margin, alpha=self.collision_alpha)
+            )
+        return TrajectoryNLP(self.dynamics, self.horizon, self.dt, groups, task_cost=self.task_cost)
+
+    def task_cost(self, trajectory: Trajectory, params: Mapping[str, Any], ops: ArrayOps):
+        """Lane-centre offset and speed error at k = 1..H; acceleration, steering and their rates."""
+        x, y = trajectory.states[..., 1:, 0], trajectory.states[..., 1:, 1]
+        inside_left = -signed_distance_to_polyline(x, y, params["lane_left"], ops)
+        inside_right = signed_distance_to_polyline(x, y, params["lane_right"], ops)
+        lateral = 0.5 * (inside_left - inside_right)
+        speed_error = trajectory.states[..., 1:, 3] - params["v_max"]
+        controls = trajectory.controls
+        sequence = ops.concatenate([params["previous_control"][..., None, :], controls], axis=-2)
+        rates = (sequence[..., 1:, :] - sequence[..., :-1, :]) / self.dt
+        per_state = self.lateral_weight * lateral * lateral + self.speed_weight * speed_error * speed_error
+        per_control = (
+            self.acceleration_weight * controls[..., 0] * controls[..., 0]
+            + self.steering_weight * controls[..., 1] * controls[..., 1]
+            + self.jerk_weight * rates[..., 0] * rates[..., 0]
+            + self.steering_rate_weight * rates[..., 1] * rates[..., 1]
+        )
+        return ops.sum(per_state, axis=-1, keepdims=True) + ops.sum(per_control, axis=-1, keepdims=True)
+
+    def fitted_polyline(self, points: np.ndarray) -> np.ndarray:
+        """A boundary of at most ``n_segments`` segments padded to exactly ``n_segments`` by
+        extending its last segment straight on (the corridor continues straight past its end)."""
+        points = np.asarray(points, float).reshape(-1, 2)
+        missing = self.n_segments + 1 - points.shape[0]
+        if points.shape[0] < 2 or missing < 0:
+            raise ValueError(
+                f"a boundary needs 2..{self.n_segments + 1} points for this structure, got {points.shape[0]}"
+            )
+        step = points[-1] - points[-2]
+        extension = points[-1] + step * np.arange(1, missing + 1)[:, None]
+        return np.vstack([points, extension])
+
+    def far_stop_line(self, state: np.ndarray) -> np.ndarray:
+        """An inactive stop line ``far_stop_line_distance`` ahead, oriented per :class:`StopLine`."""
+        heading = np.array([np.cos(state[2]), np.sin(state[2])])
+        left = np.array([-heading[1], heading[0]])
+        centre = state[:2] + self.far_stop_line_distance * heading
+        return np.array([centre - 10.0 * left, centre + 10.0 * left])
+
+    def instance(
+        self,
+        state: Sequence[float],
+        lane_left: np.ndarray,
+        lane_right: np.ndarray,
+        stop_line: np.ndarray | None = None,
+        v_max: float | None = None,
+        obstacles: np.ndarray | Sequence[Sequence[float]] = (),
+        previous_control: Sequence[float] | None = None,
+        reference_states: np.ndarray | None = None,
+        observation: Observation | None = None,
+    ) -> ProblemInstance:
+        """A planning step of this structure; lengths in m, v_max in m/s."""
+        state = np.asarray(state, float)
+        parameters = self.base_parameters(state, previous_control, reference_states)
+        parameters["lane_left"] = self.fitted_polyline(lane_left)
+        parameters["lane_right"] = self.fitted_polyline(lane_right)
+        parameters["stop_line"] = (
+            self.far_stop_line(state) if stop_line is None else np.asarray(stop_line, float)
+        )
+        parameters["v_max"] = np.array([self.speed_limit if v_max is None else v_max])
+        if self.n_obstacles:
+            parameters["obstacles"] = padded_obstacles(obstacles, state, self.n_obstacles)
+        return ProblemInstance(self, parameters, observation)
+
+    @classmethod
+    def instance_from_fields(cls, data: Mapping[str, Any]) -> ProblemInstance:
+        check_known_fields(data, COMMON_FIELDS | DRIVING_FIELDS)
+        for name in ("lane_left", "lane_right"):
+            if name not in data:
+                raise InstanceError(name, "is required (a polyline of [x, y] points in m)")
+        lane_left = read_polyline(data["lane_left"], "lane_left")
+        lane_right = read_polyline(data["lane_right"], "lane_right")
+        stop_line = None
+        if data.get("stop_line") is not None:
+            stop_line = read_rows(data["stop_line"], "stop_line", 2)
+            if stop_line.shape[0] != 2:
+                raise InstanceError("stop_line", f"must be two points [[x1, y1], [x2, y2]], got {stop_line.shape[0]}")
+            if np.hypot(*(stop_line[1] - stop_line[0])) < 1e-6:
+                raise InstanceError("stop_line", "its two points coincide")
+        obstacles = read_rows(data.get("obstacles", []), "obstacles", 3)
+        negative = np.flatnonzero(obstacles[:, 2] < 0)
+        if negative.size:
+            raise InstanceError(f"obstacles[{negative[0]}][2]", "radius must be >= 0 m")
+        v_max = read_number(data, "v_max", cls.speed_limit, positive=True)
+        n_segments = max(cls.n_segments, len(lane_left) - 1, len(lane_right) - 1)
+        world = cls().structure_from_fields(data, n_segments=n_segments, n_obstacles=len(obstacles))
+        common = world.common_fields(data)
+        return world.instance(
+            common["state"],
+            lane_left,
+            lane_right,
+            stop_line,
+            v_max,
+            obstacles,
+            common["previous_control"],
+            common["reference_states"],
+            common["observation"],
+        )
+
+    def instance_fields(self, instance: ProblemInstance) -> dict[str, Any]:
+        params = instance.parameters
+        fields = self.common_instance_fields(instance)
+        fields.update(
+            lane_left=params["lane_left"].tolist(),
+            lane_right=params["lane_right"].tolist(),
+            stop_line=params["stop_line"].tolist(),
+            v_max=float(params["v_max"][0]),
+        )
+        if self.n_obstacles:
+            fields["obstacles"] = params["obstacles"].tolist()
+        return fields

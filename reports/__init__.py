@@ -1,0 +1,1 @@
+"""Matplotlib report builders (issue 5; not built yet)."""

@@ -1,0 +1,9 @@
+"""Backends, each a Planner, registered by name (``make_planner("ipopt")``)."""
+
+from .base import PlannerBase, available_planners, make_planner, register
+from .ipopt import IpoptOptions, IpoptPlanner, SoftConstraints
+
+__all__ = [
+    "PlannerBase", "available_planners", "make_planner", "register",
+    "IpoptOptions", "IpoptPlanner", "SoftConstraints",
+]

@@ -1,0 +1,94 @@
+"""The small base every backend plugs into, and the registry that names them."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from abc import ABC, abstractmethod
+from typing import Callable, Sequence
+
+import numpy as np
+
+from dcil_opt import NUMPY, Plan, Planner, ProblemInstance, TrajectoryNLP
+
+
+class PlannerBase(ABC):
+    """A backend: implements :meth:`_plan`; timing and the batched form come for free."""
+
+    name: str = "planner"
+
+    def plan(self, instance: ProblemInstance, warm_start: Plan | None = None) -> Plan:
+        """Plan one step; ``solve_time_s`` is the wall time of this whole call."""
+        started = time.perf_counter()
+        plan = self._plan(instance, warm_start)
+        elapsed = time.perf_counter() - started
+        return replace(plan, solve_time_s=elapsed)
+
+    def plan_batch(
+        self, instances: Sequence[ProblemInstance], warm_starts: Sequence[Plan | None] | None = None
+    ) -> list[Plan]:
+        """One plan per instance (sequential here; batching backends override)."""
+        warm_starts = warm_starts if warm_starts is not None else [None] * len(instances)
+        if len(warm_starts) != len(instances):
+            raise ValueError(f"got {len(warm_starts)} warm starts for {len(instances)} instances")
+        return [self.plan(instance, warm) for instance, warm in zip(instances, warm_starts)]
+
+    @abstractmethod
+    def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
+        """The backend's work; returns a Plan (its ``solve_time_s`` is overwritten)."""
+
+
+def plan_vector(nlp: TrajectoryNLP, plan: Plan) -> np.ndarray:
+    """A plan's trajectory as the NLP's y, checking it has the NLP's shape."""
+    states, controls = np.asarray(plan.states, float), np.asarray(plan.controls, float)
+    expected = ((nlp.horizon + 1, nlp.dynamics.n_x), (nlp.horizon, nlp.dynamics.n_u))
+    if (states.shape, controls.shape) != expected:
+        raise ValueError(
+            f"warm start has states {states.shape} and controls {controls.shape}, "
+            f"this structure needs {expected[0]} and {expected[1]}"
+        )
+    return nlp.variables.join(states, controls, NUMPY)
+
+
+def default_guess(nlp: TrajectoryNLP, instance: ProblemInstance) -> np.ndarray:
+    """y from holding the previous control over the horizon (dynamically consistent)."""
+    controls = np.tile(instance.parameters["previous_control"], (nlp.horizon, 1))
+    states = nlp.unroll(instance.initial_state, controls)
+    return nlp.variables.join(states, controls, NUMPY)
+
+
+def group_violations(nlp: TrajectoryNLP, g: np.ndarray, h: np.ndarray) -> dict[str, float]:
+    """Largest violation per group from g, plus the equality residual as ``dynamics``."""
+    result = {
+        name: float(max(0.0, g[part].max())) if g[part].size else 0.0
+        for name, part in nlp.group_slices.items()
+    }
+    result["dynamics"] = float(np.abs(h).max()) if h.size else 0.0
+    return result
+
+
+PlannerFactory = Callable[..., Planner]
+_REGISTRY: dict[str, PlannerFactory] = {}
+
+
+def register(name: str) -> Callable[[PlannerFactory], PlannerFactory]:
+    """Register a planner factory under ``name`` (used by the CLI and the studies)."""
+
+    def decorator(factory: PlannerFactory) -> PlannerFactory:
+        if name in _REGISTRY:
+            raise ValueError(f"planner {name!r} registered twice")
+        _REGISTRY[name] = factory
+        return factory
+
+    return decorator
+
+
+def available_planners() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+def make_planner(name: str, **options) -> Planner:
+    """A planner by registered name; unknown names raise ``KeyError`` listing the known ones."""
+    if name not in _REGISTRY:
+        raise KeyError(f"unknown method {name!r}; available: {', '.join(available_planners())}")
+    return _REGISTRY[name](**options)

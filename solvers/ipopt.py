@@ -1,0 +1,235 @@
+"""IPOPT through CasADi ``nlpsol``: the hard-constraint MPC reference and its L1-soft variant.
+
+The solver is built once per world structure (the NLP's parameters p change per call). With
+:class:`SoftConstraints`, every inequality of a softened group gets a slack s >= 0, the
+constraint becomes g - s <= 0 and the objective gains ``weight * sum(s)`` (an exact L1 penalty:
+with weights above the optimal multipliers, feasible problems keep their hard solution).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import casadi as ca
+import numpy as np
+
+from dcil_opt import DualSolution, Plan, ProblemInstance, SolveStatus, TrajectoryNLP, World
+
+from .base import PlannerBase, default_guess, group_violations, plan_vector, register
+
+# IPOPT's return_status (as CasADi reports it) onto the common vocabulary.
+IPOPT_STATUS: dict[str, SolveStatus] = {
+    "Solve_Succeeded": SolveStatus.SOLVED,
+    "Solved_To_Acceptable_Level": SolveStatus.SOLVED_INACCURATE,
+    "Feasible_Point_Found": SolveStatus.SOLVED_INACCURATE,
+    "Infeasible_Problem_Detected": SolveStatus.INFEASIBLE,
+    "Maximum_Iterations_Exceeded": SolveStatus.MAX_ITER,
+    "Maximum_CpuTime_Exceeded": SolveStatus.TIME_LIMIT,
+    "Maximum_WallTime_Exceeded": SolveStatus.TIME_LIMIT,
+}
+# Statuses that end in a point IPOPT could not make feasible: infeasible when the point really is.
+RESTORATION_STATUSES = {"Restoration_Failed", "Search_Direction_Becomes_Too_Small", "Error_In_Step_Computation"}
+
+
+@dataclass(frozen=True)
+class IpoptOptions:
+    """IPOPT settings (names as IPOPT's where they map one to one)."""
+
+    max_iter: int = 500
+    tol: float = 1e-8
+    constr_viol_tol: float = 1e-8
+    acceptable_tol: float = 1e-6
+    max_wall_time_s: float = 30.0
+    linear_solver: str = "mumps"
+    # Warm start (DESIGN §5): only applied when a warm start with multipliers is given.
+    warm_start_init_point: bool = False
+    mu_init: float | None = None
+    warm_start_bound_push: float | None = None
+    warm_start_mult_bound_push: float | None = None
+    extra: tuple[tuple[str, Any], ...] = ()  # any other IPOPT option, as (name, value) pairs
+
+    def casadi_options(self) -> dict[str, Any]:
+        ipopt: dict[str, Any] = {
+            "max_iter": self.max_iter,
+            "tol": self.tol,
+            "constr_viol_tol": self.constr_viol_tol,
+            "acceptable_tol": self.acceptable_tol,
+            "max_wall_time": self.max_wall_time_s,
+            "linear_solver": self.linear_solver,
+            "print_level": 0,
+            "sb": "yes",
+        }
+        if self.warm_start_init_point:
+            ipopt["warm_start_init_point"] = "yes"
+        for name in ("mu_init", "warm_start_bound_push", "warm_start_mult_bound_push"):
+            if getattr(self, name) is not None:
+                ipopt[name] = getattr(self, name)
+        ipopt.update(dict(self.extra))
+        return {
+            "ipopt": ipopt,
+            "print_time": False,
+            "record_time": True,
+            "error_on_fail": False,
+            "expand": True,
+        }
+
+
+@dataclass(frozen=True)
+class SoftConstraints:
+    """L1 slack weights per inequality group (cost per unit of violation); groups not listed use
+    ``default_weight``; groups in ``hard`` keep no slack. Actuator limits stay hard by default:
+    they involve the controls only, so they can always be met."""
+
+    weights: Mapping[str, float] = field(default_factory=dict)
+    default_weight: float = 1.0e3
+    hard: frozenset[str] = frozenset({"control_bounds"})
+
+    def weight(self, group: str) -> float | None:
+        if group in self.hard:
+            return None
+        weight = float(self.weights.get(group, self.default_weight))
+        if not (np.isfinite(weight) and weight > 0):
+            raise ValueError(f"SoftConstraints weight of {group!r} must be > 0, got {weight}")
+        return weight
+
+
+@dataclass(frozen=True)
+class _Program:
+    """One compiled IPOPT problem and what is needed to call it and read it back."""
+
+    solver: ca.Function
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    slack_groups: dict[str, slice]  # positions of each softened group's slacks after y
+    slack_rows: np.ndarray  # inequality index of every slack
+    slack_weights: np.ndarray
+
+
+def _compile(nlp: TrajectoryNLP, options: IpoptOptions, soft: SoftConstraints | None) -> _Program:
+    y, p, objective, h, g = nlp.symbolic(ca.SX)
+    slack_groups: dict[str, slice] = {}
+    rows, weights = [], []
+    if soft is not None:
+        for name, part in nlp.group_slices.items():
+            weight = soft.weight(name)
+            if weight is None or part.stop == part.start:
+                continue
+            slack_groups[name] = slice(len(rows), len(rows) + part.stop - part.start)
+            rows.extend(range(part.start, part.stop))
+            weights.extend([weight] * (part.stop - part.start))
+    slack = ca.SX.sym("s", len(rows))
+    if rows:
+        selection = ca.DM.zeros(nlp.n_g, len(rows))
+        for j, row in enumerate(rows):
+            selection[row, j] = 1.0
+        g = g - ca.mtimes(selection, slack)
+        objective = objective + ca.dot(ca.DM(weights), slack)
+    problem = {"x": ca.vertcat(y, slack), "p": p, "f": objective, "g": ca.vertcat(h, g)}
+    solver = ca.nlpsol("ipopt_" + ("soft" if rows else "hard"), "ipopt", problem, options.casadi_options())
+    n_x = nlp.n_y + len(rows)
+    return _Program(
+        solver=solver,
+        lbx=np.concatenate([np.full(nlp.n_y, -np.inf), np.zeros(len(rows))]),
+        ubx=np.full(n_x, np.inf),
+        lbg=np.concatenate([np.zeros(nlp.n_h), np.full(nlp.n_g, -np.inf)]),
+        ubg=np.zeros(nlp.n_h + nlp.n_g),
+        slack_groups=slack_groups,
+        slack_rows=np.asarray(rows, dtype=int),
+        slack_weights=np.asarray(weights, dtype=float),
+    )
+
+
+class IpoptPlanner(PlannerBase):
+    """Solves the world's NLP with IPOPT; ``soft`` turns on per-group L1 slacks."""
+
+    def __init__(self, options: IpoptOptions | None = None, soft: SoftConstraints | None = None):
+        self.options = options or IpoptOptions()
+        self.soft = soft
+        self.name = "ipopt-soft" if soft is not None else "ipopt"
+        self._programs: dict[World, _Program] = {}
+
+    def program(self, world: World) -> _Program:
+        """The compiled problem of a structure (built on first use, then reused)."""
+        if world not in self._programs:
+            self._programs[world] = _compile(world.nlp(), self.options, self.soft)
+        return self._programs[world]
+
+    def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
+        nlp = instance.world.nlp()
+        program = self.program(instance.world)
+        p = instance.parameter_vector
+        y0 = plan_vector(nlp, warm_start) if warm_start is not None else default_guess(nlp, instance)
+        slack0 = self._initial_slack(nlp, program, y0, p)
+        arguments = dict(
+            x0=np.concatenate([y0, slack0]), p=p,
+            lbx=program.lbx, ubx=program.ubx, lbg=program.lbg, ubg=program.ubg,
+        )
+        dual = warm_start.dual if warm_start is not None else None
+        if dual is not None and dual.constraints.shape == program.lbg.shape and dual.variables.shape == program.lbx.shape:
+            arguments.update(lam_g0=dual.constraints, lam_x0=dual.variables)
+        try:
+            solution = program.solver(**arguments)
+        except RuntimeError as error:  # CasADi raises on e.g. NaN in a user callback
+            return Plan(*nlp.variables.split(y0), status=SolveStatus.NUMERICAL_ERROR,
+                        diagnostics={"error": str(error).splitlines()[-1]})
+        stats = program.solver.stats()
+        x = np.asarray(solution["x"]).ravel()
+        y, slack = x[: nlp.n_y], x[nlp.n_y :]
+        g = np.asarray(nlp.casadi.inequalities(y, p)).ravel()
+        h = np.asarray(nlp.casadi.equalities(y, p)).ravel()
+        violations = group_violations(nlp, g, h)
+        iterations = stats.get("iterations", {})
+        diagnostics: dict[str, Any] = {
+            "return_status": stats["return_status"],
+            "solver_time_s": float(stats.get("t_wall_total", np.nan)),
+            "primal_infeasibility": float(iterations["inf_pr"][-1]) if iterations.get("inf_pr") else np.nan,
+            "dual_infeasibility": float(iterations["inf_du"][-1]) if iterations.get("inf_du") else np.nan,
+        }
+        if program.slack_groups:
+            slack = np.maximum(slack, 0.0)  # IPOPT relaxes bounds by ~1e-8; report s >= 0
+            diagnostics["slack_max"] = {n: float(slack[s].max()) for n, s in program.slack_groups.items()}
+            diagnostics["slack_sum"] = {n: float(slack[s].sum()) for n, s in program.slack_groups.items()}
+            diagnostics["penalty"] = float(program.slack_weights @ slack)
+        states, controls = nlp.variables.split(y)
+        return Plan(
+            states=states,
+            controls=controls,
+            status=self._status(stats["return_status"], violations),
+            iterations=int(stats.get("iter_count", 0)),
+            objective=float(nlp.casadi.objective(y, p)),
+            violations=violations,
+            diagnostics=diagnostics,
+            dual=DualSolution(np.asarray(solution["lam_g"]).ravel(), np.asarray(solution["lam_x"]).ravel()),
+        )
+
+    @staticmethod
+    def _initial_slack(nlp: TrajectoryNLP, program: _Program, y0: np.ndarray, p: np.ndarray) -> np.ndarray:
+        # Start the slacks where g - s <= 0 holds: the guess is then feasible for softened rows.
+        if not program.slack_rows.size:
+            return np.zeros(0)
+        g0 = np.asarray(nlp.casadi.inequalities(y0, p)).ravel()
+        return np.maximum(g0[program.slack_rows], 0.0)
+
+    def _status(self, return_status: str, violations: Mapping[str, float]) -> SolveStatus:
+        if return_status in IPOPT_STATUS:
+            return IPOPT_STATUS[return_status]
+        if return_status in RESTORATION_STATUSES:
+            # IPOPT gave up while still infeasible: report that; else it is a numerical failure.
+            worst = max(violations.values(), default=0.0)
+            return SolveStatus.INFEASIBLE if worst > 1e3 * self.options.constr_viol_tol else SolveStatus.NUMERICAL_ERROR
+        return SolveStatus.NUMERICAL_ERROR
+
+
+@register("ipopt")
+def _make_ipopt(options: IpoptOptions | None = None) -> IpoptPlanner:
+    """Hard-constraint MPC reference."""
+    return IpoptPlanner(options)
+
+
+@register("ipopt-soft")
+def _make_ipopt_soft(options: IpoptOptions | None = None, soft: SoftConstraints | None = None) -> IpoptPlanner:
+    """Same NLP with L1 slacks per inequality group."""
+    return IpoptPlanner(options, soft or SoftConstraints())
