@@ -256,17 +256,30 @@ class StopLine(ConstraintGroup):
     The line ``[[x1, y1], [x2, y2]]`` is oriented so that the permitted side is on its left,
     i.e. seen from an approaching driver the first point is on the right. When no light demands a
     stop, the world places the line far ahead (the constraint count stays fixed).
+
+    With ``speed_index`` set, one more row asks that the last planned state can still stop in
+    front of the line at ``braking_deceleration`` (m/s^2): ``radius + v_H^2 / (2 b) <= distance``.
+    Without it a finite horizon happily ends at full speed just before the line.
     """
 
     footprint: Footprint
+    speed_index: int | None = None
+    braking_deceleration: float = 8.0  # m/s^2
     name: str = "stop_line"
     alpha: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not self.braking_deceleration > 0:
+            raise ValueError(f"{self.name}.braking_deceleration must be > 0 m/s^2, got {self.braking_deceleration}")
 
     def parameter_blocks(self):
         return (ParameterBlock("stop_line", (2, 2), "stop line end points [x m, y m]"),)
 
     def labels(self, horizon):
-        return [f"{self.name}[k={k}].front_circle" for k in range(horizon + 1)]
+        labels = [f"{self.name}[k={k}].front_circle" for k in range(horizon + 1)]
+        if self.speed_index is not None:
+            labels.append(f"{self.name}[k={horizon}].stopping_distance")
+        return labels
 
     def evaluate(self, trajectory, params, ops):
         front = max(self.footprint.offsets)
@@ -274,4 +287,9 @@ class StopLine(ConstraintGroup):
         fx = trajectory.state(0) + front * ops.cos(heading)
         fy = trajectory.state(1) + front * ops.sin(heading)
         distance = signed_distance_to_line(fx, fy, params["stop_line"][..., None, :, :], ops)
-        return ops.flatten_trailing(self.footprint.radius - distance, 2)
+        values = self.footprint.radius - distance
+        if self.speed_index is not None:
+            speed = trajectory.state(self.speed_index)[..., -1:, :]
+            stopping = speed * speed / (2.0 * self.braking_deceleration)
+            values = ops.concatenate([values, values[..., -1:, :] + stopping], axis=-2)
+        return ops.flatten_trailing(values, 2)

@@ -29,8 +29,8 @@ Array = Any
 """An ``np.ndarray`` (float or CasADi object dtype) or a ``torch.Tensor``."""
 
 # sqrt(x^2 + EPS) keeps distances differentiable at 0 (a robot spawned on an obstacle centre);
-# 1e-12 shifts a 1 m distance by 5e-13 m.
-DISTANCE_EPS = 1e-12
+# it reads 1e-8 m at zero distance and shifts a 1 m distance by 5e-17 m.
+DISTANCE_EPS = 1e-16
 
 
 class ArrayOps(ABC):

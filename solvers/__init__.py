@@ -2,8 +2,9 @@
 
 from .base import PlannerBase, available_planners, make_planner, register
 from .ipopt import IpoptOptions, IpoptPlanner, SoftConstraints
+from .qp import QpOptions, QpSafetyLayer
 
 __all__ = [
     "PlannerBase", "available_planners", "make_planner", "register",
-    "IpoptOptions", "IpoptPlanner", "SoftConstraints",
+    "IpoptOptions", "IpoptPlanner", "SoftConstraints", "QpOptions", "QpSafetyLayer",
 ]

@@ -92,7 +92,12 @@ class DrivingWorld(World):
                 alpha=self.kinematic_alpha,
             ),
             LaneCorridor(footprint, self.n_segments, alpha=self.collision_alpha),
-            StopLine(footprint, alpha=self.stop_line_alpha),
+            StopLine(
+                footprint,
+                speed_index=self.dynamics.index("v"),
+                braking_deceleration=-self.acceleration_bounds[0],
+                alpha=self.stop_line_alpha,
+            ),
         ]
         if self.n_obstacles:
             groups.append(

@@ -1,0 +1,109 @@
+"""``python -m solvers METHOD --instance FILE.json [--out PLAN.json]`` (DESIGN §10).
+
+User errors (unknown method, malformed or invalid instance) print one line naming the field and
+exit 2; a solve that fails is a plan with its status (exit 0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from dcil_opt import InstanceError, Plan, SolveStatus, load_instance
+
+from .base import available_planners, make_planner
+
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """A user error: reported as one line, exit code 2."""
+
+
+class _ArgumentParser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line instead of usage + message
+        raise UsageError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _ArgumentParser(
+        prog="python -m solvers",
+        description="Solve one planning step and print the plan as JSON (format: README, 'Plans').",
+    )
+    parser.add_argument("method", help=f"backend: {', '.join(available_planners())}")
+    parser.add_argument("--instance", required=True, type=Path, help="instance JSON file (DESIGN §10)")
+    parser.add_argument("--out", type=Path, help="write the plan JSON here instead of stdout")
+    parser.add_argument(
+        "--warm-start", type=Path, dest="warm_start",
+        help="plan JSON (as this command writes) to start from; the plan 'qp' corrects",
+    )
+    return parser
+
+
+def read_plan(path: Path) -> Plan:
+    """A plan JSON written by this command, as a warm start."""
+    try:
+        data = json.loads(path.read_text())
+        return Plan(
+            states=_matrix(data["states"]),
+            controls=_matrix(data["controls"]),
+            status=SolveStatus(data.get("status", "solved")),
+        )
+    except OSError as error:
+        raise UsageError(f"--warm-start: cannot read {str(path)!r}: {error.strerror}") from None
+    except (ValueError, KeyError, TypeError) as error:
+        raise UsageError(f"--warm-start: not a plan JSON ({error})") from None
+
+
+def _matrix(rows) -> np.ndarray:
+    matrix = np.asarray(rows, dtype=float)
+    if matrix.ndim != 2 or not np.all(np.isfinite(matrix)):
+        raise ValueError("states and controls must be finite 2-D lists")
+    return matrix
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write through a temporary file in the same folder, then rename: never a partial file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "w") as stream:
+            stream.write(text)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def run(argv: Sequence[str]) -> int:
+    args = build_parser().parse_args(argv)
+    if args.method not in available_planners():
+        raise UsageError(f"method: unknown method {args.method!r}; available: {', '.join(available_planners())}")
+    instance = load_instance(args.instance)
+    warm_start = read_plan(args.warm_start) if args.warm_start else None
+    planner = make_planner(args.method)
+    try:
+        plan = planner.plan(instance, warm_start)
+    except ValueError as error:  # e.g. a warm start of the wrong shape
+        raise UsageError(f"--warm-start: {error}") from None
+    text = json.dumps(plan.to_dict(), indent=2) + "\n"
+    if args.out:
+        write_atomic(args.out, text)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        return run(sys.argv[1:] if argv is None else argv)
+    except (UsageError, InstanceError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_USAGE

@@ -1,0 +1,154 @@
+"""Linearised QP safety layer: project a plan onto the linearised feasible set with OSQP.
+
+Given a plan y_hat (a learned planner's output, the warm start), solve
+
+    min_y ||y - y_hat||^2   s.t.   h(y_l) + J_h(y_l) (y - y_l) = 0,   g(y_l) + J_g(y_l) (y - y_l) <= 0
+
+around the linearisation point y_l = y_hat; ``sqp_iterations > 1`` re-linearises around the last
+answer (the objective stays the distance to y_hat). The cvxpy problem is built once per
+structure with parameters (DPP), so each call only refreshes numbers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import cvxpy as cp
+import numpy as np
+
+from dcil_opt import Plan, ProblemInstance, SolveStatus, TrajectoryNLP, World
+
+from .base import PlannerBase, default_guess, group_violations, plan_vector, register
+
+CVXPY_STATUS: dict[str, SolveStatus] = {
+    cp.OPTIMAL: SolveStatus.SOLVED,
+    cp.OPTIMAL_INACCURATE: SolveStatus.SOLVED_INACCURATE,
+    cp.INFEASIBLE: SolveStatus.INFEASIBLE,
+    cp.INFEASIBLE_INACCURATE: SolveStatus.INFEASIBLE,
+    cp.USER_LIMIT: SolveStatus.MAX_ITER,
+}
+
+
+@dataclass(frozen=True)
+class QpOptions:
+    """OSQP settings and the number of linearise-and-solve rounds."""
+
+    sqp_iterations: int = 1
+    eps_abs: float = 1e-8
+    eps_rel: float = 1e-8
+    max_iter: int = 20000
+    time_limit_s: float = 5.0
+    polish: bool = True
+
+    def __post_init__(self) -> None:
+        if self.sqp_iterations < 1:
+            raise ValueError(f"QpOptions.sqp_iterations must be >= 1, got {self.sqp_iterations}")
+
+
+@dataclass
+class _LinearisedProblem:
+    problem: cp.Problem
+    y: cp.Variable
+    target: cp.Parameter
+    jac_h: cp.Parameter
+    offset_h: cp.Parameter
+    jac_g: cp.Parameter
+    offset_g: cp.Parameter
+
+
+def _build(nlp: TrajectoryNLP) -> _LinearisedProblem:
+    y = cp.Variable(nlp.n_y, name="y")
+    target = cp.Parameter(nlp.n_y, name="y_hat")
+    jac_h = cp.Parameter((nlp.n_h, nlp.n_y), name="jac_h")
+    offset_h = cp.Parameter(nlp.n_h, name="offset_h")
+    jac_g = cp.Parameter((nlp.n_g, nlp.n_y), name="jac_g")
+    offset_g = cp.Parameter(nlp.n_g, name="offset_g")
+    problem = cp.Problem(
+        cp.Minimize(cp.sum_squares(y - target)),
+        [jac_h @ y + offset_h == 0, jac_g @ y + offset_g <= 0],
+    )
+    return _LinearisedProblem(problem, y, target, jac_h, offset_h, jac_g, offset_g)
+
+
+class QpSafetyLayer(PlannerBase):
+    """Corrects the warm-start plan (or, without one, the held-previous-control roll-out)."""
+
+    name = "qp"
+
+    def __init__(self, options: QpOptions | None = None):
+        self.options = options or QpOptions()
+        self._problems: dict[World, _LinearisedProblem] = {}
+
+    def _problem(self, world: World) -> _LinearisedProblem:
+        if world not in self._problems:
+            self._problems[world] = _build(world.nlp())
+        return self._problems[world]
+
+    def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
+        nlp = instance.world.nlp()
+        qp = self._problem(instance.world)
+        p = instance.parameter_vector
+        target = plan_vector(nlp, warm_start) if warm_start is not None else default_guess(nlp, instance)
+        qp.target.value = target
+        point, status, iterations, solver_time = target, SolveStatus.SOLVED, 0, 0.0
+        rounds: list[str] = []
+        for _ in range(self.options.sqp_iterations):
+            self._linearise(nlp, qp, point, p)
+            round_status, message = self._solve(qp)
+            rounds.append(message)
+            stats = qp.problem.solver_stats
+            iterations += int(stats.num_iters or 0) if stats is not None else 0
+            solver_time += float(stats.solve_time or 0.0) if stats is not None else 0.0
+            status = round_status
+            if not round_status.is_success:
+                break
+            point = np.asarray(qp.y.value, float)
+        g = np.asarray(nlp.casadi.inequalities(point, p)).ravel()
+        h = np.asarray(nlp.casadi.equalities(point, p)).ravel()
+        diagnostics: dict[str, Any] = {"qp_statuses": rounds, "solver_time_s": solver_time}
+        if not status.is_success:
+            # The returned trajectory is the last accepted point (the input if no round succeeded).
+            diagnostics["returned"] = "last accepted point"
+        states, controls = nlp.variables.split(point)
+        return Plan(
+            states=states,
+            controls=controls,
+            status=status,
+            iterations=iterations,
+            objective=float(np.sum((point - target) ** 2)),
+            violations=group_violations(nlp, g, h),
+            diagnostics=diagnostics,
+        )
+
+    @staticmethod
+    def _linearise(nlp: TrajectoryNLP, qp: _LinearisedProblem, point: np.ndarray, p: np.ndarray) -> None:
+        functions = nlp.casadi
+        jac_h = np.asarray(functions.jacobian_equalities(point, p))
+        jac_g = np.asarray(functions.jacobian_inequalities(point, p))
+        qp.jac_h.value = jac_h
+        qp.offset_h.value = np.asarray(functions.equalities(point, p)).ravel() - jac_h @ point
+        qp.jac_g.value = jac_g
+        qp.offset_g.value = np.asarray(functions.inequalities(point, p)).ravel() - jac_g @ point
+
+    def _solve(self, qp: _LinearisedProblem) -> tuple[SolveStatus, str]:
+        options = self.options
+        try:
+            qp.problem.solve(
+                solver=cp.OSQP,
+                warm_start=True,
+                eps_abs=options.eps_abs,
+                eps_rel=options.eps_rel,
+                max_iter=options.max_iter,
+                time_limit=options.time_limit_s,
+                polish=options.polish,
+            )
+        except cp.error.SolverError as error:
+            return SolveStatus.NUMERICAL_ERROR, f"solver error: {error}"
+        return CVXPY_STATUS.get(qp.problem.status, SolveStatus.NUMERICAL_ERROR), str(qp.problem.status)
+
+
+@register("qp")
+def _make_qp(options: QpOptions | None = None) -> QpSafetyLayer:
+    """Linearised QP safety layer (OSQP via cvxpy)."""
+    return QpSafetyLayer(options)

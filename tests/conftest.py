@@ -1,0 +1,50 @@
+"""Shared fixtures: small instances of both worlds with known geometry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import settings
+
+from dcil_opt import DrivingWorld, RobotWorld
+
+settings.register_profile("ci", deadline=None, max_examples=60, derandomize=True)
+settings.load_profile("ci")
+
+
+def straight_lane(y_centre: float = 0.0, half_width: float = 2.0, x_from: float = -10.0,
+                  x_to: float = 70.0, n_points: int = 9) -> tuple[np.ndarray, np.ndarray]:
+    """Left and right boundaries of a lane along +x (left boundary at larger y)."""
+    xs = np.linspace(x_from, x_to, n_points)
+    left = np.stack([xs, np.full_like(xs, y_centre + half_width)], axis=1)
+    right = np.stack([xs, np.full_like(xs, y_centre - half_width)], axis=1)
+    return left, right
+
+
+@pytest.fixture
+def robot_world() -> RobotWorld:
+    return RobotWorld()
+
+
+@pytest.fixture
+def driving_world() -> DrivingWorld:
+    return DrivingWorld()
+
+
+@pytest.fixture
+def robot_instance(robot_world):
+    """Start at the origin facing +x, goal 8 m ahead, one obstacle slightly off the straight path."""
+    return robot_world.instance([0.0, 0.0, 0.0], [8.0, 0.5], [[3.0, 0.3, 0.8]], previous_control=[0.5, 0.0])
+
+
+@pytest.fixture
+def driving_instance(driving_world):
+    left, right = straight_lane()
+    return driving_world.instance([0.0, 0.0, 0.0, 5.0], left, right, previous_control=[0.0, 0.0])
+
+
+@pytest.fixture
+def wrong_lane_instance(driving_world):
+    """The car on the opposite lane's centre (4 m left of its lane's centre)."""
+    left, right = straight_lane()
+    return driving_world.instance([0.0, 4.0, 0.0, 5.0], left, right, previous_control=[0.0, 0.0])
