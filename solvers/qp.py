@@ -16,10 +16,14 @@ from typing import Any
 
 import cvxpy as cp
 import numpy as np
+import osqp
 
 from dcil_opt import Plan, ProblemInstance, SolveStatus, TrajectoryNLP, World
 
 from .base import PlannerBase, default_guess, group_violations, plan_vector, register
+
+# OSQP 1.0 renamed "polish" to "polishing".
+POLISH_OPTION = "polishing" if int(osqp.__version__.split(".")[0]) >= 1 else "polish"
 
 CVXPY_STATUS: dict[str, SolveStatus] = {
     cp.OPTIMAL: SolveStatus.SOLVED,
@@ -35,8 +39,10 @@ class QpOptions:
     """OSQP settings and the number of linearise-and-solve rounds."""
 
     sqp_iterations: int = 1
-    eps_abs: float = 1e-8
-    eps_rel: float = 1e-8
+    # With polishing OSQP returns the exact active-set solution; tighter tolerances only make
+    # it stall on the degenerate problems a plan sitting on its constraints gives.
+    eps_abs: float = 1e-6
+    eps_rel: float = 1e-6
     max_iter: int = 20000
     time_limit_s: float = 5.0
     polish: bool = True
@@ -141,7 +147,7 @@ class QpSafetyLayer(PlannerBase):
                 eps_rel=options.eps_rel,
                 max_iter=options.max_iter,
                 time_limit=options.time_limit_s,
-                polish=options.polish,
+                **{POLISH_OPTION: options.polish},
             )
         except cp.error.SolverError as error:
             return SolveStatus.NUMERICAL_ERROR, f"solver error: {error}"

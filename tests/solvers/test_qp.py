@@ -1,0 +1,86 @@
+"""The linearised QP safety layer against IPOPT on the same problems."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from dcil_opt import NUMPY, Plan, SolveStatus
+from solvers import QpOptions, QpSafetyLayer, make_planner
+
+
+def perturbed(plan: Plan, scale: float, seed: int = 0) -> Plan:
+    rng = np.random.default_rng(seed)
+    return Plan(plan.states + scale * rng.normal(size=plan.states.shape),
+                plan.controls + scale * rng.normal(size=plan.controls.shape), SolveStatus.SOLVED)
+
+
+def exact_projection(instance, target: np.ndarray) -> np.ndarray:
+    """min ||y - target||^2 under the nonlinear h, g, solved by IPOPT (what the QP approximates)."""
+    nlp = instance.world.nlp()
+    y, p, _, h, g = nlp.symbolic(ca.SX)
+    solver = ca.nlpsol("projection", "ipopt", {"x": y, "p": p, "f": ca.sumsqr(y - target), "g": ca.vertcat(h, g)},
+                       {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12})
+    solution = solver(x0=target, p=instance.parameter_vector, lbg=np.r_[np.zeros(nlp.n_h), -np.inf * np.ones(nlp.n_g)],
+                      ubg=np.zeros(nlp.n_h + nlp.n_g))
+    assert solver.stats()["success"]
+    return np.asarray(solution["x"]).ravel()
+
+
+@pytest.mark.parametrize("fixture", ["robot_instance", "driving_instance"])
+def test_qp_is_within_linearisation_error_of_ipopt(fixture, request):
+    instance = request.getfixturevalue(fixture)
+    nlp = instance.world.nlp()
+    optimum = make_planner("ipopt").plan(instance)
+    y_star = nlp.variables.join(optimum.states, optimum.controls, NUMPY)
+    for scale in (1e-2, 1e-3):
+        start = perturbed(optimum, scale)
+        y_hat = nlp.variables.join(start.states, start.controls, NUMPY)
+        start_violation = max(nlp.violations(y_hat, instance.parameter_vector).values())
+        plan = QpSafetyLayer().plan(instance, start)
+        assert plan.status is SolveStatus.SOLVED
+        y_qp = nlp.variables.join(plan.states, plan.controls, NUMPY)
+        # Feasible up to the second-order remainder of the linearisation ...
+        assert max(plan.violations.values()) <= 50 * scale**2 < start_violation
+        # ... and, as a projection of a point near the feasible y*, within twice the distance.
+        assert np.linalg.norm(y_qp - y_star) <= 2 * np.linalg.norm(y_hat - y_star) + 50 * scale**2
+
+
+def test_sqp_rounds_converge_to_the_exact_projection(robot_instance):
+    nlp = robot_instance.world.nlp()
+    optimum = make_planner("ipopt").plan(robot_instance)
+    start = perturbed(optimum, 3e-2, seed=1)
+    y_hat = nlp.variables.join(start.states, start.controls, NUMPY)
+    reference = exact_projection(robot_instance, y_hat)
+    one = QpSafetyLayer().plan(robot_instance, start)
+    five = QpSafetyLayer(QpOptions(sqp_iterations=5)).plan(robot_instance, start)
+    error_one = np.abs(nlp.variables.join(one.states, one.controls, NUMPY) - reference).max()
+    error_five = np.abs(nlp.variables.join(five.states, five.controls, NUMPY) - reference).max()
+    assert five.status is SolveStatus.SOLVED and len(five.diagnostics["qp_statuses"]) == 5
+    assert error_five <= 1e-6 < error_one
+    assert max(five.violations.values()) <= 1e-8
+
+
+def test_qp_reports_an_infeasible_linearisation(wrong_lane_instance):
+    plan = QpSafetyLayer().plan(wrong_lane_instance)
+    assert plan.status is SolveStatus.INFEASIBLE
+    assert plan.diagnostics["qp_statuses"] == ["infeasible"]
+    np.testing.assert_allclose(plan.states[0], wrong_lane_instance.initial_state)
+
+
+def test_qp_without_warm_start_corrects_the_held_control_rollout(robot_instance):
+    """Holding 0.5 m/s drives into the obstacle (0.4 m short of clearance); one QP removes most of it."""
+    nlp = robot_instance.world.nlp()
+    from solvers.base import default_guess
+
+    before = max(nlp.violations(default_guess(nlp, robot_instance), robot_instance.parameter_vector).values())
+    plan = make_planner("qp").plan(robot_instance)
+    assert plan.status is SolveStatus.SOLVED
+    assert before > 0.3 and max(plan.violations.values()) <= before / 100
+
+
+def test_warm_start_of_the_wrong_shape_is_a_clear_error(robot_instance):
+    bad = Plan(np.zeros((3, 3)), np.zeros((2, 2)), SolveStatus.SOLVED)
+    with pytest.raises(ValueError, match="warm start has states"):
+        QpSafetyLayer().plan(robot_instance, bad)
