@@ -20,7 +20,7 @@ import numpy as np
 
 from .constraints import ConstraintGroup, Trajectory
 from .dynamics import Dynamics
-from .ops import Array, ArrayOps, array_to_symbolic, ops_for, symbolic_to_array
+from .ops import CASADI, Array, ArrayOps, array_to_symbolic, ops_for, symbolic_to_array
 from .parameters import ParameterBlock, ParameterLayout, TrajectoryLayout
 
 TaskCost = Callable[[Trajectory, Mapping[str, Array], ArrayOps], Array]
@@ -48,6 +48,8 @@ class CasadiFunctions:
     inequalities: ca.Function
     jacobian_equalities: ca.Function
     jacobian_inequalities: ca.Function
+    completion: ca.Function
+    """``(x_init (n_x), controls (H * n_u, row-major)) -> y``: the unrolled trajectory."""
 
 
 class TrajectoryNLP:
@@ -193,10 +195,17 @@ class TrajectoryNLP:
         def function(name: str, output: ca.SX) -> ca.Function:
             return ca.Function(name, [y, p], [output], ["y", "p"], [name])
 
+        x_init = ca.SX.sym("x_init", self.dynamics.n_x)
+        controls = ca.SX.sym("controls", self.horizon * self.dynamics.n_u)
+        control_array = symbolic_to_array(controls).reshape(self.horizon, self.dynamics.n_u)
+        states = self.unroll(symbolic_to_array(x_init), control_array, CASADI)
+        completed = array_to_symbolic(self.variables.join(states, control_array, CASADI))
+
         return CasadiFunctions(
             objective=function("objective", objective),
             equalities=function("h", h),
             inequalities=function("g", g),
             jacobian_equalities=function("jac_h", ca.jacobian(h, y)),
             jacobian_inequalities=function("jac_g", ca.jacobian(g, y)),
+            completion=ca.Function("completion", [x_init, controls], [completed], ["x_init", "controls"], ["y"]),
         )

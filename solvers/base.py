@@ -52,9 +52,8 @@ def plan_vector(nlp: TrajectoryNLP, plan: Plan) -> np.ndarray:
 
 def default_guess(nlp: TrajectoryNLP, instance: ProblemInstance) -> np.ndarray:
     """y from holding the previous control over the horizon (dynamically consistent)."""
-    controls = np.tile(instance.parameters["previous_control"], (nlp.horizon, 1))
-    states = nlp.unroll(instance.initial_state, controls)
-    return nlp.variables.join(states, controls, NUMPY)
+    controls = np.tile(instance.parameters["previous_control"], nlp.horizon)
+    return np.asarray(nlp.casadi.completion(instance.initial_state, controls)).ravel()
 
 
 def group_violations(nlp: TrajectoryNLP, g: np.ndarray, h: np.ndarray) -> dict[str, float]:

@@ -178,8 +178,11 @@ class IpoptPlanner(PlannerBase):
         stats = program.solver.stats()
         x = np.asarray(solution["x"]).ravel()
         y, slack = x[: nlp.n_y], x[nlp.n_y :]
-        g = np.asarray(nlp.casadi.inequalities(y, p)).ravel()
-        h = np.asarray(nlp.casadi.equalities(y, p)).ravel()
+        # The solver's own constraint values: h, then g - s (add the slacks back to get g).
+        constraints = np.asarray(solution["g"]).ravel()
+        h, g = constraints[: nlp.n_h], constraints[nlp.n_h :].copy()
+        g[program.slack_rows] += slack
+        penalty = float(program.slack_weights @ slack)
         violations = group_violations(nlp, g, h)
         iterations = stats.get("iterations", {})
         diagnostics: dict[str, Any] = {
@@ -192,14 +195,14 @@ class IpoptPlanner(PlannerBase):
             slack = np.maximum(slack, 0.0)  # IPOPT relaxes bounds by ~1e-8; report s >= 0
             diagnostics["slack_max"] = {n: float(slack[s].max()) for n, s in program.slack_groups.items()}
             diagnostics["slack_sum"] = {n: float(slack[s].sum()) for n, s in program.slack_groups.items()}
-            diagnostics["penalty"] = float(program.slack_weights @ slack)
+            diagnostics["penalty"] = penalty
         states, controls = nlp.variables.split(y)
         return Plan(
             states=states,
             controls=controls,
             status=self._status(stats["return_status"], violations),
             iterations=int(stats.get("iter_count", 0)),
-            objective=float(nlp.casadi.objective(y, p)),
+            objective=float(solution["f"]) - penalty,
             violations=violations,
             diagnostics=diagnostics,
             dual=DualSolution(np.asarray(solution["lam_g"]).ravel(), np.asarray(solution["lam_x"]).ravel()),
