@@ -64,6 +64,26 @@ def _box(values: Array, lower: Array | float, upper: Array | float, ops: ArrayOp
     return ops.stack([values - upper, lower - values], axis=-1)
 
 
+def _check_intervals(name: str, components: tuple[str, ...], lower: tuple, upper: tuple) -> None:
+    for component, lo, hi in zip(components, lower, upper, strict=True):
+        _check_interval(f"{name}.{component}", lo, hi)
+
+
+def _per_control_labels(name: str, controls: tuple[str, ...], horizon: int) -> list[str]:
+    return [
+        f"{name}[k={k}].{control}.{side}"
+        for k in range(horizon)
+        for control in controls
+        for side in ("upper", "lower")
+    ]
+
+
+def control_rates(trajectory: Trajectory, previous_control: Array, dt: float, ops: ArrayOps) -> Array:
+    """``(u_k - u_{k-1}) / dt`` for k = 0..H-1, with u_{-1} the measured previous control."""
+    sequence = ops.concatenate([previous_control[..., None, :], trajectory.controls], axis=-2)
+    return (sequence[..., 1:, :] - sequence[..., :-1, :]) / dt
+
+
 def _box_per_component(
     values: Array, lower: tuple[float, ...], upper: tuple[float, ...], ops: ArrayOps
 ) -> Array:
@@ -83,16 +103,10 @@ class ControlBounds(ConstraintGroup):
     alpha: float = 1.0
 
     def __post_init__(self) -> None:
-        for control, lo, hi in zip(self.control_names, self.lower, self.upper, strict=True):
-            _check_interval(f"{self.name}.{control}", lo, hi)
+        _check_intervals(self.name, self.control_names, self.lower, self.upper)
 
     def labels(self, horizon):
-        return [
-            f"{self.name}[k={k}].{control}.{side}"
-            for k in range(horizon)
-            for control in self.control_names
-            for side in ("upper", "lower")
-        ]
+        return _per_control_labels(self.name, self.control_names, horizon)
 
     def evaluate(self, trajectory, params, ops):
         values = _box_per_component(trajectory.controls, self.lower, self.upper, ops)
@@ -116,25 +130,13 @@ class ControlRateBounds(ConstraintGroup):
     def __post_init__(self) -> None:
         if not (math.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"{self.name}.dt must be > 0 s, got {self.dt}")
-        for control, lo, hi in zip(self.control_names, self.lower, self.upper, strict=True):
-            _check_interval(f"{self.name}.{control}", lo, hi)
-
-    def parameter_blocks(self):
-        n_u = len(self.control_names)
-        return (ParameterBlock("previous_control", (n_u,), "control applied before k = 0"),)
+        _check_intervals(self.name, self.control_names, self.lower, self.upper)
 
     def labels(self, horizon):
-        return [
-            f"{self.name}[k={k}].{control}.{side}"
-            for k in range(horizon)
-            for control in self.control_names
-            for side in ("upper", "lower")
-        ]
+        return _per_control_labels(self.name, self.control_names, horizon)
 
     def evaluate(self, trajectory, params, ops):
-        previous = params["previous_control"][..., None, :]
-        sequence = ops.concatenate([previous, trajectory.controls], axis=-2)
-        rates = (sequence[..., 1:, :] - sequence[..., :-1, :]) / self.dt
+        rates = control_rates(trajectory, params["previous_control"], self.dt, ops)
         return ops.flatten_trailing(_box_per_component(rates, self.lower, self.upper, ops), 3)
 
 

@@ -87,6 +87,16 @@ def read_polyline(value: Any, field: str) -> np.ndarray:
     return points
 
 
+def read_obstacles(data: Mapping[str, Any], field: str = "obstacles") -> np.ndarray:
+    """Optional circles ``[x, y, radius]`` (m) with radius >= 0, shape ``(n, 3)``."""
+    obstacles = read_rows(data.get(field, []), field, 3)
+    negative = np.flatnonzero(obstacles[:, 2] < 0)
+    if negative.size:
+        i = int(negative[0])
+        raise InstanceError(f"{field}[{i}][2]", f"radius must be >= 0 m, got {obstacles[i, 2]}")
+    return obstacles
+
+
 def check_known_fields(data: Mapping[str, Any], known: set[str], where: str = "") -> None:
     unknown = sorted(set(data) - known)
     if unknown:

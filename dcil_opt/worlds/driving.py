@@ -15,6 +15,7 @@ from ..constraints import (
     StateBounds,
     StopLine,
     Trajectory,
+    control_rates,
 )
 from ..dynamics import KinematicBicycle
 from ..geometry import Footprint, signed_distance_to_polyline
@@ -25,6 +26,7 @@ from ..validation import (
     InstanceError,
     check_known_fields,
     read_number,
+    read_obstacles,
     read_polyline,
     read_rows,
 )
@@ -113,8 +115,7 @@ class DrivingWorld(World):
         lateral = 0.5 * (inside_left - inside_right)
         speed_error = trajectory.states[..., 1:, 3] - params["v_max"]
         controls = trajectory.controls
-        sequence = ops.concatenate([params["previous_control"][..., None, :], controls], axis=-2)
-        rates = (sequence[..., 1:, :] - sequence[..., :-1, :]) / self.dt
+        rates = control_rates(trajectory, params["previous_control"], self.dt, ops)
         per_state = self.lateral_weight * lateral * lateral + self.speed_weight * speed_error * speed_error
         per_control = (
             self.acceleration_weight * controls[..., 0] * controls[..., 0]
@@ -184,10 +185,7 @@ class DrivingWorld(World):
                 raise InstanceError("stop_line", f"must be two points [[x1, y1], [x2, y2]], got {stop_line.shape[0]}")
             if np.hypot(*(stop_line[1] - stop_line[0])) < 1e-6:
                 raise InstanceError("stop_line", "its two points coincide")
-        obstacles = read_rows(data.get("obstacles", []), "obstacles", 3)
-        negative = np.flatnonzero(obstacles[:, 2] < 0)
-        if negative.size:
-            raise InstanceError(f"obstacles[{negative[0]}][2]", "radius must be >= 0 m")
+        obstacles = read_obstacles(data)
         v_max = read_number(data, "v_max", cls.speed_limit, positive=True)
         n_segments = max(cls.n_segments, len(lane_left) - 1, len(lane_right) - 1)
         world = cls().structure_from_fields(data, n_segments=n_segments, n_obstacles=len(obstacles))

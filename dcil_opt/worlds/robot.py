@@ -14,7 +14,7 @@ from ..ops import ArrayOps
 from ..parameters import ParameterBlock
 from ..transcription import TrajectoryNLP
 from ..types import Observation, ProblemInstance
-from ..validation import InstanceError, check_known_fields, read_rows, read_vector
+from ..validation import InstanceError, check_known_fields, read_obstacles, read_vector
 from .base import COMMON_FIELDS, World, padded_obstacles
 
 @dataclass(frozen=True)
@@ -106,10 +106,7 @@ class RobotWorld(World):
     @classmethod
     def instance_from_fields(cls, data: Mapping[str, Any]) -> ProblemInstance:
         check_known_fields(data, COMMON_FIELDS | {"obstacles", "goal"})
-        obstacles = read_rows(data.get("obstacles", []), "obstacles", 3)
-        negative = np.flatnonzero(obstacles[:, 2] < 0)
-        if negative.size:
-            raise InstanceError(f"obstacles[{negative[0]}][2]", f"radius must be >= 0 m, got {obstacles[negative[0], 2]}")
+        obstacles = read_obstacles(data)
         world = cls().structure_from_fields(data, n_obstacles=max(cls.n_obstacles, len(obstacles)))
         common = world.common_fields(data)
         if data.get("goal") is not None:
