@@ -178,7 +178,17 @@ class TrajectoryNLP:
 
     # --- CasADi ----------------------------------------------------------------------------
     def symbolic(self, kind: type = ca.SX) -> tuple[ca.SX | ca.MX, ...]:
-        """``(y, p, objective, h, g)`` as CasADi expressions of ``kind`` (SX or MX)."""
+        """``(y, p, objective, h, g)`` as CasADi expressions of ``kind`` (SX or MX); the SX graph
+        is built once and shared by every solver of this structure."""
+        if kind is ca.SX:
+            return self._sx_graph
+        return self._build_symbolic(kind)
+
+    @cached_property
+    def _sx_graph(self) -> tuple[ca.SX, ...]:
+        return self._build_symbolic(ca.SX)
+
+    def _build_symbolic(self, kind: type) -> tuple[ca.SX | ca.MX, ...]:
         y = kind.sym("y", self.n_y)
         p = kind.sym("p", self.n_p)
         y_arr, p_arr = symbolic_to_array(y), symbolic_to_array(p)
