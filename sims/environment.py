@@ -1,0 +1,102 @@
+"""The closed-loop environment interface and the episode record the simulator fills.
+
+An :class:`Environment` is one episode of one world: it knows the true kinematics (the world's
+continuous-time model, integrated by the simulator with RK4), builds the planner's
+:class:`~dcil_opt.ProblemInstance` for a state, saturates applied controls, and judges each step
+(events such as collisions or red-light runs, and the end of the episode).
+"""
+
+from __future__ import annotations
+
+import enum
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from dcil_opt import ProblemInstance, SolveStatus, World
+
+
+class Outcome(str, enum.Enum):
+    """Why an episode ended."""
+
+    GOAL = "goal"  # goal region reached / route completed
+    COLLISION = "collision"
+    TIMEOUT = "timeout"
+    BLOCKED = "blocked"  # no progress for the configured time
+    ROUTE_DEVIATION = "route_deviation"
+    PLANNER_ERROR = "planner_error"  # failure policy "raise"
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One simulator step: the state at its start, the control applied, what the planner said."""
+
+    time_s: float
+    state: np.ndarray
+    control: np.ndarray
+    status: SolveStatus | None = None  # None for controllers without a planner (experts)
+    solve_time_s: float = 0.0
+    iterations: int = 0
+    plan_states: np.ndarray | None = None
+    plan_controls: np.ndarray | None = None
+    plan_violations: Mapping[str, float] = field(default_factory=dict)
+    fallback: str | None = None  # the failure policy applied this step, if any
+    events: tuple[str, ...] = ()  # e.g. "collision", "red_light", "outside_lane"
+    progress_m: float = 0.0  # distance along the task (robot: towards the goal; car: along the route)
+
+
+@dataclass(frozen=True)
+class EpisodeRecord:
+    """Everything an episode produced; metrics are pure functions of it."""
+
+    world: str
+    episode_id: str
+    outcome: Outcome
+    steps: tuple[StepRecord, ...]
+    final_state: np.ndarray
+    sim_dt: float
+    info: Mapping[str, Any] = field(default_factory=dict)  # e.g. route length, planner dt
+
+    @property
+    def duration_s(self) -> float:
+        return len(self.steps) * self.sim_dt
+
+
+class Environment(ABC):
+    """One episode of a world, as the simulator sees it."""
+
+    world: World
+    sim_dt: float  # s, the simulator (and replanning) step
+    episode_id: str
+
+    @abstractmethod
+    def initial_state(self) -> np.ndarray: ...
+
+    @abstractmethod
+    def initial_control(self) -> np.ndarray: ...
+
+    @abstractmethod
+    def instance(self, state: np.ndarray, previous_control: np.ndarray, time_s: float,
+                 with_image: bool = False) -> ProblemInstance:
+        """The planning step at ``state`` (the image only when a learned planner needs it)."""
+
+    @abstractmethod
+    def saturate(self, control: np.ndarray) -> np.ndarray:
+        """The control the actuators can really apply."""
+
+    @abstractmethod
+    def judge(self, previous_state: np.ndarray, state: np.ndarray, time_s: float) -> tuple[tuple[str, ...], float]:
+        """Events of the step that ended in ``state`` and the progress (m) made so far."""
+
+    @abstractmethod
+    def outcome(self, state: np.ndarray, time_s: float, history: list[StepRecord]) -> Outcome | None:
+        """The reason the episode ends after this step, or None to go on."""
+
+    def brake_control(self, state: np.ndarray, previous_control: np.ndarray) -> np.ndarray:
+        """The failure policy "brake": the control that brings the vehicle to a stop."""
+        return np.zeros_like(previous_control)
+
+    def info(self) -> dict[str, Any]:
+        return {}
