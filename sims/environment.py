@@ -83,8 +83,8 @@ class Environment(ABC):
         """The planning step at ``state`` (the image only when a learned planner needs it)."""
 
     @abstractmethod
-    def saturate(self, control: np.ndarray) -> np.ndarray:
-        """The control the actuators can really apply."""
+    def saturate(self, control: np.ndarray, previous_control: np.ndarray) -> np.ndarray:
+        """The control the actuators can really apply after ``previous_control`` (bounds, rates)."""
 
     @abstractmethod
     def judge(self, previous_state: np.ndarray, state: np.ndarray, time_s: float) -> tuple[tuple[str, ...], float]:

@@ -159,17 +159,17 @@ class RobotEnvironment(Environment):
         image = occupancy_raster(self.episode.obstacles, state, self.config.raster) if with_image else None
         return robot_instance(self.episode, state, previous_control, image=image)
 
-    def saturate(self, control):
-        world = self.world
-        return np.array([np.clip(control[0], *world.speed_bounds), np.clip(control[1], *world.yaw_rate_bounds)])
-
-    def brake_control(self, state, previous_control):
-        # Decelerate at the acceleration limit; stop turning as fast as allowed.
+    def saturate(self, control, previous_control):
+        # Actuators honour the bounds and the rate limits over one simulator step; the NLP's k = 0
+        # rate row is written over the planner's dt, so without this a plan replanned every
+        # sim_dt could change v three times faster than the robot allows.
         world, dt = self.world, self.sim_dt
-        v = previous_control[0]
-        dv = np.clip(-v, world.acceleration_bounds[0] * dt, world.acceleration_bounds[1] * dt)
-        dw = np.clip(-previous_control[1], world.yaw_acceleration_bounds[0] * dt, world.yaw_acceleration_bounds[1] * dt)
-        return np.array([v + dv, previous_control[1] + dw])
+        low = np.array([world.speed_bounds[0], world.yaw_rate_bounds[0]])
+        high = np.array([world.speed_bounds[1], world.yaw_rate_bounds[1]])
+        rate_low = np.array([world.acceleration_bounds[0], world.yaw_acceleration_bounds[0]]) * dt
+        rate_high = np.array([world.acceleration_bounds[1], world.yaw_acceleration_bounds[1]]) * dt
+        limited = np.clip(control, previous_control + rate_low, previous_control + rate_high)
+        return np.clip(limited, low, high)
 
     def contact(self, state: np.ndarray) -> bool:
         """The robot's disc touches an obstacle (the margin of the NLP is not part of it)."""
