@@ -94,6 +94,11 @@ class Environment(ABC):
     def outcome(self, state: np.ndarray, time_s: float, history: list[StepRecord]) -> Outcome | None:
         """The reason the episode ends after this step, or None to go on."""
 
+    def settle(self, state: np.ndarray) -> np.ndarray:
+        """The state after integration, with what the model cannot express (e.g. a car's brakes
+        do not reverse it) put right. Default: unchanged."""
+        return state
+
     def brake_control(self, state: np.ndarray, previous_control: np.ndarray) -> np.ndarray:
         """The failure policy "brake": the control that brings the vehicle to a stop."""
         return np.zeros_like(previous_control)

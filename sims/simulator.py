@@ -140,7 +140,7 @@ def run_episode(env: Environment, controller: Controller, config: SimulatorConfi
         except PlannerFailure as failure:
             return _record(env, Outcome.PLANNER_ERROR, steps, state, {"error": str(failure)})
         control = env.saturate(np.asarray(decision.control, float), previous_control)
-        next_state = rk4_step(env.world.dynamics, state, control, env.sim_dt, config.integration_dt)
+        next_state = env.settle(rk4_step(env.world.dynamics, state, control, env.sim_dt, config.integration_dt))
         events, progress = env.judge(state, next_state, time_s + env.sim_dt)
         plan = decision.plan
         steps.append(StepRecord(

@@ -1,0 +1,234 @@
+"""Driving world (paper SDE, a 2D stand-in for CARLA): a route through a town in the closed loop."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from dcil_opt import DrivingWorld, Observation, ProblemInstance
+
+from .environment import Environment, Outcome, StepRecord
+from .geometry import polyline_arclength, project_on_polyline, resample_polyline
+from .raster import RasterSpec
+from .town import Route, Town, generate_town, make_route, offset_polyline
+
+
+@lru_cache(maxsize=16)
+def cached_town(family: str, seed: int) -> Town:
+    return generate_town(family, seed)
+
+
+@dataclass(frozen=True)
+class DrivingEpisode:
+    """A route in a town and how the car is spawned on it (offsets in m and rad, speed in m/s)."""
+
+    town_family: str
+    town_seed: int
+    route_seed: int
+    route_length_m: float = 300.0
+    lateral_offset_m: float = 0.0  # +4 m is the opposite lane's centre
+    heading_offset_rad: float = 0.0
+    start_speed: float = 0.0
+    world: DrivingWorld = field(default_factory=DrivingWorld)
+
+    def __post_init__(self) -> None:
+        values = (self.route_length_m, self.lateral_offset_m, self.heading_offset_rad, self.start_speed)
+        if not np.all(np.isfinite(values)):
+            raise ValueError(f"DrivingEpisode: offsets, speed and length must be finite, got {values}")
+        if not self.route_length_m > 0 or self.start_speed < 0:
+            raise ValueError("DrivingEpisode: route_length_m must be > 0 m and start_speed >= 0 m/s")
+
+    @property
+    def episode_id(self) -> str:
+        return (f"driving-{self.town_family}{self.town_seed}-route{self.route_seed}"
+                f"-lat{self.lateral_offset_m:+.2f}-yaw{self.heading_offset_rad:+.2f}")
+
+    def town(self) -> Town:
+        return cached_town(self.town_family, self.town_seed)
+
+    def route(self) -> Route:
+        return make_route(self.town(), self.route_seed, self.route_length_m)
+
+
+@dataclass(frozen=True)
+class DrivingEnvironmentConfig:
+    sim_dt: float = 0.1  # s
+    corridor_behind_m: float = 5.0  # the corridor polylines start this far behind the car
+    corridor_ahead_m: float = 45.0  # ... and reach this far ahead
+    stop_line_lookahead_m: float = 60.0
+    yellow_deceleration: float = 4.0  # m/s^2: at yellow, stop only if this suffices (else go on)
+    blocked_time_s: float = 45.0  # slower than blocked_speed for this long: blocked
+    blocked_speed: float = 0.1  # m/s
+    route_deviation_m: float = 8.0  # farther than this from the route's lane centre: deviation
+    raster: RasterSpec = field(default_factory=lambda: RasterSpec(size_px=192, px_per_m=5.0, ego_row=152.0))
+
+
+class DrivingEnvironment(Environment):
+    """A :class:`DrivingEpisode` in the closed loop; tracks the car's arclength along the route."""
+
+    def __init__(self, episode: DrivingEpisode, config: DrivingEnvironmentConfig = DrivingEnvironmentConfig()):
+        if not config.sim_dt > 0:
+            raise ValueError(f"DrivingEnvironmentConfig.sim_dt must be > 0 s, got {config.sim_dt!r}")
+        self.episode = episode
+        self.config = config
+        self.world = episode.world
+        self.sim_dt = config.sim_dt
+        self.episode_id = episode.episode_id
+        self.town = episode.town()
+        self.route = episode.route()
+        self.time_limit_s = self.route.length_m / (0.5 * self.world.speed_limit) + 60.0
+        self._arclength = polyline_arclength(self.route.centreline)
+        self._s, self._lateral = 0.0, 0.0
+
+    # --- the route frame ---------------------------------------------------------------------
+    def locate(self, state: np.ndarray) -> tuple[float, float]:
+        """Arclength along the route and lateral offset (left +) of the car centre, searched near
+        the last known arclength (routes may pass a road twice)."""
+        lo = np.searchsorted(self._arclength, self._s - 10.0)
+        hi = np.searchsorted(self._arclength, self._s + 40.0) + 1
+        lo, hi = max(lo - 1, 0), min(hi + 1, len(self._arclength))
+        s, lateral = project_on_polyline(state[None, :2], self.route.centreline[lo:hi])
+        return float(s[0] + self._arclength[lo]), float(lateral[0])
+
+    def initial_state(self) -> np.ndarray:
+        e = self.episode
+        self._s, self._lateral = 5.0, e.lateral_offset_m
+        return self.route.start_state(e.start_speed, e.lateral_offset_m, e.heading_offset_rad, at_m=5.0)
+
+    def initial_control(self) -> np.ndarray:
+        return np.zeros(2)
+
+    def corridor(self) -> tuple[np.ndarray, np.ndarray]:
+        """Left and right lane boundaries around the car, ``n_segments`` equal segments each."""
+        c = self.config
+        centre = resample_polyline(self.route.centreline, self._s - c.corridor_behind_m,
+                                   c.corridor_behind_m + c.corridor_ahead_m, self.world.n_segments + 1)
+        half = self.town.config.lane_width_m / 2
+        return offset_polyline(centre, half), offset_polyline(centre, -half)
+
+    @property
+    def arclength(self) -> float:
+        """The car centre's arclength along the route (m), as of the last judged step."""
+        return self._s
+
+    def active_stop_line(self, state: np.ndarray, time_s: float) -> np.ndarray | None:
+        """The stop line the NLP gets: the next one ahead whose light demands a stop, else None."""
+        stop = self.next_stop(state, time_s)
+        return None if stop is None else stop[1]
+
+    def next_stop(self, state: np.ndarray, time_s: float) -> tuple[float, np.ndarray] | None:
+        """(arclength, points) of the next stop line ahead whose light demands a stop: red, or
+        yellow when ``yellow_deceleration`` still stops the car before it."""
+        front = max(self.world.footprint.offsets)
+        s_front = self._s + front
+        for s_line, line in self.route.stop_lines:
+            if s_line < s_front or s_line > s_front + self.config.stop_line_lookahead_m:
+                continue
+            light = self.town.light_state(line.junction, line.axis, time_s)
+            if light == "red":
+                return s_line, line.points
+            if light == "yellow":
+                room = s_line - s_front - self.world.footprint.radius
+                if room >= state[3] ** 2 / (2 * self.config.yellow_deceleration):
+                    return s_line, line.points
+            return None  # the first light ahead decides
+        return None
+
+    def instance(self, state, previous_control, time_s, with_image=False):
+        left, right = self.corridor()
+        image = None
+        if with_image:
+            from .raster import bev_raster
+
+            image = bev_raster(self, state, time_s)
+        observation = Observation(image=image, measurement=self.measurement(state, previous_control))
+        return self.world.instance(state, left, right, self.active_stop_line(state, time_s),
+                                   self.world.speed_limit, previous_control=previous_control,
+                                   observation=observation)
+
+    def measurement(self, state: np.ndarray, previous_control: np.ndarray) -> np.ndarray:
+        """Paper SDE measurement: ego-frame velocity [v_x, v_y] (m/s), acceleration [a_x, a_y]
+        (m/s^2) and the speed limit (m/s)."""
+        vehicle = self.world.vehicle
+        ratio = vehicle.rear_axle_to_centre / (vehicle.front_axle_to_centre + vehicle.rear_axle_to_centre)
+        beta = np.arctan(ratio * np.tan(previous_control[1]))
+        v = state[3]
+        yaw_rate = v / vehicle.rear_axle_to_centre * np.sin(beta)
+        return np.array([v * np.cos(beta), v * np.sin(beta), previous_control[0], v * yaw_rate,
+                         self.world.speed_limit])
+
+    # --- the closed loop -------------------------------------------------------------------
+    def saturate(self, control, previous_control):
+        world = self.world
+        return np.array([np.clip(control[0], *world.acceleration_bounds), np.clip(control[1], *world.steering_bounds)])
+
+    def settle(self, state: np.ndarray) -> np.ndarray:
+        """Brakes stop the car; they do not drive it backwards."""
+        return np.array([*state[:3], max(state[3], 0.0)])
+
+    def brake_control(self, state, previous_control):
+        return np.array([self.world.acceleration_bounds[0], 0.0])
+
+    def off_road(self, state: np.ndarray) -> bool:
+        """A footprint circle's centre is off the road surface (a layout collision): farther than a
+        lane width from every road centreline and outside every junction area (a disc of the
+        junction radius plus half a lane, where the turns run)."""
+        footprint = self.world.footprint
+        centres = state[:2] + np.outer(footprint.offsets, [np.cos(state[2]), np.sin(state[2])])
+        config = self.town.config
+        junction_reach = config.junction_radius_m + config.lane_width_m / 2
+        near_junction = np.min(np.hypot(*(centres[:, None, :] - self.town.nodes[None]).transpose(2, 0, 1)), axis=1)
+        centres = centres[near_junction > junction_reach]
+        if centres.size == 0:
+            return False
+        limit = config.lane_width_m
+        for polyline in self._nearby_roads(state):
+            _, lateral = project_on_polyline(centres, polyline)
+            centres = centres[np.abs(lateral) > limit]
+            if centres.size == 0:
+                return False
+        return True
+
+    def _nearby_roads(self, state: np.ndarray) -> list[np.ndarray]:
+        reach = self.town.config.spacing_m
+        return [road for (a, b), road in self.town.roads.items()
+                if a < b and np.min(np.hypot(*(road - state[:2]).T)) < reach]
+
+    def judge(self, previous_state, state, time_s):
+        previous_s = self._s
+        self._s, lateral = self.locate(state)
+        self._lateral = lateral
+        events: list[str] = []
+        half = self.town.config.lane_width_m / 2
+        if abs(lateral) > half:
+            events.append("outside_lane")
+            if half < lateral <= 3 * half:
+                events.append("wrong_lane")
+        front = max(self.world.footprint.offsets)
+        for s_line, line in self.route.stop_lines:
+            crossed = previous_s + front < s_line <= self._s + front
+            if crossed and self.town.light_state(line.junction, line.axis, time_s) == "red":
+                events.append("red_light")
+        if self.off_road(state):
+            events.append("collision_layout")
+        return tuple(events), self._s
+
+    def outcome(self, state, time_s, history: list[StepRecord]):
+        if history and "collision_layout" in history[-1].events:
+            return Outcome.COLLISION
+        if self._s >= self.route.length_m - 3.0:
+            return Outcome.GOAL
+        if abs(self._lateral) > self.config.route_deviation_m:
+            return Outcome.ROUTE_DEVIATION
+        if time_s >= self.time_limit_s - 1e-9:
+            return Outcome.TIMEOUT
+        window = int(round(self.config.blocked_time_s / self.sim_dt))
+        if len(history) >= window and all(step.state[3] < self.config.blocked_speed for step in history[-window:]):
+            return Outcome.BLOCKED
+        return None
+
+    def info(self):
+        return {"route_length_m": self.route.length_m, "planner_dt_s": self.world.dt,
+                "town": f"{self.town.family}{self.town.seed}"}
