@@ -1,9 +1,10 @@
 """Inequality constraint groups g(y, p) <= 0, each written once for every backend.
 
 A group evaluates on a whole trajectory at once and returns ``(..., size)`` values, non-positive
-where satisfied. Control groups cover k = 0..H-1, state groups k = 0..H (the initial state is
-constrained too, so a start outside the feasible set makes the hard problem infeasible, as it
-should). Each group has a ``name`` (used in reports and slack weights) and a weight ``alpha``
+where satisfied. Control groups cover k = 0..H-1, state groups k = 1..H: x_0 is fixed to the
+measured state by h, so a row on it could only turn measurement noise (a speed 1 cm/s over the
+limit) into infeasibility. A start far outside the feasible set (the wrong lane) still makes the
+hard problem infeasible, because no control brings x_1 back. Each group has a ``name`` (used in reports and slack weights) and a weight ``alpha``
 (the paper's α, used by the soft loss and the correction, not by IPOPT).
 """
 
@@ -27,9 +28,9 @@ class Trajectory:
     states: Array
     controls: Array
 
-    def state(self, index: int) -> Array:
-        """One state component over k = 0..H with a trailing axis: ``(..., H + 1, 1)``."""
-        return self.states[..., :, index : index + 1]
+    def future_state(self, index: int) -> Array:
+        """One state component over k = 1..H (what state groups constrain): ``(..., H, 1)``."""
+        return self.states[..., 1:, index : index + 1]
 
 
 class ConstraintGroup(ABC):
@@ -152,7 +153,7 @@ class StateBound:
 
 @dataclass(frozen=True)
 class StateBounds(ConstraintGroup):
-    """lower <= x_{k,i} <= upper for k = 0..H (e.g. the speed 0 <= v <= v_max)."""
+    """lower <= x_{k,i} <= upper for k = 1..H (e.g. the speed 0 <= v <= v_max)."""
 
     bounds: tuple[StateBound, ...]
     name: str = "state_bounds"
@@ -168,7 +169,7 @@ class StateBounds(ConstraintGroup):
     def labels(self, horizon):
         return [
             f"{self.name}[k={k}].{bound.state_name}.{side}"
-            for k in range(horizon + 1)
+            for k in range(1, horizon + 1)
             for bound in self.bounds
             for side in ("upper", "lower")
         ]
@@ -177,7 +178,7 @@ class StateBounds(ConstraintGroup):
         per_bound = []
         for bound in self.bounds:
             upper = params[bound.upper][..., None, :] if isinstance(bound.upper, str) else bound.upper
-            per_bound.append(_box(trajectory.state(bound.state_index), bound.lower, upper, ops))
+            per_bound.append(_box(trajectory.future_state(bound.state_index), bound.lower, upper, ops))
         return ops.flatten_trailing(ops.concatenate(per_bound, axis=-2), 3)
 
 
@@ -201,13 +202,13 @@ class ObstacleClearance(ConstraintGroup):
     def labels(self, horizon):
         return [
             f"{self.name}[k={k}].circle{i}.obstacle{j}"
-            for k in range(horizon + 1)
+            for k in range(1, horizon + 1)
             for i in range(len(self.footprint.offsets))
             for j in range(self.n_obstacles)
         ]
 
     def evaluate(self, trajectory, params, ops):
-        cx, cy = self.footprint.centres(trajectory.state(0), trajectory.state(1), trajectory.state(2), ops)
+        cx, cy = self.footprint.centres(trajectory.future_state(0), trajectory.future_state(1), trajectory.future_state(2), ops)
         obstacles = params["obstacles"][..., None, None, :, :]
         distance = ops.hypot(cx[..., None] - obstacles[..., 0], cy[..., None] - obstacles[..., 1])
         required = self.footprint.radius + obstacles[..., 2] + self.margin
@@ -237,13 +238,13 @@ class LaneCorridor(ConstraintGroup):
     def labels(self, horizon):
         return [
             f"{self.name}[k={k}].circle{i}.{side}"
-            for k in range(horizon + 1)
+            for k in range(1, horizon + 1)
             for i in range(len(self.footprint.offsets))
             for side in ("left", "right")
         ]
 
     def evaluate(self, trajectory, params, ops):
-        cx, cy = self.footprint.centres(trajectory.state(0), trajectory.state(1), trajectory.state(2), ops)
+        cx, cy = self.footprint.centres(trajectory.future_state(0), trajectory.future_state(1), trajectory.future_state(2), ops)
         px, py = ops.flatten_trailing(cx, 2), ops.flatten_trailing(cy, 2)
         inside_left = -signed_distance_to_polyline(px, py, params["lane_left"], ops)
         inside_right = signed_distance_to_polyline(px, py, params["lane_right"], ops)
@@ -278,20 +279,20 @@ class StopLine(ConstraintGroup):
         return (ParameterBlock("stop_line", (2, 2), "stop line end points [x m, y m]"),)
 
     def labels(self, horizon):
-        labels = [f"{self.name}[k={k}].front_circle" for k in range(horizon + 1)]
+        labels = [f"{self.name}[k={k}].front_circle" for k in range(1, horizon + 1)]
         if self.speed_index is not None:
             labels.append(f"{self.name}[k={horizon}].stopping_distance")
         return labels
 
     def evaluate(self, trajectory, params, ops):
         front = max(self.footprint.offsets)
-        heading = trajectory.state(2)
-        fx = trajectory.state(0) + front * ops.cos(heading)
-        fy = trajectory.state(1) + front * ops.sin(heading)
+        heading = trajectory.future_state(2)
+        fx = trajectory.future_state(0) + front * ops.cos(heading)
+        fy = trajectory.future_state(1) + front * ops.sin(heading)
         distance = signed_distance_to_line(fx, fy, params["stop_line"][..., None, :, :], ops)
         values = self.footprint.radius - distance
         if self.speed_index is not None:
-            speed = trajectory.state(self.speed_index)[..., -1:, :]
+            speed = trajectory.future_state(self.speed_index)[..., -1:, :]
             stopping = speed * speed / (2.0 * self.braking_deceleration)
             values = ops.concatenate([values, values[..., -1:, :] + stopping], axis=-2)
         return ops.flatten_trailing(values, 2)

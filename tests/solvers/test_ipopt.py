@@ -138,8 +138,8 @@ def test_wrong_lane_start_hard_is_infeasible_soft_recovers(wrong_lane_instance, 
     nlp = driving_world.nlp()
     y = nlp.variables.join(soft.states, soft.controls, NUMPY)
     corridor = nlp.group_values(y, wrong_lane_instance.parameter_vector)["lane_corridor"]
-    per_step = np.maximum(corridor.reshape(driving_world.horizon + 1, -1), 0).max(axis=1)
-    assert per_step[0] > 3.0  # x_0 is fixed on the wrong lane
+    per_step = np.maximum(corridor.reshape(driving_world.horizon, -1), 0).max(axis=1)  # k = 1..H
+    assert per_step[0] > 2.0  # no control takes the car off the wrong lane in one step
     assert per_step[-1] <= 1e-6  # back inside the corridor by the end of the horizon
     # The car heads straight back: its centre approaches the lane centre until it is inside the
     # band the circles allow (|y| <= 2 - r), then stays there. (The rear circles may swing out for
