@@ -11,7 +11,7 @@ from dcil_opt import DrivingWorld, Observation, ProblemInstance
 
 from .environment import Environment, Outcome, StepRecord
 from .geometry import polyline_arclength, project_on_polyline, resample_polyline
-from .raster import RasterSpec
+from .raster import DRIVING_RASTER, RasterSpec, bev_raster
 from .town import Route, Town, generate_town, make_route, offset_polyline
 
 
@@ -56,13 +56,13 @@ class DrivingEpisode:
 class DrivingEnvironmentConfig:
     sim_dt: float = 0.1  # s
     corridor_behind_m: float = 5.0  # the corridor polylines start this far behind the car
-    corridor_ahead_m: float = 45.0  # ... and reach this far ahead
+    corridor_margin_m: float = 10.0  # ... and reach this much beyond what the horizon can drive
     stop_line_lookahead_m: float = 60.0
     yellow_deceleration: float = 4.0  # m/s^2: at yellow, stop only if this suffices (else go on)
     blocked_time_s: float = 45.0  # slower than blocked_speed for this long: blocked
     blocked_speed: float = 0.1  # m/s
     route_deviation_m: float = 8.0  # farther than this from the route's lane centre: deviation
-    raster: RasterSpec = field(default_factory=lambda: RasterSpec(size_px=192, px_per_m=5.0, ego_row=152.0))
+    raster: RasterSpec = DRIVING_RASTER
 
 
 class DrivingEnvironment(Environment):
@@ -100,11 +100,17 @@ class DrivingEnvironment(Environment):
     def initial_control(self) -> np.ndarray:
         return np.zeros(2)
 
-    def corridor(self) -> tuple[np.ndarray, np.ndarray]:
-        """Left and right lane boundaries around the car, ``n_segments`` equal segments each."""
-        c = self.config
+    def corridor(self, speed: float) -> tuple[np.ndarray, np.ndarray]:
+        """Left and right lane boundaries around the car, ``n_segments`` equal segments each,
+        reaching beyond what the horizon can drive from ``speed`` (m/s): full acceleration, capped
+        by the speed limit. A corridor that ends inside the reachable set stalls IPOPT."""
+        c, world = self.config, self.world
+        horizon_s = world.horizon * world.dt
+        reach = min(max(speed, 0.0) * horizon_s + 0.5 * world.acceleration_bounds[1] * horizon_s**2,
+                    world.speed_limit * horizon_s)
+        ahead = reach + c.corridor_margin_m
         centre = resample_polyline(self.route.centreline, self._s - c.corridor_behind_m,
-                                   c.corridor_behind_m + c.corridor_ahead_m, self.world.n_segments + 1)
+                                   c.corridor_behind_m + ahead, world.n_segments + 1)
         half = self.town.config.lane_width_m / 2
         return offset_polyline(centre, half), offset_polyline(centre, -half)
 
@@ -137,12 +143,8 @@ class DrivingEnvironment(Environment):
         return None
 
     def instance(self, state, previous_control, time_s, with_image=False):
-        left, right = self.corridor()
-        image = None
-        if with_image:
-            from .raster import bev_raster
-
-            image = bev_raster(self, state, time_s)
+        left, right = self.corridor(float(state[3]))
+        image = bev_raster(self, state, time_s, self.config.raster) if with_image else None
         observation = Observation(image=image, measurement=self.measurement(state, previous_control))
         return self.world.instance(state, left, right, self.active_stop_line(state, time_s),
                                    self.world.speed_limit, previous_control=previous_control,

@@ -27,7 +27,7 @@ class TownConfig:
     curve_amplitude_m: tuple[float, float]  # lateral bulge of a road's middle, drawn per road
     drop_fraction: float  # share of grid roads removed (connectivity kept)
     lane_width_m: float = 4.0
-    junction_radius_m: float = 10.0  # lanes end this far from the junction centre; turns in between
+    junction_radius_m: float = 14.0  # lanes end this far from the junction centre; turns in between
     green_s: float = 12.0
     yellow_s: float = 3.0
     seed_offset: int = 0

@@ -11,6 +11,8 @@ from typing import Protocol
 
 import numpy as np
 
+from dcil_opt import KinematicBicycle
+
 from .geometry import wrap_angle
 
 
@@ -74,14 +76,17 @@ class VehiclePidTracker:
     """Two PID loops on the planned states: speed (-> a) and heading to a look-ahead point (-> delta).
 
     The speed target is the planned speed ``speed_lookahead_s`` ahead; the lateral loop steers
-    towards the planned position ``lookahead_min_m + lookahead_time_s * v`` ahead along the plan.
+    towards the planned position ``lookahead_min_m + lookahead_time_s * v`` ahead along the plan,
+    on top of a feed-forward steering angle that reproduces the plan's yaw rate through the
+    kinematic bicycle (without it a PID lags in every curve).
     """
 
+    vehicle: KinematicBicycle = field(default_factory=KinematicBicycle)
     longitudinal: PidGains = field(default_factory=lambda: PidGains(kp=2.0, ki=0.1, kd=0.0))
-    lateral: PidGains = field(default_factory=lambda: PidGains(kp=1.2, ki=0.0, kd=0.1))
-    speed_lookahead_s: float = 0.4
+    lateral: PidGains = field(default_factory=lambda: PidGains(kp=0.8, ki=0.0, kd=0.05))
+    speed_lookahead_s: float = 0.3
     lookahead_min_m: float = 3.0
-    lookahead_time_s: float = 0.6
+    lookahead_time_s: float = 0.4
     _speed_integral: float = field(default=0.0, init=False, repr=False)
     _previous_heading_error: float | None = field(default=None, init=False, repr=False)
 
@@ -100,8 +105,18 @@ class VehiclePidTracker:
         derivative = 0.0 if self._previous_heading_error is None else (
             heading_error - self._previous_heading_error) / sim_dt
         self._previous_heading_error = heading_error
-        steering = self.lateral.kp * heading_error + self.lateral.kd * derivative
+        steering = self._feedforward(plan_states, plan_dt, elapsed_s, state)
+        steering += self.lateral.kp * heading_error + self.lateral.kd * derivative
         return np.array([acceleration, steering])
+
+    def _feedforward(self, plan_states, plan_dt, elapsed_s, state) -> float:
+        """Steering that gives the planned yaw rate at the current speed (inverse bicycle model)."""
+        k = _segment(plan_states, plan_dt, elapsed_s)
+        yaw_rate = float(wrap_angle(plan_states[k + 1, 2] - plan_states[k, 2])) / plan_dt
+        speed = max(float(state[3]), 0.5)
+        l_f, l_r = self.vehicle.front_axle_to_centre, self.vehicle.rear_axle_to_centre
+        beta = np.arcsin(np.clip(yaw_rate * l_r / speed, -0.99, 0.99))
+        return float(np.arctan(np.tan(beta) * (l_f + l_r) / l_r))
 
     def _lookahead_point(self, plan_states: np.ndarray, state: np.ndarray) -> np.ndarray:
         path = plan_states[:, :2]

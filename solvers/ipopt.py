@@ -42,6 +42,9 @@ class IpoptOptions:
     acceptable_tol: float = 1e-6
     max_wall_time_s: float = 30.0
     linear_solver: str = "mumps"
+    # Adaptive barrier updates: on the driving NLP's kinks (closest-segment switches) the
+    # monotone default was seen to cycle to max_iter where adaptive converged in ~20 iterations.
+    mu_strategy: str = "adaptive"
     # Warm start (DESIGN §5): only applied when a warm start with multipliers is given.
     warm_start_init_point: bool = False
     mu_init: float | None = None
@@ -57,6 +60,7 @@ class IpoptOptions:
             "acceptable_tol": self.acceptable_tol,
             "max_wall_time": self.max_wall_time_s,
             "linear_solver": self.linear_solver,
+            "mu_strategy": self.mu_strategy,
             "print_level": 0,
             "sb": "yes",
         }
