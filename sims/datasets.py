@@ -1,0 +1,274 @@
+"""Expert demonstrations as training samples, cached by content hash.
+
+A sample is one planning step of an expert rollout: the NLP parameters p (the constraints the
+planner sees), the measurement, and the ground-truth future y_GT (the expert's states every
+planner dt for H steps, and its controls at those instants). Images are not stored: they are
+rendered on the fly from the stored scene (robot: the episode's obstacles and the sample's pose;
+driving: the route, the arclength and the time), so a data set stays small.
+
+Files are keyed by a SHA-256 of everything that made them (the spec and the format version),
+written atomically, and verified on load by the hash of their content; a corrupt or partial file
+is rebuilt.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import zipfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from dcil_opt import NUMPY, DrivingWorld, RobotWorld
+
+from .driver import DriverConfig, RuleBasedDriver
+from .driving import DrivingEnvironment, DrivingEpisode
+from .dwa import DwaExpert
+from .environment import Environment, Outcome
+from .raster import DRIVING_RASTER, RasterSpec, bev_raster, occupancy_raster
+from .robot import RobotEnvironment, RobotEpisodeConfig, generate_robot_episode
+from .simulator import Decision, run_episode
+
+FORMAT_VERSION = 1
+SPLIT_FRACTIONS = (10 / 12, 1 / 12, 1 / 12)  # paper: 83.3 / 8.3 / 8.3 %, by episode
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    """Everything that determines a data set (its hash is the cache key)."""
+
+    world: str  # "robot" or "driving"
+    n_episodes: int
+    seed: int = 0
+    sample_every: int = 1  # simulator steps between samples
+    robot_episodes: RobotEpisodeConfig = field(default_factory=RobotEpisodeConfig)
+    town_family: str = "train"
+    n_towns: int = 2
+    route_length_m: float = 200.0
+    driver: DriverConfig = field(default_factory=lambda: DriverConfig(acceleration_noise=0.8, steering_noise=0.04))
+    raster: RasterSpec | None = None  # None: the world's default raster
+
+    def __post_init__(self) -> None:
+        if self.world not in ("robot", "driving"):
+            raise ValueError(f"DatasetSpec.world must be 'robot' or 'driving', got {self.world!r}")
+        for name, minimum in (("n_episodes", 1), ("sample_every", 1), ("n_towns", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+                raise ValueError(f"DatasetSpec.{name} must be an integer >= {minimum}, got {value!r}")
+
+    @property
+    def raster_spec(self) -> RasterSpec:
+        return self.raster or (RasterSpec() if self.world == "robot" else DRIVING_RASTER)
+
+    def key(self) -> str:
+        text = json.dumps({"format": FORMAT_VERSION, "spec": asdict(self)}, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+class _Recorder:
+    """Wraps an expert: stores the NLP parameters and measurement it acted on at every step."""
+
+    def __init__(self, expert):
+        self.expert = expert
+        self.parameters: list[np.ndarray] = []
+        self.measurements: list[np.ndarray] = []
+        self.scene: list[float] = []  # driving: arclength at each step
+
+    def reset(self, env: Environment) -> None:
+        self.expert.reset(env)
+
+    def act(self, env: Environment, state, previous_control, time_s) -> Decision:
+        instance = env.instance(state, previous_control, time_s)
+        self.parameters.append(instance.parameter_vector)
+        self.measurements.append(instance.observation.measurement)
+        self.scene.append(getattr(env, "arclength", 0.0))
+        return self.expert.act(env, state, previous_control, time_s)
+
+
+def _episodes(spec: DatasetSpec) -> list[tuple[Environment, Any]]:
+    """(environment, expert) per episode, seeded from the spec."""
+    if spec.world == "robot":
+        return [(RobotEnvironment(generate_robot_episode(spec.seed * 100_003 + i, spec.robot_episodes)), DwaExpert())
+                for i in range(spec.n_episodes)]
+    pairs = []
+    for i in range(spec.n_episodes):
+        episode = DrivingEpisode(spec.town_family, spec.seed + i % spec.n_towns, spec.seed * 100_003 + i,
+                                 spec.route_length_m)
+        driver = RuleBasedDriver(DriverConfig(**{**asdict(spec.driver), "seed": spec.seed * 7919 + i}))
+        pairs.append((DrivingEnvironment(episode), driver))
+    return pairs
+
+
+def _rollout_samples(env: Environment, expert) -> dict[str, np.ndarray] | None:
+    recorder = _Recorder(expert)
+    record = run_episode(env, recorder)
+    if record.outcome is not Outcome.GOAL:
+        return None  # only successful demonstrations are imitated
+    world = env.world
+    stride = int(round(world.dt / env.sim_dt))
+    if abs(stride * env.sim_dt - world.dt) > 1e-9:
+        raise ValueError(f"planner dt {world.dt} s is not a multiple of the simulator step {env.sim_dt} s")
+    states = np.vstack([np.array([s.state for s in record.steps]), record.final_state[None]])
+    controls = np.array([s.control for s in record.steps])
+    n = len(record.steps) - world.horizon * stride
+    if n <= 0:
+        return None
+    index = np.arange(n)[:, None] + stride * np.arange(world.horizon + 1)[None]
+    future_states = states[index]  # (n, H + 1, n_x)
+    future_controls = controls[index[:, :-1]]  # (n, H, n_u)
+    nlp = world.nlp()
+    return {
+        "parameters": np.array(recorder.parameters[:n]),
+        "measurements": np.array(recorder.measurements[:n]),
+        "targets": nlp.variables.join(future_states, future_controls, NUMPY),
+        "arclength": np.array(recorder.scene[:n]),
+        "time_s": np.arange(n) * env.sim_dt,
+    }
+
+
+class Dataset:
+    """Samples of one split, loaded from the cached arrays; images rendered on demand."""
+
+    def __init__(self, spec: DatasetSpec, arrays: dict[str, np.ndarray], episode_ids: np.ndarray, key: str):
+        self.spec, self.key = spec, key
+        mask = np.isin(arrays["episode"], episode_ids)
+        self._arrays = {name: value[mask] for name, value in arrays.items() if value.shape[:1] == mask.shape}
+        self._obstacles = arrays.get("obstacles")
+        self._obstacle_offsets = arrays.get("obstacle_offsets")
+        self._environments: dict[int, DrivingEnvironment] = {}
+
+    def __len__(self) -> int:
+        return int(self._arrays["parameters"].shape[0])
+
+    @property
+    def parameters(self) -> np.ndarray:
+        return self._arrays["parameters"]
+
+    @property
+    def targets(self) -> np.ndarray:
+        return self._arrays["targets"]
+
+    @property
+    def measurements(self) -> np.ndarray:
+        return self._arrays["measurements"]
+
+    @property
+    def episodes(self) -> np.ndarray:
+        return self._arrays["episode"]
+
+    def image(self, index: int) -> np.ndarray:
+        """The sample's raster, rendered from the stored scene."""
+        spec, world = self.spec, self._world()
+        p = self.parameters[index]
+        state = p[world.nlp().parameters.slice("initial_state")]
+        episode = int(self.episodes[index])
+        if spec.world == "robot":
+            start, stop = self._obstacle_offsets[episode], self._obstacle_offsets[episode + 1]
+            return occupancy_raster(self._obstacles[start:stop], state, spec.raster_spec)
+        env = self._environment(episode)
+        env._s = float(self._arrays["arclength"][index])
+        return bev_raster(env, state, float(self._arrays["time_s"][index]), spec.raster_spec)
+
+    def _world(self):
+        return RobotWorld() if self.spec.world == "robot" else DrivingWorld()
+
+    def _environment(self, episode: int) -> DrivingEnvironment:
+        if episode not in self._environments:
+            env, _ = _episodes(self.spec)[episode]
+            self._environments[episode] = env
+        return self._environments[episode]
+
+
+@dataclass(frozen=True)
+class DatasetSplits:
+    train: Dataset
+    validation: Dataset
+    test: Dataset
+    key: str
+    cache_hit: bool
+
+
+def split_episodes(episode_ids: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Shuffle episodes and split 83.3 / 8.3 / 8.3 %, keeping at least one episode in each split
+    when there are three or more."""
+    ids = np.random.default_rng(seed).permutation(np.unique(episode_ids))
+    n = len(ids)
+    n_val = n_test = max(1, round(n * SPLIT_FRACTIONS[1])) if n >= 3 else 0
+    n_train = n - n_val - n_test
+    return ids[:n_train], ids[n_train:n_train + n_val], ids[n_train + n_val:]
+
+
+def build_dataset(spec: DatasetSpec, cache_dir: str | Path,
+                  progress: Callable[[int, int], None] | None = None) -> DatasetSplits:
+    """Load the data set from the cache, or roll the experts out and store it."""
+    cache_dir = Path(cache_dir)
+    key = spec.key()
+    arrays = _load_verified(cache_dir, key)
+    hit = arrays is not None
+    if arrays is None:
+        arrays = _build_arrays(spec, progress)
+        _store(cache_dir, key, arrays)
+    if arrays["parameters"].shape[0] == 0:
+        raise ValueError(f"data set {key}: no expert episode reached its goal; nothing to learn from")
+    train, validation, test = split_episodes(arrays["episode"], spec.seed)
+    make = lambda ids: Dataset(spec, arrays, ids, key)  # noqa: E731
+    return DatasetSplits(make(train), make(validation), make(test), key, hit)
+
+
+def _build_arrays(spec: DatasetSpec, progress) -> dict[str, np.ndarray]:
+    chunks, obstacles, offsets = [], [], [0]
+    pairs = _episodes(spec)
+    for i, (env, expert) in enumerate(pairs):
+        samples = _rollout_samples(env, expert)
+        if spec.world == "robot":
+            obstacles.append(env.episode.obstacles)
+            offsets.append(offsets[-1] + len(env.episode.obstacles))
+        if samples is not None:
+            keep = np.arange(len(samples["parameters"])) % spec.sample_every == 0
+            chunk = {name: value[keep] for name, value in samples.items()}
+            chunk["episode"] = np.full(int(keep.sum()), i)
+            chunks.append(chunk)
+        if progress is not None:
+            progress(i + 1, len(pairs))
+    if not chunks:
+        return {"parameters": np.zeros((0, 0)), "episode": np.zeros(0, int)}
+    arrays = {name: np.concatenate([c[name] for c in chunks]) for name in chunks[0]}
+    if spec.world == "robot":
+        arrays["obstacles"] = np.vstack(obstacles) if obstacles else np.zeros((0, 3))
+        arrays["obstacle_offsets"] = np.array(offsets)
+    return arrays
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _store(cache_dir: Path, key: str, arrays: dict[str, np.ndarray]) -> None:
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    data_path = cache_dir / f"dataset-{key}.npz"
+    handle, temporary = tempfile.mkstemp(dir=cache_dir, suffix=".npz.tmp")
+    with os.fdopen(handle, "wb") as stream:  # a file object: np.savez would append ".npz" to a name
+        np.savez(stream, **arrays)
+    os.replace(temporary, data_path)
+    meta = {"key": key, "sha256": _digest(data_path), "samples": int(arrays["parameters"].shape[0])}
+    handle, temporary = tempfile.mkstemp(dir=cache_dir, suffix=".json.tmp")
+    with os.fdopen(handle, "w") as stream:
+        json.dump(meta, stream)
+    os.replace(temporary, cache_dir / f"dataset-{key}.json")
+
+
+def _load_verified(cache_dir: Path, key: str) -> dict[str, np.ndarray] | None:
+    data_path, meta_path = cache_dir / f"dataset-{key}.npz", cache_dir / f"dataset-{key}.json"
+    try:
+        meta = json.loads(meta_path.read_text())
+        if meta.get("sha256") != _digest(data_path):
+            return None  # corrupt or partial: rebuild
+        with np.load(data_path) as archive:
+            return {name: archive[name] for name in archive.files}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return None
