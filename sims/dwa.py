@@ -33,7 +33,9 @@ class DwaConfig:
     to_goal_cost_gain: float = 0.15
     speed_cost_gain: float = 1.0
     obstacle_cost_gain: float = 1.0
-    stuck_speed: float = 0.001  # m/s, below which the robot turns in place to get unstuck
+    stuck_speed: float = 0.05  # m/s: slower than this for stuck_time_s means stuck ...
+    stuck_time_s: float = 2.0
+    escape_time_s: float = 3.0  # ... and the robot then turns in place this long
 
 
 class DwaExpert:
@@ -43,11 +45,23 @@ class DwaExpert:
 
     def __init__(self, config: DwaConfig = DwaConfig()):
         self.config = config
+        self._slow_since: float | None = None
+        self._escape_until = -np.inf
 
     def reset(self, env: RobotEnvironment) -> None:
-        pass
+        self._slow_since, self._escape_until = None, -np.inf
 
     def act(self, env: RobotEnvironment, state, previous_control, time_s):
+        c = self.config
+        # PythonRobotics turns in place when the window's best speed is ~0; with the robot's
+        # yaw-acceleration limit a single-step turn does nothing, so the turn lasts escape_time_s.
+        if time_s < self._escape_until:
+            return Decision(np.array([0.0, -c.max_yaw_rate]))
+        slow = abs(previous_control[0]) < c.stuck_speed
+        self._slow_since = (self._slow_since if self._slow_since is not None else time_s) if slow else None
+        if self._slow_since is not None and time_s - self._slow_since >= c.stuck_time_s:
+            self._escape_until, self._slow_since = time_s + c.escape_time_s, None
+            return Decision(np.array([0.0, -c.max_yaw_rate]))
         return Decision(self.choose(state, previous_control, env))
 
     def choose(self, state: np.ndarray, control: np.ndarray, env: RobotEnvironment) -> np.ndarray:
@@ -70,10 +84,7 @@ class DwaExpert:
             # Nothing admissible: take the arc that leaves the most room, slowest first.
             best = int(np.lexsort((np.abs(vv), -stopping_room))[0])
             return np.array([vv[best], ww[best]])
-        chosen = np.array([vv[best], ww[best]])
-        if abs(chosen[0]) < c.stuck_speed and abs(v) < c.stuck_speed:
-            chosen[1] = -c.max_delta_yaw_rate  # PythonRobotics' escape from a local minimum
-        return chosen
+        return np.array([vv[best], ww[best]])
 
     def _predict(self, state, vv, ww):
         c = self.config

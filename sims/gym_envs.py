@@ -27,10 +27,12 @@ INTEGRATION_DT = 0.025  # s, as the simulator's default
 class _WorldEnv(gym.Env):
     metadata = {"render_modes": []}
 
-    def __init__(self, image_space: spaces.Box, measurement_size: int, low: np.ndarray, high: np.ndarray):
+    def __init__(self, image_space: spaces.Box, measurement_low: np.ndarray, measurement_high: np.ndarray,
+                 low: np.ndarray, high: np.ndarray):
         self.observation_space = spaces.Dict({
             "image": image_space,
-            "measurement": spaces.Box(-np.inf, np.inf, (measurement_size,), np.float32),
+            "measurement": spaces.Box(measurement_low.astype(np.float32), measurement_high.astype(np.float32),
+                                      dtype=np.float32),
         })
         self.action_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         self._env: Environment | None = None
@@ -83,7 +85,10 @@ class RobotNavigationEnv(_WorldEnv):
         world = probe.world
         low = np.array([world.speed_bounds[0], world.yaw_rate_bounds[0]])
         high = np.array([world.speed_bounds[1], world.yaw_rate_bounds[1]])
-        super().__init__(spaces.Box(0.0, 1.0, (1, size, size), np.float32), 4, low, high)
+        reach = 2.0 * episode_config.arena_size  # m, farther than any goal can be
+        super().__init__(spaces.Box(0.0, 1.0, (1, size, size), np.float32),
+                         np.array([low[0], low[1], 0.0, -np.pi]), np.array([high[0], high[1], reach, np.pi]),
+                         low, high)
 
     def _new_environment(self) -> Environment:
         seed = int(self.np_random.integers(2**31 - 1))
@@ -100,7 +105,9 @@ class DrivingEnv(_WorldEnv):
         world = probe.world
         low = np.array([world.acceleration_bounds[0], world.steering_bounds[0]])
         high = np.array([world.acceleration_bounds[1], world.steering_bounds[1]])
-        super().__init__(spaces.Box(0, 255, (3, size, size), np.uint8), 5, low, high)
+        v, a = 2.0 * world.speed_limit, 50.0  # m/s and m/s^2 beyond anything the car reaches
+        super().__init__(spaces.Box(0, 255, (3, size, size), np.uint8),
+                         np.array([-v, -v, -a, -a, 0.0]), np.array([v, v, a, a, v]), low, high)
 
     def _new_environment(self) -> Environment:
         route_seed = int(self.np_random.integers(2**31 - 1))

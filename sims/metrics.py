@@ -89,3 +89,96 @@ def robot_summary(records: Sequence[EpisodeRecord], expert_records: Sequence[Epi
         "kcv_percent": 100.0 * kcv_count / kcv_checks if kcv_checks else 0.0,
         "planner_failure_steps": float(sum(m.planner_failures for m in metrics)),
     }
+
+
+# CARLA leaderboard / Roach infraction coefficients (DESIGN §6).
+PENALTY_COEFFICIENTS = {
+    "collision_layout": 0.65,
+    "collision_vehicle": 0.60,
+    "collision_pedestrian": 0.50,
+    "red_light": 0.70,
+    "stop": 0.80,
+}
+
+
+def _occurrences(record: EpisodeRecord, event: str) -> int:
+    """How often ``event`` starts (consecutive steps with it count once)."""
+    count, active = 0, False
+    for step in record.steps:
+        present = event in step.events
+        count += present and not active
+        active = present
+    return count
+
+
+def _distance_with(record: EpisodeRecord, event: str | None) -> float:
+    """Distance (m) driven during steps with ``event`` (all steps for None)."""
+    states = [s.state for s in record.steps] + [record.final_state]
+    total = 0.0
+    for step, start, end in zip(record.steps, states[:-1], states[1:]):
+        if event is None or event in step.events:
+            total += float(np.hypot(*(np.asarray(end[:2]) - np.asarray(start[:2]))))
+    return total
+
+
+@dataclass(frozen=True)
+class DrivingEpisodeMetrics:
+    success: bool
+    route_completion_percent: float
+    infraction_penalty: float
+    driving_score: float
+    distance_km: float
+    infractions: dict[str, int]  # collision_layout, red_light, blocked, route_deviation, outside_lane, wrong_lane
+    outside_lane_m: float
+    wrong_lane_m: float
+
+
+def driving_episode_metrics(record: EpisodeRecord) -> DrivingEpisodeMetrics:
+    """CARLA-leaderboard metrics of one route (Roach's formula)."""
+    route_length = float(record.info["route_length_m"])
+    progress = record.steps[-1].progress_m if record.steps else 0.0
+    completion = 100.0 if record.outcome is Outcome.GOAL else 100.0 * min(max(progress, 0.0) / route_length, 1.0)
+    distance = _distance_with(record, None)
+    outside = _distance_with(record, "outside_lane")
+    infractions = {event: _occurrences(record, event)
+                   for event in ("collision_layout", "red_light", "outside_lane", "wrong_lane")}
+    infractions["blocked"] = int(record.outcome is Outcome.BLOCKED)
+    infractions["route_deviation"] = int(record.outcome is Outcome.ROUTE_DEVIATION)
+    penalty = float(np.prod([PENALTY_COEFFICIENTS[e] ** infractions.get(e, 0) for e in PENALTY_COEFFICIENTS]))
+    penalty *= 1.0 - (outside / distance if distance > 0 else 0.0)
+    success = record.outcome is Outcome.GOAL and infractions["collision_layout"] == 0 and infractions["red_light"] == 0
+    return DrivingEpisodeMetrics(
+        success=success,
+        route_completion_percent=completion,
+        infraction_penalty=penalty,
+        driving_score=completion * penalty,
+        distance_km=distance / 1000.0,
+        infractions=infractions,
+        outside_lane_m=outside,
+        wrong_lane_m=_distance_with(record, "wrong_lane"),
+    )
+
+
+def driving_summary(records: Sequence[EpisodeRecord]) -> dict[str, float]:
+    """Paper Table II: success rate, driving score, route completion, infraction penalty (means
+    over routes, %) and infractions per km driven."""
+    metrics = [driving_episode_metrics(r) for r in records]
+    if not metrics:
+        raise ValueError("driving_summary needs at least one episode")
+    km = max(sum(m.distance_km for m in metrics), 1e-9)
+    per_km = lambda event: sum(m.infractions[event] for m in metrics) / km  # noqa: E731
+    return {
+        "episodes": float(len(metrics)),
+        "success_percent": 100.0 * np.mean([m.success for m in metrics]),
+        "driving_score": float(np.mean([m.driving_score for m in metrics])),
+        "route_completion_percent": float(np.mean([m.route_completion_percent for m in metrics])),
+        "infraction_penalty": float(np.mean([m.infraction_penalty for m in metrics])),
+        "collisions_layout_per_km": per_km("collision_layout"),
+        "red_lights_per_km": per_km("red_light"),
+        "blocked_per_km": per_km("blocked"),
+        "outside_lane_per_km": per_km("outside_lane"),
+        "wrong_lane_per_km": per_km("wrong_lane"),
+        "outside_lane_m": float(sum(m.outside_lane_m for m in metrics)),
+        "wrong_lane_m": float(sum(m.wrong_lane_m for m in metrics)),
+        "km_driven": float(km),
+    }

@@ -184,16 +184,19 @@ def _trim(polyline: np.ndarray, start: float, end: float) -> np.ndarray:
 
 
 def make_route(town: Town, seed: int, min_length_m: float = 300.0) -> Route:
-    """A seeded random walk (no U-turns) of at least ``min_length_m``."""
+    """A seeded random walk (no U-turns) whose lane centreline is at least ``min_length_m`` long."""
+    if not min_length_m > 0:
+        raise ValueError(f"min_length_m must be > 0 m, got {min_length_m!r}")
     rng = np.random.default_rng(seed)
     current = int(rng.integers(len(town.nodes)))
     walk = [current, int(rng.choice(town.neighbours(current)))]
-    length = town.config.spacing_m
-    while length < min_length_m + 2 * town.config.spacing_m:
+    while True:
+        if (len(walk) - 1) * town.config.spacing_m >= min_length_m:
+            route = route_through(town, walk)
+            if route.length_m >= min_length_m:
+                return route
         options = [n for n in town.neighbours(walk[-1]) if n != walk[-2]] or [walk[-2]]
         walk.append(int(rng.choice(options)))
-        length += town.config.spacing_m
-    return route_through(town, walk)
 
 
 def route_through(town: Town, walk: list[int]) -> Route:
