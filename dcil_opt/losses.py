@@ -1,0 +1,61 @@
+"""DCIL's soft loss (paper Eq. 'sotloss', DESIGN §5.4) and its terms, batched in torch."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from .ops import TORCH
+from .transcription import TrajectoryNLP, imitation_distance_terms
+
+NORMS = ("unsquared", "squared")
+
+
+@dataclass(frozen=True)
+class SoftLossConfig:
+    """L = d + lambda_g ||ReLU(alpha g)|| + lambda_h ||h|| (+ lambda_u ||u - u_GT||^2).
+
+    ``norm="unsquared"`` (default) is DC3's official code and the paper; ``"squared"`` squares the
+    two norms (the ablation). ``lambda_u`` weighs the regulariser on the controls: the squared
+    error to the expert's controls, i.e. to what an inverse dynamics model of the ground-truth
+    states gives (the SDE's inverse-dynamics term).
+    """
+
+    lambda_g: float = 0.5
+    lambda_h: float = 0.5
+    lambda_u: float = 0.0
+    norm: str = "unsquared"
+
+    def __post_init__(self) -> None:
+        if self.norm not in NORMS:
+            raise ValueError(f"SoftLossConfig.norm must be one of {NORMS}, got {self.norm!r}")
+        for name in ("lambda_g", "lambda_h", "lambda_u"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"SoftLossConfig.{name} must be >= 0, got {getattr(self, name)!r}")
+
+
+def imitation_distance(nlp: TrajectoryNLP, y_hat: torch.Tensor, y_true: torch.Tensor) -> torch.Tensor:
+    """d(y_GT, y_hat) of DESIGN §5 per sample, ``(B,)``."""
+    states_true, _ = nlp.variables.split(y_true)
+    return imitation_distance_terms(nlp.trajectory(y_hat), states_true, TORCH)[..., 0]
+
+
+def soft_loss(nlp: TrajectoryNLP, y_hat: torch.Tensor, y_true: torch.Tensor, p: torch.Tensor,
+              alpha: torch.Tensor, config: SoftLossConfig) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """Mean soft loss over the batch and its per-term means (for the training log)."""
+    distance = imitation_distance(nlp, y_hat, y_true)
+    violation = torch.relu(alpha * nlp.inequalities(y_hat, p))
+    residual = nlp.equalities(y_hat, p)
+    if config.norm == "squared":
+        g_term, h_term = torch.sum(violation**2, dim=-1), torch.sum(residual**2, dim=-1)
+    else:  # sqrt(x + eps): the norm is not differentiable at 0, where a feasible plan sits
+        g_term = torch.sqrt(torch.sum(violation**2, dim=-1) + 1e-12)
+        h_term = torch.sqrt(torch.sum(residual**2, dim=-1) + 1e-12)
+    _, controls_hat = nlp.variables.split(y_hat)
+    _, controls_true = nlp.variables.split(y_true)
+    u_term = torch.sum((controls_hat - controls_true) ** 2, dim=(-2, -1))
+    loss = distance + config.lambda_g * g_term + config.lambda_h * h_term + config.lambda_u * u_term
+    terms = {"distance": distance.mean(), "inequality": g_term.mean(), "equality": h_term.mean(),
+             "controls": u_term.mean()}
+    return loss.mean(), terms

@@ -1,0 +1,153 @@
+"""The five learned planners of the paper as one module: what the network outputs and how it is
+turned into a plan (DESIGN §5, paper §V "Baselines").
+
+| method     | network output                       | training loss | correction        |
+|------------|--------------------------------------|---------------|-------------------|
+| il         | the full y (ego frame)               | d (+ u term)  | none              |
+| sl         | the full y (ego frame)               | soft loss     | none              |
+| dkm        | sigmoid-bounded controls, unrolled   | d (+ u term)  | none              |
+| dkm-corr   | as dkm (the same trained weights)    | d (+ u term)  | at test time only |
+| dcil       | sigmoid-bounded controls, unrolled   | soft loss     | training and test |
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import nn
+
+from .constraints import ControlBounds
+from .correction import CorrectionConfig, alpha_vector, complete, correct
+from .losses import SoftLossConfig, soft_loss
+from .networks import NetworkConfig, PlanningNetwork
+from .ops import TORCH
+from .transcription import TrajectoryNLP
+
+METHODS = ("il", "sl", "dkm", "dkm-corr", "dcil")
+TRAJECTORY_METHODS = ("il", "sl")
+SOFT_LOSS_METHODS = ("sl", "dcil")
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    method: str
+    network: NetworkConfig
+    loss: SoftLossConfig = field(default_factory=SoftLossConfig)
+    correction: CorrectionConfig = field(default_factory=CorrectionConfig)
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"PolicyConfig.method must be one of {METHODS}, got {self.method!r}")
+
+    @property
+    def training_loss(self) -> SoftLossConfig:
+        """IL, DKM and DKM<= learn d (and the control term) only; SL and DCIL the soft loss."""
+        if self.method in SOFT_LOSS_METHODS:
+            return self.loss
+        return SoftLossConfig(lambda_g=0.0, lambda_h=0.0, lambda_u=self.loss.lambda_u, norm=self.loss.norm)
+
+
+def output_size(method: str, nlp: TrajectoryNLP) -> int:
+    n_x, n_u, horizon = nlp.dynamics.n_x, nlp.dynamics.n_u, nlp.horizon
+    return horizon * (n_x + n_u) if method in TRAJECTORY_METHODS else horizon * n_u
+
+
+def control_box(nlp: TrajectoryNLP) -> tuple[np.ndarray, np.ndarray]:
+    """The world's actuator limits, from its ControlBounds group (the sigmoid maps into them)."""
+    for group in nlp.groups:
+        if isinstance(group, ControlBounds):
+            return np.asarray(group.lower, float), np.asarray(group.upper, float)
+    raise ValueError("the NLP has no ControlBounds group; sigmoid-bounded controls need one")
+
+
+def ego_to_world(local_states: torch.Tensor, initial_state: torch.Tensor) -> torch.Tensor:
+    """States predicted in the frame of x_init (x forward, y left, heading relative) to the world."""
+    heading = initial_state[..., None, 2:3]
+    cos, sin = torch.cos(heading), torch.sin(heading)
+    dx, dy = local_states[..., 0:1], local_states[..., 1:2]
+    x = initial_state[..., None, 0:1] + cos * dx - sin * dy
+    y = initial_state[..., None, 1:2] + sin * dx + cos * dy
+    rest = local_states[..., 3:]
+    return torch.cat([x, y, heading + local_states[..., 2:3], rest], dim=-1)
+
+
+class Policy(nn.Module):
+    """Network plus the method's decoding; ``forward`` returns y ``(B, n_y)`` in the world frame."""
+
+    def __init__(self, nlp: TrajectoryNLP, config: PolicyConfig, normalisation: dict[str, np.ndarray]):
+        super().__init__()
+        self.nlp, self.config = nlp, config
+        self.network = PlanningNetwork(config.network)
+        for name in ("measurement_mean", "measurement_std", "output_scale"):
+            self.register_buffer(name, torch.as_tensor(normalisation[name], dtype=torch.float32))
+        lower, upper = control_box(nlp)
+        self.register_buffer("control_lower", torch.as_tensor(lower, dtype=torch.float32))
+        self.register_buffer("control_upper", torch.as_tensor(upper, dtype=torch.float32))
+        self.register_buffer("alpha", torch.as_tensor(alpha_vector(nlp, config.correction.alpha), dtype=torch.float32))
+
+    @property
+    def method(self) -> str:
+        return self.config.method
+
+    def raw_output(self, image: torch.Tensor, measurement: torch.Tensor) -> torch.Tensor:
+        image = image.float() / 255.0 if image.dtype == torch.uint8 else image.float()
+        normalised = (measurement.float() - self.measurement_mean) / self.measurement_std
+        return self.network(image, normalised)
+
+    def decode(self, raw: torch.Tensor, p: torch.Tensor, correct_now: bool, create_graph: bool) -> torch.Tensor:
+        """y from the network's raw output: the method's completion and, if asked, correction."""
+        nlp, dtype = self.nlp, p.dtype
+        raw = raw.to(dtype) * self.output_scale.to(dtype)
+        initial_state = p[..., nlp.parameters.slice("initial_state")]
+        n_x, n_u, horizon = nlp.dynamics.n_x, nlp.dynamics.n_u, nlp.horizon
+        if self.method in TRAJECTORY_METHODS:
+            local = raw[..., : horizon * n_x].reshape(*raw.shape[:-1], horizon, n_x)
+            controls = raw[..., horizon * n_x :].reshape(*raw.shape[:-1], horizon, n_u)
+            states = torch.cat([initial_state[..., None, :], ego_to_world(local, initial_state)], dim=-2)
+            return nlp.variables.join(states, controls, TORCH)
+        lower, upper = self.control_lower.to(dtype), self.control_upper.to(dtype)
+        controls = lower + (upper - lower) * torch.sigmoid(raw.reshape(*raw.shape[:-1], horizon, n_u))
+        if correct_now:
+            controls = correct(nlp, controls, p, self.config.correction, create_graph=create_graph)
+        return complete(nlp, initial_state, controls)
+
+    def corrects_in_training(self) -> bool:
+        return self.method == "dcil"
+
+    def corrects_at_test(self) -> bool:
+        return self.method in ("dcil", "dkm-corr")
+
+    def forward(self, image, measurement, p, training_step: bool = False) -> torch.Tensor:
+        correct_now = self.corrects_in_training() if training_step else self.corrects_at_test()
+        return self.decode(self.raw_output(image, measurement), p, correct_now, create_graph=training_step)
+
+    def loss(self, y_hat: torch.Tensor, y_true: torch.Tensor, p: torch.Tensor):
+        return soft_loss(self.nlp, y_hat, y_true, p, self.alpha.to(p.dtype), self.config.training_loss)
+
+
+def normalisation_from(nlp: TrajectoryNLP, method: str, measurements: np.ndarray, targets: np.ndarray,
+                       parameters: np.ndarray) -> dict[str, np.ndarray]:
+    """Measurement mean / std and the output scale (ego-frame spread of the targets for IL/SL)."""
+    std = measurements.std(axis=0)
+    normalisation = {"measurement_mean": measurements.mean(axis=0), "measurement_std": np.where(std > 1e-6, std, 1.0)}
+    if method in TRAJECTORY_METHODS:
+        states, controls = nlp.variables.split(targets)
+        initial = parameters[:, nlp.parameters.slice("initial_state")]
+        local = world_to_ego(states[:, 1:], initial)
+        scale = np.concatenate([np.abs(local).reshape(len(local), -1), np.abs(controls).reshape(len(controls), -1)], 1)
+        normalisation["output_scale"] = np.maximum(scale.mean(axis=0), 1e-3)
+    else:
+        normalisation["output_scale"] = np.ones(output_size(method, nlp))
+    return normalisation
+
+
+def world_to_ego(states: np.ndarray, initial_state: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`ego_to_world` in NumPy, for the targets' statistics."""
+    heading = initial_state[:, None, 2]
+    dx = states[..., 0] - initial_state[:, None, 0]
+    dy = states[..., 1] - initial_state[:, None, 1]
+    local = np.stack([np.cos(heading) * dx + np.sin(heading) * dy, -np.sin(heading) * dx + np.cos(heading) * dy,
+                      states[..., 2] - heading], axis=-1)
+    return np.concatenate([local, states[..., 3:]], axis=-1)

@@ -1,0 +1,218 @@
+"""Training (paper Algorithm 1) for every learned method from one configuration; checkpoints.
+
+Deterministic on the CPU for a seed: seeded initialisation, a seeded batch order, deterministic
+algorithms. The best epoch by validation loss is kept. A checkpoint holds everything needed to
+rebuild the planner (policy config, normalisation, the world's structure) and the training log.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from .correction import CorrectionConfig
+from .losses import SoftLossConfig
+from .networks import NetworkConfig
+from .policy import Policy, PolicyConfig, normalisation_from, output_size
+from .worlds import WORLDS, World
+
+CHECKPOINT_FORMAT = 1
+
+
+@dataclass(frozen=True)
+class TrainingData:
+    """Samples as arrays: images ``(N, C, S, S)``, measurements, parameters p and targets y_GT."""
+
+    images: np.ndarray
+    measurements: np.ndarray
+    parameters: np.ndarray
+    targets: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = len(self.images)
+        if not n or any(len(a) != n for a in (self.measurements, self.parameters, self.targets)):
+            raise ValueError("TrainingData: all arrays need the same, non-zero number of samples")
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    method: str
+    epochs: int = 10
+    batch_size: int = 64
+    learning_rate: float = 1e-3
+    weight_decay: float = 0.0
+    seed: int = 0
+    loss: SoftLossConfig = field(default_factory=SoftLossConfig)
+    correction: CorrectionConfig = field(default_factory=CorrectionConfig)
+    encoder: str = "lenet"
+    measurement_hidden: int | None = None
+    hidden: int = 200
+    dropout: float = 0.2
+    resnet_width: int = 64
+    resnet_blocks: tuple[int, ...] = (2, 2, 2, 2)
+    device: str = "cpu"
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"TrainingConfig.{name} must be >= 1, got {getattr(self, name)!r}")
+        if not self.learning_rate > 0:
+            raise ValueError(f"TrainingConfig.learning_rate must be > 0, got {self.learning_rate!r}")
+
+    def policy_config(self, nlp, data: TrainingData) -> PolicyConfig:
+        network = NetworkConfig(
+            encoder=self.encoder, image_channels=data.images.shape[1], image_size=data.images.shape[-1],
+            measurement_size=data.measurements.shape[1], output_size=output_size(self.method, nlp),
+            measurement_hidden=self.measurement_hidden, hidden=self.hidden, dropout=self.dropout,
+            resnet_width=self.resnet_width, resnet_blocks=self.resnet_blocks,
+        )
+        return PolicyConfig(self.method, network, self.loss, self.correction)
+
+
+def _tensors(data: TrainingData, index: np.ndarray, device: str) -> tuple[torch.Tensor, ...]:
+    image = torch.as_tensor(data.images[index], device=device)
+    return (image, torch.as_tensor(data.measurements[index], dtype=torch.float32, device=device),
+            torch.as_tensor(data.parameters[index], dtype=torch.float64, device=device),
+            torch.as_tensor(data.targets[index], dtype=torch.float64, device=device))
+
+
+def evaluate(policy: Policy, data: TrainingData, batch_size: int = 256, device: str = "cpu") -> dict[str, float]:
+    """Validation loss and its terms, mean violation per group and the equality residual."""
+    policy.eval()
+    totals: dict[str, float] = {}
+    count = 0
+    nlp = policy.nlp
+    with torch.no_grad():
+        for start in range(0, len(data.images), batch_size):
+            index = np.arange(start, min(start + batch_size, len(data.images)))
+            image, measurement, p, target = _tensors(data, index, device)
+            y_hat = policy(image, measurement, p, training_step=False)
+            loss, terms = policy.loss(y_hat, target, p)
+            g = nlp.inequalities(y_hat, p)
+            values = {"loss": float(loss), **{k: float(v) for k, v in terms.items()},
+                      "equality_residual": float(torch.abs(nlp.equalities(y_hat, p)).max(dim=-1).values.mean())}
+            for name, part in nlp.group_slices.items():
+                values[f"violation/{name}"] = float(torch.relu(g[..., part]).mean())
+            for name, value in values.items():
+                totals[name] = totals.get(name, 0.0) + value * len(index)
+            count += len(index)
+    return {name: value / count for name, value in totals.items()}
+
+
+def train(world: World, config: TrainingConfig, train_data: TrainingData,
+          validation_data: TrainingData) -> tuple[Policy, list[dict[str, float]]]:
+    """Train one policy; returns the best-validation policy and the per-epoch log."""
+    torch.manual_seed(config.seed)
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    nlp = world.nlp()
+    normalisation = normalisation_from(nlp, config.method, train_data.measurements, train_data.targets,
+                                       train_data.parameters)
+    policy = Policy(nlp, config.policy_config(nlp, train_data), normalisation).to(config.device)
+    optimiser = torch.optim.Adam(policy.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+    rng = np.random.default_rng(config.seed)
+    log: list[dict[str, float]] = []
+    best_state, best_loss = None, np.inf
+    epochs = tqdm(range(config.epochs), desc=f"train {config.method}", disable=not config.progress, leave=False)
+    for epoch in epochs:
+        policy.train()
+        order = rng.permutation(len(train_data.images))
+        running, batches = 0.0, 0
+        for start in range(0, len(order), config.batch_size):
+            index = order[start:start + config.batch_size]
+            if len(index) < 2:
+                continue  # BatchNorm needs two samples
+            image, measurement, p, target = _tensors(train_data, index, config.device)
+            y_hat = policy(image, measurement, p, training_step=True)
+            loss, _ = policy.loss(y_hat, target, p)
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            running, batches = running + float(loss), batches + 1
+        metrics = evaluate(policy, validation_data, device=config.device)
+        log.append({"epoch": float(epoch + 1), "train_loss": running / max(batches, 1),
+                    **{f"val_{k}": v for k, v in metrics.items()}})
+        epochs.set_postfix(val_loss=f"{metrics['loss']:.3f}")
+        if metrics["loss"] < best_loss:
+            best_loss = metrics["loss"]
+            best_state = {k: v.detach().clone() for k, v in policy.state_dict().items()}
+    if best_state is not None:
+        policy.load_state_dict(best_state)
+    policy.eval()
+    return policy, log
+
+
+def save_checkpoint(path: str | Path, policy: Policy, world: World, log: list[dict[str, float]],
+                    extra: dict[str, Any] | None = None) -> None:
+    """Write the checkpoint atomically (temporary file, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "world": {"name": world.name, "structure": _plain(dataclasses.asdict(world))},
+        "policy_config": policy.config,
+        "normalisation": {k: getattr(policy, k).cpu().numpy() for k in ("measurement_mean", "measurement_std", "output_scale")},
+        "state_dict": policy.state_dict(),
+        "log": log,
+        "extra": extra or {},
+    }
+    buffer = io.BytesIO()
+    torch.save(payload, buffer)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, suffix=".pt.tmp")
+    with os.fdopen(handle, "wb") as stream:
+        stream.write(buffer.getvalue())
+    os.replace(temporary, path)
+
+
+def load_checkpoint(path: str | Path, world: World | None = None) -> tuple[Policy, World, list[dict[str, float]]]:
+    """Rebuild the policy; with ``world`` given, a checkpoint of another structure is an error."""
+    try:
+        payload = torch.load(Path(path), map_location="cpu", weights_only=False)
+    except (OSError, RuntimeError, EOFError, ValueError) as error:
+        raise ValueError(f"cannot read checkpoint {str(path)!r}: {error}") from None
+    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{str(path)!r} is not a dcil-opt checkpoint (format {CHECKPOINT_FORMAT})")
+    stored = payload["world"]
+    world_cls = WORLDS.get(stored["name"])
+    if world_cls is None:
+        raise ValueError(f"checkpoint {str(path)!r} is for unknown world {stored['name']!r}")
+    checkpoint_world = _rebuild_world(world_cls, stored["structure"])
+    if world is not None and world != checkpoint_world:
+        raise ValueError(f"checkpoint {str(path)!r} was trained for {checkpoint_world}, not for {world}")
+    policy = Policy(checkpoint_world.nlp(), payload["policy_config"], payload["normalisation"])
+    policy.load_state_dict(payload["state_dict"])
+    policy.eval()
+    return policy, checkpoint_world, payload["log"]
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _rebuild_world(world_cls: type, structure: dict[str, Any]) -> World:
+    fields = {f.name: f for f in dataclasses.fields(world_cls)}
+    values = {}
+    for name, value in structure.items():
+        if name not in fields:
+            continue
+        default = getattr(world_cls(), name)
+        if dataclasses.is_dataclass(default):
+            values[name] = type(default)(**value)
+        elif isinstance(default, tuple):
+            values[name] = tuple(value)
+        else:
+            values[name] = value
+    return world_cls(**values)
