@@ -19,6 +19,7 @@ import numpy as np
 from dcil_opt import InstanceError, Plan, SolveStatus, load_instance
 
 from .base import available_planners, make_planner
+from .learned import MODEL_METHODS
 
 EXIT_USAGE = 2
 
@@ -40,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("method", help=f"backend: {', '.join(available_planners())}")
     parser.add_argument("--instance", required=True, type=Path, help="instance JSON file (DESIGN §10)")
     parser.add_argument("--out", type=Path, help="write the plan JSON here instead of stdout")
+    parser.add_argument("--model", type=Path, help="checkpoint of python -m studies.train (learned methods, hybrid)")
     parser.add_argument(
         "--warm-start", type=Path, dest="warm_start",
         help="plan JSON (as this command writes) to start from; the plan 'qp' corrects",
@@ -86,9 +88,14 @@ def run(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(argv)
     if args.method not in available_planners():
         raise UsageError(f"method: unknown method {args.method!r}; available: {', '.join(available_planners())}")
+    if args.method in MODEL_METHODS and args.model is None:
+        raise UsageError(f"--model: method {args.method!r} needs a checkpoint (python -m studies.train ... --out DIR)")
     instance = load_instance(args.instance)
     warm_start = read_plan(args.warm_start) if args.warm_start else None
-    planner = make_planner(args.method)
+    try:
+        planner = make_planner(args.method, model=args.model) if args.method in MODEL_METHODS else make_planner(args.method)
+    except ValueError as error:  # an unreadable or mismatched checkpoint
+        raise UsageError(f"--model: {error}") from None
     try:
         plan = planner.plan(instance, warm_start)
     except ValueError as error:  # e.g. a warm start of the wrong shape

@@ -1,0 +1,158 @@
+"""Learned planners (il, sl, dkm, dkm-corr, dcil) from a checkpoint, and the hybrid.
+
+At test time the correction runs on the generated CasADi gradient (:class:`FastCorrection`), not on
+autograd; a test proves both give the same steps. A learned planner always returns its plan
+(status ``solved``) with the violations measured on it. The hybrid hands DCIL's plan to IPOPT as
+primal warm start and as the reference of the imitation objective; when IPOPT fails it returns
+DCIL's plan with status ``fallback`` and ``fallback_used``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from dcil_opt import Plan, ProblemInstance, SolveStatus
+from dcil_opt.correction import FastCorrection
+from dcil_opt.policy import Policy
+from dcil_opt.training import load_checkpoint
+
+from .base import PlannerBase, group_violations, register
+from .ipopt import IpoptOptions, IpoptPlanner, SoftConstraints
+
+# Warm-start settings for IPOPT started at a (near-)solution (DESIGN §5, "Hybrid").
+HYBRID_IPOPT = IpoptOptions(warm_start_init_point=True, mu_init=1e-4, warm_start_bound_push=1e-6,
+                            warm_start_mult_bound_push=1e-6)
+
+
+class LearnedPlanner(PlannerBase):
+    """A trained policy as a planner; ``method`` may turn a DKM checkpoint into DKM<= ("dkm-corr")."""
+
+    needs_image = True
+
+    def __init__(self, policy: Policy, method: str | None = None):
+        self.policy = policy
+        self.name = method or policy.method
+        trained = policy.method
+        allowed = {trained} | ({"dkm-corr"} if trained == "dkm" else set())
+        if self.name not in allowed:
+            raise ValueError(f"a {trained!r} checkpoint cannot serve as planner {self.name!r}")
+        self.corrects = self.name in ("dcil", "dkm-corr")
+        self._fast = FastCorrection(policy.nlp, policy.config.correction) if self.corrects else None
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, method: str | None = None) -> "LearnedPlanner":
+        policy, _, _ = load_checkpoint(path)
+        return cls(policy, method)
+
+    def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
+        return self._plan_many([instance])[0]
+
+    def plan_batch(self, instances: Sequence[ProblemInstance], warm_starts=None) -> list[Plan]:
+        started = time.perf_counter()
+        plans = self._plan_many(list(instances))
+        elapsed = (time.perf_counter() - started) / max(len(plans), 1)
+        return [replace(plan, solve_time_s=elapsed) for plan in plans]
+
+    def _plan_many(self, instances: list[ProblemInstance]) -> list[Plan]:
+        nlp = self.policy.nlp
+        for instance in instances:
+            if instance.world.nlp() is not nlp:
+                raise ValueError(f"planner {self.name!r} was trained for {self.policy.nlp.dynamics} "
+                                 f"structure {nlp.horizon=}; the instance's world differs")
+            observation = instance.observation
+            if observation is None or observation.image is None or observation.measurement is None:
+                raise ValueError("instance.observation: a learned planner needs an image and a measurement")
+        images = torch.as_tensor(np.stack([i.observation.image for i in instances]))
+        measurements = torch.as_tensor(np.stack([i.observation.measurement for i in instances]), dtype=torch.float32)
+        p = np.stack([i.parameter_vector for i in instances])
+        started = time.perf_counter()
+        with torch.no_grad():
+            raw = self.policy.raw_output(images, measurements)
+            y = self.policy.decode(raw, torch.as_tensor(p), correct_now=False, create_graph=False).numpy()
+        network_time = time.perf_counter() - started
+        correction_time = 0.0
+        if self._fast is not None:
+            started = time.perf_counter()
+            _, controls = nlp.variables.split(y)
+            _, y = self._fast(controls, p)
+            correction_time = time.perf_counter() - started
+        g = nlp.inequalities(y, p)
+        h = nlp.equalities(y, p)
+        plans = []
+        for k in range(len(instances)):
+            states, controls = nlp.variables.split(y[k])
+            plans.append(Plan(states, controls, SolveStatus.SOLVED,
+                              iterations=self.policy.config.correction.n_steps if self.corrects else 0,
+                              objective=float(nlp.objective(y[k], p[k])),
+                              violations=group_violations(nlp, g[k], h[k]),
+                              diagnostics={"network_time_s": network_time / len(instances),
+                                           "correction_time_s": correction_time / len(instances)}))
+        return plans
+
+
+class HybridPlanner(PlannerBase):
+    """DCIL's plan warm-starts IPOPT (hard, or soft for ``hybrid-soft``) on min d(y_DCIL, y)."""
+
+    def __init__(self, learned: LearnedPlanner, ipopt: IpoptPlanner, task_weight: float = 0.0):
+        if learned.name != "dcil":
+            raise ValueError(f"the hybrid needs a DCIL planner, got {learned.name!r}")
+        self.learned, self.ipopt, self.task_weight = learned, ipopt, float(task_weight)
+        self.name = "hybrid-soft" if ipopt.soft is not None else "hybrid"
+        self.needs_image = True
+
+    def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
+        proposal = self.learned.plan(instance)
+        parameters = dict(instance.parameters)
+        parameters["reference_states"] = proposal.states
+        parameters["objective_weights"] = np.array([1.0, self.task_weight])
+        reference_instance = ProblemInstance(instance.world, parameters, instance.observation)
+        dual = warm_start.dual if warm_start is not None else None
+        start = Plan(proposal.states, proposal.controls, proposal.status, dual=dual)
+        refined = self.ipopt.plan(reference_instance, start)
+        diagnostics = {**refined.diagnostics, "dcil_violations": dict(proposal.violations),
+                       "dcil_time_s": proposal.solve_time_s}
+        if refined.status.is_success:
+            return replace(refined, diagnostics=diagnostics)
+        return replace(proposal, status=SolveStatus.FALLBACK, fallback_used=True,
+                       iterations=refined.iterations,
+                       diagnostics={**diagnostics, "ipopt_status": refined.status.value})
+
+
+def _learned_factory(method: str):
+    def factory(model: str | Path | None = None, policy: Policy | None = None) -> LearnedPlanner:
+        if policy is None:
+            if model is None:
+                raise ValueError(f"method {method!r} needs --model PATH (a checkpoint of python -m studies.train)")
+            policy, _, _ = load_checkpoint(model)
+        return LearnedPlanner(policy, method)
+
+    factory.__doc__ = f"Learned planner {method!r} from a checkpoint."
+    return factory
+
+
+for _method in ("il", "sl", "dkm", "dkm-corr", "dcil"):
+    register(_method)(_learned_factory(_method))
+
+
+@register("hybrid")
+def _make_hybrid(model: str | Path | None = None, policy: Policy | None = None,
+                 options: IpoptOptions | None = None) -> HybridPlanner:
+    """DCIL + IPOPT with hard constraints."""
+    return HybridPlanner(_learned_factory("dcil")(model, policy), IpoptPlanner(options or HYBRID_IPOPT))
+
+
+@register("hybrid-soft")
+def _make_hybrid_soft(model: str | Path | None = None, policy: Policy | None = None,
+                      options: IpoptOptions | None = None, soft: SoftConstraints | None = None) -> HybridPlanner:
+    """DCIL + IPOPT with L1 slacks."""
+    return HybridPlanner(_learned_factory("dcil")(model, policy),
+                         IpoptPlanner(options or HYBRID_IPOPT, soft or SoftConstraints()))
+
+
+MODEL_METHODS = ("il", "sl", "dkm", "dkm-corr", "dcil", "hybrid", "hybrid-soft")
