@@ -115,6 +115,11 @@ class PlanningNetwork(nn.Module):
             nn.Linear(hidden, hidden), nn.BatchNorm1d(hidden), nn.ReLU(), nn.Dropout(dropout),
             nn.Linear(hidden, config.output_size),
         )
+        # Start from the centre of the output range (zero raw output): random initial controls
+        # would send the unrolled car metres off its lane, and the correction's first steps
+        # would then be as wild as the violations.
+        nn.init.zeros_(self.head[-1].weight)
+        nn.init.zeros_(self.head[-1].bias)
 
     def forward(self, image: torch.Tensor, measurement: torch.Tensor) -> torch.Tensor:
         features = torch.cat([self.image_encoder(image), self.measurement_encoder(measurement)], dim=-1)

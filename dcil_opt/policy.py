@@ -80,7 +80,7 @@ class Policy(nn.Module):
         super().__init__()
         self.nlp, self.config = nlp, config
         self.network = PlanningNetwork(config.network)
-        for name in ("measurement_mean", "measurement_std", "output_scale"):
+        for name in ("measurement_mean", "measurement_std", "output_scale", "image_scale"):
             self.register_buffer(name, torch.as_tensor(normalisation[name], dtype=torch.float32))
         lower, upper = control_box(nlp)
         self.register_buffer("control_lower", torch.as_tensor(lower, dtype=torch.float32))
@@ -92,7 +92,7 @@ class Policy(nn.Module):
         return self.config.method
 
     def raw_output(self, image: torch.Tensor, measurement: torch.Tensor) -> torch.Tensor:
-        image = image.float() / 255.0 if image.dtype == torch.uint8 else image.float()
+        image = image.float() / self.image_scale  # 255 for uint8 rasters, so JSON floats match too
         normalised = (measurement.float() - self.measurement_mean) / self.measurement_std
         return self.network(image, normalised)
 
@@ -127,11 +127,13 @@ class Policy(nn.Module):
         return soft_loss(self.nlp, y_hat, y_true, p, self.alpha.to(p.dtype), self.config.training_loss)
 
 
-def normalisation_from(nlp: TrajectoryNLP, method: str, measurements: np.ndarray, targets: np.ndarray,
-                       parameters: np.ndarray) -> dict[str, np.ndarray]:
-    """Measurement mean / std and the output scale (ego-frame spread of the targets for IL/SL)."""
+def normalisation_from(nlp: TrajectoryNLP, method: str, images: np.ndarray, measurements: np.ndarray,
+                       targets: np.ndarray, parameters: np.ndarray) -> dict[str, np.ndarray]:
+    """Image scale, measurement mean / std and the output scale (ego-frame spread of the targets
+    for IL/SL)."""
     std = measurements.std(axis=0)
-    normalisation = {"measurement_mean": measurements.mean(axis=0), "measurement_std": np.where(std > 1e-6, std, 1.0)}
+    normalisation = {"measurement_mean": measurements.mean(axis=0), "measurement_std": np.where(std > 1e-6, std, 1.0),
+                     "image_scale": np.array(255.0 if images.dtype == np.uint8 else 1.0)}
     if method in TRAJECTORY_METHODS:
         states, controls = nlp.variables.split(targets)
         initial = parameters[:, nlp.parameters.slice("initial_state")]

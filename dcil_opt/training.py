@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import pickle
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -115,8 +116,8 @@ def train(world: World, config: TrainingConfig, train_data: TrainingData,
     torch.manual_seed(config.seed)
     torch.use_deterministic_algorithms(True, warn_only=True)
     nlp = world.nlp()
-    normalisation = normalisation_from(nlp, config.method, train_data.measurements, train_data.targets,
-                                       train_data.parameters)
+    normalisation = normalisation_from(nlp, config.method, train_data.images, train_data.measurements,
+                                       train_data.targets, train_data.parameters)
     policy = Policy(nlp, config.policy_config(nlp, train_data), normalisation).to(config.device)
     optimiser = torch.optim.Adam(policy.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
     rng = np.random.default_rng(config.seed)
@@ -160,7 +161,8 @@ def save_checkpoint(path: str | Path, policy: Policy, world: World, log: list[di
         "format": CHECKPOINT_FORMAT,
         "world": {"name": world.name, "structure": _plain(dataclasses.asdict(world))},
         "policy_config": policy.config,
-        "normalisation": {k: getattr(policy, k).cpu().numpy() for k in ("measurement_mean", "measurement_std", "output_scale")},
+        "normalisation": {k: getattr(policy, k).cpu().numpy()
+                          for k in ("measurement_mean", "measurement_std", "output_scale", "image_scale")},
         "state_dict": policy.state_dict(),
         "log": log,
         "extra": extra or {},
@@ -177,7 +179,7 @@ def load_checkpoint(path: str | Path, world: World | None = None) -> tuple[Polic
     """Rebuild the policy; with ``world`` given, a checkpoint of another structure is an error."""
     try:
         payload = torch.load(Path(path), map_location="cpu", weights_only=False)
-    except (OSError, RuntimeError, EOFError, ValueError) as error:
+    except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as error:
         raise ValueError(f"cannot read checkpoint {str(path)!r}: {error}") from None
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{str(path)!r} is not a dcil-opt checkpoint (format {CHECKPOINT_FORMAT})")

@@ -97,6 +97,25 @@ def read_obstacles(data: Mapping[str, Any], field: str = "obstacles") -> np.ndar
     return obstacles
 
 
+def read_image(value: Any, field: str) -> np.ndarray:
+    """An observation image (C, S, S): a path to a ``.npy`` file or nested lists of finite numbers."""
+    if isinstance(value, str):
+        try:
+            image = np.load(value, allow_pickle=False)
+        except (OSError, ValueError) as error:
+            raise InstanceError(field, f"cannot read {value!r} as a .npy array: {error}") from None
+    elif isinstance(value, list):
+        try:
+            image = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise InstanceError(field, "must be nested lists of numbers (C x S x S)") from None
+    else:
+        raise InstanceError(field, f"must be a .npy path or nested lists, got {type(value).__name__}")
+    if image.ndim != 3 or image.shape[1] != image.shape[2] or not np.all(np.isfinite(image)):
+        raise InstanceError(field, f"must be a finite C x S x S array, got shape {image.shape}")
+    return image
+
+
 def check_known_fields(data: Mapping[str, Any], known: set[str], where: str = "") -> None:
     unknown = sorted(set(data) - known)
     if unknown:

@@ -13,10 +13,10 @@ import numpy as np
 from ..dynamics import Dynamics
 from ..transcription import TrajectoryNLP
 from ..types import Observation, ProblemInstance
-from ..validation import InstanceError, read_integer, read_number, read_rows, read_vector
+from ..validation import InstanceError, read_image, read_integer, read_number, read_rows, read_vector
 
 # Fields every world's instance JSON accepts (DESIGN §10).
-COMMON_FIELDS = {"world", "horizon", "dt", "state", "previous_control", "reference", "measurement"}
+COMMON_FIELDS = {"world", "horizon", "dt", "state", "previous_control", "reference", "measurement", "image"}
 
 
 class World(ABC):
@@ -106,6 +106,9 @@ class World(ABC):
             if not isinstance(measurement, list):
                 raise InstanceError("measurement", f"must be a list of numbers, got {measurement!r}")
             observation = Observation(measurement=read_vector(measurement, "measurement", len(measurement)))
+        if data.get("image") is not None:
+            image = read_image(data["image"], "image")
+            observation = Observation(image=image, measurement=None if observation is None else observation.measurement)
         return {
             "state": read_vector(data["state"], "state", n_x),
             "previous_control": (
@@ -130,6 +133,8 @@ class World(ABC):
             fields["reference"] = {"states": params["reference_states"].tolist()}
         if instance.observation is not None and instance.observation.measurement is not None:
             fields["measurement"] = np.asarray(instance.observation.measurement, float).tolist()
+        if instance.observation is not None and instance.observation.image is not None:
+            fields["image"] = np.asarray(instance.observation.image, float).tolist()
         return fields
 
 

@@ -1,0 +1,57 @@
+"""Profiles (DESIGN §7): how big the data, images, networks and training runs are."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from dcil_opt.correction import CorrectionConfig
+from dcil_opt.losses import SoftLossConfig
+from dcil_opt.training import TrainingConfig
+from sims.datasets import DatasetSpec
+from sims.raster import RasterSpec
+
+PROFILES = ("smoke", "default", "paper")
+
+
+@dataclass(frozen=True)
+class TrainingSetup:
+    dataset: DatasetSpec
+    training: TrainingConfig
+
+
+def _raster(world: str, size: int) -> RasterSpec:
+    """The paper's field of view (12.8 m robot-centred; 38.4 m driving, ego 40/192 up) at ``size`` px."""
+    if world == "robot":
+        return RasterSpec(size_px=size, px_per_m=size / 12.8)
+    return RasterSpec(size_px=size, px_per_m=size / 38.4, ego_row=size * (1 - 40 / 192))
+
+
+def training_setup(world: str, method: str, profile: str, seed: int = 0, device: str = "cpu") -> TrainingSetup:
+    """Data set and training configuration of a world, method and profile."""
+    if profile not in PROFILES:
+        raise ValueError(f"unknown profile {profile!r}; expected one of {PROFILES}")
+    if world == "robot":
+        loss = SoftLossConfig(lambda_g=0.5, lambda_h=0.5)  # paper MRE
+        network = dict(encoder="lenet", measurement_hidden=None)
+        sizes = {"smoke": (6, 3, 48, 3), "default": (40, 2, 64, 15), "paper": (838, 1, 128, 100)}
+    elif world == "driving":
+        loss = SoftLossConfig(lambda_g=5.0, lambda_h=5.0, lambda_u=1.0)  # paper SDE
+        network = dict(encoder="resnet", measurement_hidden=64)
+        sizes = {"smoke": (3, 4, 48, 3), "default": (12, 2, 96, 10), "paper": (120, 1, 192, 50)}
+    else:
+        raise ValueError(f"unknown world {world!r}; expected 'robot' or 'driving'")
+    episodes, sample_every, image_px, epochs = sizes[profile]
+    if world == "driving":
+        network.update(resnet_width=64, resnet_blocks=(2, 2, 2, 2)) if profile == "paper" else network.update(
+            resnet_width=8 if profile == "smoke" else 16, resnet_blocks=(1, 1, 1, 1))
+    dataset = DatasetSpec(world, n_episodes=episodes, seed=seed, sample_every=sample_every,
+                          route_length_m=80.0 if profile == "smoke" else 200.0, raster=_raster(world, image_px))
+    batch_size = 16 if profile == "smoke" else 64  # smoke data sets hold a few dozen samples
+    training = TrainingConfig(method, epochs=epochs, batch_size=batch_size, learning_rate=1e-3, seed=seed, loss=loss,
+                              correction=CorrectionConfig(step_size=1e-3, n_steps=5), device=device, **network)
+    return TrainingSetup(dataset, training)
+
+
+def with_norm(setup: TrainingSetup, norm: str) -> TrainingSetup:
+    """The same setup with the soft loss' norm replaced (the loss ablation)."""
+    return replace(setup, training=replace(setup.training, loss=replace(setup.training.loss, norm=norm)))

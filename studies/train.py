@@ -1,0 +1,83 @@
+"""Train one learned planner: ``python -m studies.train --world robot --method dcil --out DIR``.
+
+Builds (or reuses from the cache) the expert data set of the profile, renders its images, trains
+the method (paper Algorithm 1) and writes ``DIR/METHOD.pt`` with its training log (also as
+``DIR/METHOD.log.json``). ``python -m solvers METHOD --model DIR/METHOD.pt --instance FILE`` then
+plans with it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from tqdm import tqdm
+
+from dcil_opt import DrivingWorld, RobotWorld
+from dcil_opt.training import TrainingData, save_checkpoint, train
+from sims.datasets import Dataset, build_dataset
+
+from .profiles import PROFILES, training_setup
+
+TRAINABLE = ("il", "sl", "dkm", "dcil")  # dkm-corr uses the dkm checkpoint
+DEFAULT_CACHE = Path(os.environ.get("DCIL_OPT_CACHE", ".dcil-cache"))
+
+
+def as_training_data(dataset: Dataset, label: str, progress: bool = True) -> TrainingData:
+    """Arrays of a split, with its images rendered once."""
+    images = np.stack([dataset.image(i) for i in tqdm(range(len(dataset)), desc=f"render {label}",
+                                                       disable=not progress, leave=False)])
+    return TrainingData(images, dataset.measurements, dataset.parameters, dataset.targets)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m studies.train", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--world", choices=("robot", "driving"), required=True)
+    parser.add_argument("--method", choices=TRAINABLE, required=True)
+    parser.add_argument("--profile", choices=PROFILES, default="default")
+    parser.add_argument("--out", type=Path, required=True, help="folder for METHOD.pt and its log")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="data-set cache (default .dcil-cache)")
+    parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.device == "cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            print("error: --device: cuda requested but torch sees no GPU", file=sys.stderr)
+            return 2
+    setup = training_setup(args.world, args.method, args.profile, args.seed, args.device)
+    progress = not args.quiet
+    bar = tqdm(total=setup.dataset.n_episodes, desc="expert episodes", disable=not progress, leave=False)
+    splits = build_dataset(setup.dataset, args.cache, progress=lambda done, total: bar.update(done - bar.n))
+    bar.close()
+    if len(splits.train) < 2 or len(splits.validation) < 1:
+        print(f"error: --profile: data set {splits.key} is too small to train on", file=sys.stderr)
+        return 2
+    world = RobotWorld() if args.world == "robot" else DrivingWorld()
+    training = setup.training if progress else type(setup.training)(**{**setup.training.__dict__, "progress": False})
+    policy, log = train(world, training, as_training_data(splits.train, "train", progress),
+                        as_training_data(splits.validation, "validation", progress))
+    out = Path(args.out)
+    extra = {"dataset_key": splits.key, "profile": args.profile, "seed": args.seed,
+             "raster": setup.dataset.raster_spec.__dict__}
+    save_checkpoint(out / f"{args.method}.pt", policy, world, log, extra)
+    (out / f"{args.method}.log.json").write_text(json.dumps({"log": log, **extra}, indent=1))
+    best = min(entry["val_loss"] for entry in log)
+    print(f"{args.method} ({args.world}, {args.profile}): {len(splits.train)} training samples, "
+          f"validation loss {log[0]['val_loss']:.4f} after epoch 1 -> best {best:.4f}; wrote {out / (args.method + '.pt')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
