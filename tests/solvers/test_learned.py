@@ -1,0 +1,139 @@
+"""Learned planners from checkpoints, the hybrid and its fallback, the CLI with --model."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from dcil_opt import RobotWorld, SolveStatus, instance_to_json
+from dcil_opt.training import save_checkpoint
+from sims import RobotEnvironment, generate_robot_episode
+from sims.raster import RasterSpec
+from sims.robot import RobotEnvironmentConfig
+from solvers import LearnedPlanner, make_planner
+from solvers.cli import main
+
+from ..learned_fixtures import trained
+
+ROOT = Path(__file__).resolve().parents[2]
+SMOKE_RASTER = RasterSpec(size_px=48, px_per_m=48 / 12.8)  # the smoke profile's raster
+
+
+def robot_step(seed: int = 11, start=None):
+    env = RobotEnvironment(generate_robot_episode(seed), RobotEnvironmentConfig(raster=SMOKE_RASTER))
+    state = env.initial_state() if start is None else start(env)
+    return env, env.instance(state, np.zeros(2), 0.0, with_image=True)
+
+
+@pytest.mark.parametrize("method, checkpoint", [("il", "il"), ("sl", "sl"), ("dkm", "dkm"),
+                                                ("dkm-corr", "dkm"), ("dcil", "dcil")])
+def test_learned_planners_return_plans(method, checkpoint):
+    policy, _ = trained("robot", checkpoint)
+    planner = make_planner(method, policy=policy)
+    _, instance = robot_step()
+    plan = planner.plan(instance)
+    assert plan.status is SolveStatus.SOLVED
+    assert plan.states.shape == (11, 3) and plan.controls.shape == (10, 2)
+    np.testing.assert_allclose(plan.states[0], instance.initial_state, atol=1e-6)
+    if method != "il" and method != "sl":
+        assert plan.violations["dynamics"] <= 1e-9  # completion: the dynamics hold exactly
+    assert plan.diagnostics["network_time_s"] > 0
+
+
+def test_planner_fast_path_matches_the_policys_autograd_correction():
+    policy, _ = trained("robot", "dcil")
+    _, instance = robot_step()
+    plan = LearnedPlanner(policy).plan(instance)
+    with torch.no_grad():
+        y = policy(torch.as_tensor(instance.observation.image[None]),
+                   torch.as_tensor(instance.observation.measurement[None], dtype=torch.float32),
+                   torch.as_tensor(instance.parameter_vector[None]), training_step=False)[0].numpy()
+    states, controls = policy.nlp.variables.split(y)
+    np.testing.assert_allclose(plan.controls, controls, atol=1e-9)
+    np.testing.assert_allclose(plan.states, states, atol=1e-9)
+
+
+def test_batched_planning_matches_one_by_one():
+    policy, _ = trained("robot", "dcil")
+    planner = LearnedPlanner(policy)
+    instances = [robot_step(seed)[1] for seed in range(4)]
+    batched = planner.plan_batch(instances)
+    for instance, plan in zip(instances, batched):
+        np.testing.assert_allclose(plan.states, planner.plan(instance).states, atol=1e-6)
+
+
+def test_hybrid_is_feasible_when_ipopt_succeeds():
+    policy, _ = trained("robot", "dcil")
+    hybrid = make_planner("hybrid", policy=policy)
+    for seed in range(3):
+        plan = hybrid.plan(robot_step(seed)[1])
+        assert plan.status.is_success and not plan.fallback_used
+        assert max(plan.violations.values()) <= 1e-6
+        assert "dcil_violations" in plan.diagnostics
+
+
+def test_hybrid_falls_back_to_dcil_on_an_infeasible_start():
+    policy, _ = trained("robot", "dcil")
+
+    def inside_an_obstacle(env):
+        obstacle = env.episode.obstacles[np.argmax(env.episode.obstacles[:, 2])]
+        # 0.6 m into the safety margin, facing the obstacle (so it is among the front three)
+        return np.array([obstacle[0] + obstacle[2] + 0.5, obstacle[1], np.pi])
+
+    _, instance = robot_step(3, inside_an_obstacle)
+    assert make_planner("ipopt").plan(instance).status is SolveStatus.INFEASIBLE
+    plan = make_planner("hybrid", policy=policy).plan(instance)
+    assert plan.status is SolveStatus.FALLBACK and plan.fallback_used
+    assert plan.diagnostics["ipopt_status"] == "infeasible"
+    soft = make_planner("hybrid-soft", policy=policy).plan(instance)
+    assert soft.status.is_success and soft.diagnostics["slack_max"]["obstacles"] > 0
+
+
+def test_a_checkpoint_of_another_method_is_refused():
+    policy, _ = trained("robot", "dcil")
+    with pytest.raises(ValueError, match="cannot serve"):
+        LearnedPlanner(policy, "dkm-corr")
+    with pytest.raises(ValueError, match="needs --model"):
+        make_planner("dcil")
+
+
+def test_cli_plans_with_a_model(tmp_path, capsys):
+    policy, log = trained("robot", "dcil")
+    model = tmp_path / "dcil.pt"
+    save_checkpoint(model, policy, RobotWorld(), log)
+    _, instance = robot_step()
+    path = tmp_path / "step.json"
+    path.write_text(json.dumps(instance_to_json(instance)))
+    assert main(["dcil", "--model", str(model), "--instance", str(path)]) == 0
+    plan = json.loads(capsys.readouterr().out)
+    assert plan["status"] == "solved" and len(plan["states"]) == 11
+    assert main(["dcil", "--instance", str(path)]) == 2
+    assert "--model" in capsys.readouterr().err
+
+
+def test_studies_train_writes_a_checkpoint_the_cli_uses(tmp_path):
+    out = tmp_path / "models"
+    cache = tmp_path / "cache"
+    trained_run = subprocess.run(
+        [sys.executable, "-m", "studies.train", "--world", "robot", "--method", "dkm", "--profile", "smoke",
+         "--out", str(out), "--cache", str(cache), "--quiet"],
+        capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert trained_run.returncode == 0, trained_run.stderr
+    assert (out / "dkm.pt").exists() and json.loads((out / "dkm.log.json").read_text())["log"]
+    again = subprocess.run(
+        [sys.executable, "-m", "studies.train", "--world", "robot", "--method", "dkm", "--profile", "smoke",
+         "--out", str(out), "--cache", str(cache), "--quiet"], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert again.returncode == 0
+    _, instance = robot_step()
+    step = tmp_path / "step.json"
+    step.write_text(json.dumps(instance_to_json(instance)))
+    solved = subprocess.run([sys.executable, "-m", "solvers", "dkm-corr", "--model", str(out / "dkm.pt"),
+                             "--instance", str(step)], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert solved.returncode == 0, solved.stderr
+    assert json.loads(solved.stdout)["iterations"] == 5  # n_grad correction steps at test time
