@@ -3,7 +3,8 @@
 Prints measured figures, never asserts them: per-step wall time (p50, p95) of ``ipopt``,
 ``ipopt-soft`` and ``qp`` on seeded robot instances (H = 10, 3 obstacles) and driving instances,
 and the ratio of the wall time of an ``ipopt`` step to IPOPT's own reported time (target <= 1.2).
-The learned backends and the report (issue 5) will extend this study.
+It then trains a DCIL on the smoke robot data and prints DESIGN §8's DCIL and hybrid ratios. The
+report (issue 5) will extend this study.
 """
 
 from __future__ import annotations
@@ -98,7 +99,65 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("driving (H = 20, dt = 0.2 s, 4 footprint circles, 10 boundary segments):")
     report("ipopt", *time_planner(make_planner("ipopt"), driving))
     report("ipopt-soft", *time_planner(make_planner("ipopt-soft"), driving))
+    learned_ratios(args.steps, args.seed)
     return 0
+
+
+def _ratio_line(label: str, value: float, target: float) -> None:
+    verdict = "meets" if value <= target else f"MISSES by {value / target:.1f}x"
+    print(f"  {label:<58} {value:8.3f}  (target <= {target}) -> {verdict}")
+
+
+def learned_ratios(steps: int, seed: int) -> None:
+    """DESIGN §8's DCIL and hybrid ratios, on a DCIL trained on the smoke robot data (weights do
+    not change the timings; the hybrid's iteration counts do depend on how good DCIL is)."""
+    import torch
+
+    from dcil_opt import RobotWorld
+    from dcil_opt.training import TrainingConfig, train
+    from sims import RobotEnvironment, generate_robot_episode
+    from sims.datasets import build_dataset
+    from sims.robot import RobotEnvironmentConfig
+
+    from .profiles import training_setup
+    from .train import DEFAULT_CACHE, as_training_data
+
+    torch.set_num_threads(1)  # DESIGN §8: one core
+    setup = training_setup("robot", "dcil", "smoke", seed)
+    splits = build_dataset(setup.dataset, DEFAULT_CACHE)
+    config = TrainingConfig(**{**setup.training.__dict__, "epochs": 6, "progress": False})
+    policy, _ = train(RobotWorld(), config, as_training_data(splits.train, "train", False),
+                      as_training_data(splits.validation, "validation", False))
+    dcil = make_planner("dcil", policy=policy)
+    raster = RobotEnvironmentConfig(raster=setup.dataset.raster_spec)
+    instances = []
+    for k in range(steps):
+        env = RobotEnvironment(generate_robot_episode(10_000 + seed * 1000 + k), raster)
+        instances.append(env.instance(env.initial_state(), np.zeros(2), 0.0, with_image=True))
+    dcil.plan(instances[0])
+    plans = [dcil.plan(instance) for instance in instances]
+    network = np.median([p.diagnostics["network_time_s"] for p in plans])
+    correction = np.median([p.diagnostics["correction_time_s"] for p in plans])
+    dcil_step = np.median([p.solve_time_s for p in plans])
+    cold_walls, cold_plans = time_planner(make_planner("ipopt"), instances)
+    batch = (instances * (256 // len(instances) + 1))[:256]
+    dcil.plan_batch(batch)
+    started = time.perf_counter()
+    dcil.plan_batch(batch)
+    per_sample_256 = (time.perf_counter() - started) / 256
+    print(f"learned (robot, DCIL trained on the smoke data, {steps} seeded first steps, torch on 1 thread):")
+    print(f"  network forward p50 {1e3 * network:.3f} ms, completion + correction p50 {1e3 * correction:.3f} ms,"
+          f" DCIL step p50 {1e3 * dcil_step:.3f} ms, cold IPOPT step p50 {1e3 * np.median(cold_walls):.3f} ms")
+    _ratio_line("completion + correction / network forward (batch 1)", correction / network, 0.3)
+    _ratio_line("DCIL step / cold IPOPT step", dcil_step / np.median(cold_walls), 0.5)
+    _ratio_line("per-sample time at batch 256 / batch 1", per_sample_256 / dcil_step, 0.05)
+    hybrid_plans = [make_planner("hybrid", policy=policy).plan(instance) for instance in instances]
+    hybrid_iterations = np.median([p.iterations for p in hybrid_plans])
+    cold_iterations = np.median([p.iterations for p in cold_plans])
+    _ratio_line("hybrid IPOPT iterations / cold (median)", hybrid_iterations / cold_iterations, 0.35)
+    hybrid_wall = np.median([p.solve_time_s - p.diagnostics["dcil_time_s"] for p in hybrid_plans])
+    _ratio_line("hybrid IPOPT wall / cold (median)", hybrid_wall / np.median(cold_walls), 0.5)
+    print(f"  hybrid statuses: {dict(Counter(p.status.value for p in hybrid_plans))}")
 
 
 def _time_qp(instances: Sequence[ProblemInstance], reference_plans: Sequence[Plan]):
