@@ -171,7 +171,7 @@ class Dataset:
             start, stop = self._obstacle_offsets[episode], self._obstacle_offsets[episode + 1]
             return occupancy_raster(self._obstacles[start:stop], state, spec.raster_spec)
         env = self._environment(episode)
-        env._s = float(self._arrays["arclength"][index])
+        env.place_at(float(self._arrays["arclength"][index]))
         return bev_raster(env, state, float(self._arrays["time_s"][index]), spec.raster_spec)
 
     def _world(self):

@@ -119,6 +119,10 @@ class DrivingEnvironment(Environment):
         """The car centre's arclength along the route (m), as of the last judged step."""
         return self._s
 
+    def place_at(self, arclength: float) -> None:
+        """Set where along the route the car is (m), e.g. to re-render a stored sample."""
+        self._s = float(arclength)
+
     def active_stop_line(self, state: np.ndarray, time_s: float) -> np.ndarray | None:
         """The stop line the NLP gets: the next one ahead whose light demands a stop, else None."""
         stop = self.next_stop(state, time_s)

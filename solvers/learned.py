@@ -63,8 +63,8 @@ class LearnedPlanner(PlannerBase):
         nlp = self.policy.nlp
         for instance in instances:
             if instance.world.nlp() is not nlp:
-                raise ValueError(f"planner {self.name!r} was trained for {self.policy.nlp.dynamics} "
-                                 f"structure {nlp.horizon=}; the instance's world differs")
+                raise ValueError(f"planner {self.name!r}: the instance's world {instance.world} is not the "
+                                 "structure its checkpoint was trained for")
             observation = instance.observation
             if observation is None or observation.image is None or observation.measurement is None:
                 raise ValueError("instance.observation: a learned planner needs an image and a measurement")

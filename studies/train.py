@@ -12,6 +12,7 @@ import argparse
 import json
 import os
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
@@ -65,7 +66,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: --profile: data set {splits.key} is too small to train on", file=sys.stderr)
         return 2
     world = RobotWorld() if args.world == "robot" else DrivingWorld()
-    training = setup.training if progress else type(setup.training)(**{**setup.training.__dict__, "progress": False})
+    training = replace(setup.training, progress=progress)
     policy, log = train(world, training, as_training_data(splits.train, "train", progress),
                         as_training_data(splits.validation, "validation", progress))
     out = Path(args.out)
