@@ -25,7 +25,7 @@ from dcil_opt.training import load_checkpoint
 from .base import PlannerBase, group_violations, register
 from .ipopt import IpoptOptions, IpoptPlanner, SoftConstraints
 
-# Warm-start settings for IPOPT started at a (near-)solution (DESIGN §5, "Hybrid").
+# Warm-start settings for IPOPT handed primal and dual values of a near-solution (DESIGN §5, "Hybrid").
 HYBRID_IPOPT = IpoptOptions(warm_start_init_point=True, mu_init=1e-4, warm_start_bound_push=1e-6,
                             warm_start_mult_bound_push=1e-6)
 
@@ -97,12 +97,19 @@ class LearnedPlanner(PlannerBase):
 
 
 class HybridPlanner(PlannerBase):
-    """DCIL's plan warm-starts IPOPT (hard, or soft for ``hybrid-soft``) on min d(y_DCIL, y)."""
+    """DCIL's plan warm-starts IPOPT (hard, or soft for ``hybrid-soft``) on min d(y_DCIL, y).
 
-    def __init__(self, learned: LearnedPlanner, ipopt: IpoptPlanner, task_weight: float = 0.0):
+    DCIL gives a primal point only, so ``ipopt`` starts from it with its own multiplier
+    initialisation; when the caller's warm start carries multipliers (the previous step's IPOPT
+    solution), ``ipopt_with_duals`` (IPOPT's warm-start options) takes them.
+    """
+
+    def __init__(self, learned: LearnedPlanner, ipopt: IpoptPlanner, ipopt_with_duals: IpoptPlanner | None = None,
+                 task_weight: float = 0.0):
         if learned.name != "dcil":
             raise ValueError(f"the hybrid needs a DCIL planner, got {learned.name!r}")
         self.learned, self.ipopt, self.task_weight = learned, ipopt, float(task_weight)
+        self.ipopt_with_duals = ipopt_with_duals or ipopt
         self.name = "hybrid-soft" if ipopt.soft is not None else "hybrid"
         self.needs_image = True
 
@@ -114,7 +121,8 @@ class HybridPlanner(PlannerBase):
         reference_instance = ProblemInstance(instance.world, parameters, instance.observation)
         dual = warm_start.dual if warm_start is not None else None
         start = Plan(proposal.states, proposal.controls, proposal.status, dual=dual)
-        refined = self.ipopt.plan(reference_instance, start)
+        solver = self.ipopt if dual is None else self.ipopt_with_duals
+        refined = solver.plan(reference_instance, start)
         diagnostics = {**refined.diagnostics, "dcil_violations": dict(proposal.violations),
                        "dcil_time_s": proposal.solve_time_s}
         if refined.status.is_success:
@@ -144,15 +152,17 @@ for _method in ("il", "sl", "dkm", "dkm-corr", "dcil"):
 def _make_hybrid(model: str | Path | None = None, policy: Policy | None = None,
                  options: IpoptOptions | None = None) -> HybridPlanner:
     """DCIL + IPOPT with hard constraints."""
-    return HybridPlanner(_learned_factory("dcil")(model, policy), IpoptPlanner(options or HYBRID_IPOPT))
+    return HybridPlanner(_learned_factory("dcil")(model, policy), IpoptPlanner(options),
+                         IpoptPlanner(options or HYBRID_IPOPT))
 
 
 @register("hybrid-soft")
 def _make_hybrid_soft(model: str | Path | None = None, policy: Policy | None = None,
                       options: IpoptOptions | None = None, soft: SoftConstraints | None = None) -> HybridPlanner:
     """DCIL + IPOPT with L1 slacks."""
-    return HybridPlanner(_learned_factory("dcil")(model, policy),
-                         IpoptPlanner(options or HYBRID_IPOPT, soft or SoftConstraints()))
+    soft = soft or SoftConstraints()
+    return HybridPlanner(_learned_factory("dcil")(model, policy), IpoptPlanner(options, soft),
+                         IpoptPlanner(options or HYBRID_IPOPT, soft))
 
 
 MODEL_METHODS = ("il", "sl", "dkm", "dkm-corr", "dcil", "hybrid", "hybrid-soft")

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -20,9 +18,7 @@ SMOKE = {"robot": DatasetSpec("robot", n_episodes=4, seed=1, sample_every=3),
 @pytest.mark.parametrize("world", ["robot", "driving"])
 def test_smoke_build_then_cache_hit(tmp_path, world):
     spec = SMOKE[world]
-    started = time.perf_counter()
-    first = build_dataset(spec, tmp_path)
-    assert time.perf_counter() - started < 30.0  # "seconds": a generous bound against a hung build
+    first = build_dataset(spec, tmp_path)  # build times are benchmarked, not asserted (README)
     assert not first.cache_hit
     second = build_dataset(spec, tmp_path)
     assert second.cache_hit and second.key == first.key

@@ -137,3 +137,14 @@ def test_studies_train_writes_a_checkpoint_the_cli_uses(tmp_path):
                              "--instance", str(step)], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert solved.returncode == 0, solved.stderr
     assert json.loads(solved.stdout)["iterations"] == 5  # n_grad correction steps at test time
+
+
+def test_hybrid_uses_the_multipliers_of_a_previous_solution():
+    policy, _ = trained("robot", "dcil")
+    hybrid = make_planner("hybrid", policy=policy)
+    _, instance = robot_step(1)
+    first = hybrid.plan(instance)
+    second = hybrid.plan(instance, warm_start=first)  # carries IPOPT's multipliers
+    assert first.dual is not None and second.status.is_success
+    assert second.iterations < first.iterations
+    np.testing.assert_allclose(second.states, first.states, atol=1e-5)
