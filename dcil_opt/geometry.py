@@ -74,18 +74,30 @@ def signed_distance_to_polyline(
 
     ``px``, ``py``: ``(..., n_points)``; ``polyline``: ``(..., n_vertices, 2)``. For every point
     the closest segment is selected anew (as the paper does at every correction step); the
-    distance is the Euclidean distance to that segment and its sign the side of that segment.
+    distance is the Euclidean distance to that segment. The side is the segment's side where the
+    point projects inside it, and the side of the vertex normal (the sum of the two adjacent
+    segments' normals) where it projects onto an end vertex, so points beyond a sharp corner get
+    the right sign too.
     """
     ax, ay = polyline[..., :-1, 0], polyline[..., :-1, 1]
     dx, dy = polyline[..., 1:, 0] - ax, polyline[..., 1:, 1] - ay
+    length = ops.hypot(dx, dy)
+    nx, ny = -dy / length, dx / length  # unit left normals of the segments
+    start_nx = nx + ops.concatenate([nx[..., :1], nx[..., :-1]], axis=-1)
+    start_ny = ny + ops.concatenate([ny[..., :1], ny[..., :-1]], axis=-1)
+    end_nx = nx + ops.concatenate([nx[..., 1:], nx[..., -1:]], axis=-1)
+    end_ny = ny + ops.concatenate([ny[..., 1:], ny[..., -1:]], axis=-1)
     # Points on axis -2, segments on axis -1.
-    rel_x = px[..., :, None] - ax[..., None, :]
-    rel_y = py[..., :, None] - ay[..., None, :]
-    length_sq = ops.maximum(dx * dx + dy * dy, SEGMENT_LENGTH_EPS)[..., None, :]
-    along = ops.clip((rel_x * dx[..., None, :] + rel_y * dy[..., None, :]) / length_sq, 0.0, 1.0)
-    off_x = rel_x - along * dx[..., None, :]
-    off_y = rel_y - along * dy[..., None, :]
-    distance = ops.hypot(off_x, off_y)
-    cross = dx[..., None, :] * rel_y - dy[..., None, :] * rel_x
-    signed = ops.where_nonnegative(cross, distance, -distance)
+    segment = lambda a: a[..., None, :]  # noqa: E731
+    rel_x = px[..., :, None] - segment(ax)
+    rel_y = py[..., :, None] - segment(ay)
+    length_sq = ops.maximum(segment(dx * dx + dy * dy), SEGMENT_LENGTH_EPS)
+    raw_along = (rel_x * segment(dx) + rel_y * segment(dy)) / length_sq
+    along = ops.clip(raw_along, 0.0, 1.0)
+    distance = ops.hypot(rel_x - along * segment(dx), rel_y - along * segment(dy))
+    inside_side = segment(nx) * rel_x + segment(ny) * rel_y
+    start_side = segment(start_nx) * rel_x + segment(start_ny) * rel_y
+    end_side = segment(end_nx) * (rel_x - segment(dx)) + segment(end_ny) * (rel_y - segment(dy))
+    side = ops.where_nonnegative(-raw_along, start_side, ops.where_nonnegative(raw_along - 1.0, end_side, inside_side))
+    signed = ops.where_nonnegative(side, distance, -distance)
     return ops.select_at_min(distance, signed)

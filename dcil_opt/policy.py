@@ -24,6 +24,7 @@ from .losses import SoftLossConfig, soft_loss
 from .networks import NetworkConfig, PlanningNetwork
 from .ops import TORCH
 from .transcription import TrajectoryNLP
+from .worlds.base import World
 
 METHODS = ("il", "sl", "dkm", "dkm-corr", "dcil")
 TRAJECTORY_METHODS = ("il", "sl")
@@ -76,9 +77,10 @@ def ego_to_world(local_states: torch.Tensor, initial_state: torch.Tensor) -> tor
 class Policy(nn.Module):
     """Network plus the method's decoding; ``forward`` returns y ``(B, n_y)`` in the world frame."""
 
-    def __init__(self, nlp: TrajectoryNLP, config: PolicyConfig, normalisation: dict[str, np.ndarray]):
+    def __init__(self, world: World, config: PolicyConfig, normalisation: dict[str, np.ndarray]):
         super().__init__()
-        self.nlp, self.config = nlp, config
+        self.world, self.nlp, self.config = world, world.nlp(), config
+        nlp = self.nlp
         self.network = PlanningNetwork(config.network)
         for name in ("measurement_mean", "measurement_std", "output_scale", "image_scale"):
             self.register_buffer(name, torch.as_tensor(normalisation[name], dtype=torch.float32))

@@ -118,7 +118,7 @@ def train(world: World, config: TrainingConfig, train_data: TrainingData,
     nlp = world.nlp()
     normalisation = normalisation_from(nlp, config.method, train_data.images, train_data.measurements,
                                        train_data.targets, train_data.parameters)
-    policy = Policy(nlp, config.policy_config(nlp, train_data), normalisation).to(config.device)
+    policy = Policy(world, config.policy_config(nlp, train_data), normalisation).to(config.device)
     optimiser = torch.optim.Adam(policy.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
     rng = np.random.default_rng(config.seed)
     log: list[dict[str, float]] = []
@@ -183,15 +183,18 @@ def load_checkpoint(path: str | Path, world: World | None = None) -> tuple[Polic
         raise ValueError(f"cannot read checkpoint {str(path)!r}: {error}") from None
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{str(path)!r} is not a dcil-opt checkpoint (format {CHECKPOINT_FORMAT})")
-    stored = payload["world"]
-    world_cls = WORLDS.get(stored["name"])
-    if world_cls is None:
-        raise ValueError(f"checkpoint {str(path)!r} is for unknown world {stored['name']!r}")
-    checkpoint_world = _rebuild_world(world_cls, stored["structure"])
+    try:
+        stored = payload["world"]
+        world_cls = WORLDS.get(stored["name"])
+        if world_cls is None:
+            raise ValueError(f"unknown world {stored['name']!r}")
+        checkpoint_world = _rebuild_world(world_cls, stored["structure"])
+        policy = Policy(checkpoint_world, payload["policy_config"], payload["normalisation"])
+        policy.load_state_dict(payload["state_dict"])
+    except (KeyError, TypeError, ValueError, RuntimeError) as error:
+        raise ValueError(f"checkpoint {str(path)!r} is damaged or from another version: {error}") from None
     if world is not None and world != checkpoint_world:
         raise ValueError(f"checkpoint {str(path)!r} was trained for {checkpoint_world}, not for {world}")
-    policy = Policy(checkpoint_world.nlp(), payload["policy_config"], payload["normalisation"])
-    policy.load_state_dict(payload["state_dict"])
     policy.eval()
     return policy, checkpoint_world, payload["log"]
 
@@ -206,10 +209,11 @@ def _plain(value: Any) -> Any:
 
 def _rebuild_world(world_cls: type, structure: dict[str, Any]) -> World:
     fields = {f.name: f for f in dataclasses.fields(world_cls)}
+    unknown = sorted(set(structure) - set(fields))
+    if unknown:  # a renamed field must not fall back to its default unnoticed
+        raise ValueError(f"{world_cls.__name__} has no fields {unknown}")
     values = {}
     for name, value in structure.items():
-        if name not in fields:
-            continue
         default = getattr(world_cls(), name)
         if dataclasses.is_dataclass(default):
             values[name] = type(default)(**value)

@@ -115,7 +115,7 @@ def _rollout_samples(env: Environment, expert) -> dict[str, np.ndarray] | None:
         raise ValueError(f"planner dt {world.dt} s is not a multiple of the simulator step {env.sim_dt} s")
     states = np.vstack([np.array([s.state for s in record.steps]), record.final_state[None]])
     controls = np.array([s.control for s in record.steps])
-    n = len(record.steps) - world.horizon * stride
+    n = len(record.steps) + 1 - world.horizon * stride  # len(steps) + 1 recorded states
     if n <= 0:
         return None
     index = np.arange(n)[:, None] + stride * np.arange(world.horizon + 1)[None]

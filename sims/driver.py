@@ -54,7 +54,7 @@ class RuleBasedDriver:
         wheelbase = world.vehicle.front_axle_to_centre + world.vehicle.rear_axle_to_centre
         steering = float(np.arctan2(2.0 * wheelbase * np.sin(alpha), lookahead))
         target_speed = min(world.speed_limit, self._curve_speed(route.centreline, s, v))
-        stop = env.next_stop(state, time_s)
+        stop = self._stop_to_make(env, state, time_s)
         if stop is not None:
             front = max(world.footprint.offsets) + world.footprint.radius
             room = max(stop[0] - s - front - c.stop_margin_m, 0.0)
@@ -65,6 +65,21 @@ class RuleBasedDriver:
             acceleration = min(acceleration, -(v**2) / (2.0 * room))
         control = np.array([acceleration, steering]) + self._next_noise(env.sim_dt)
         return Decision(control)
+
+    def _stop_to_make(self, env: DrivingEnvironment, state: np.ndarray, time_s: float) -> tuple[float, np.ndarray] | None:
+        """The line to stop at: the next light's when red, or yellow and stopping at the NLP's
+        yellow deceleration is possible (a driver who went on at yellow keeps going)."""
+        light = env.next_light(time_s)
+        if light is None:
+            return None
+        s_line, points, colour = light
+        if colour == "red":
+            return s_line, points
+        if colour == "yellow":
+            room = s_line - env.arclength - max(env.world.footprint.offsets) - env.world.footprint.radius
+            if room >= state[3] ** 2 / (2 * env.config.yellow_deceleration):
+                return s_line, points
+        return None
 
     def _curve_speed(self, centreline: np.ndarray, s: float, v: float) -> float:
         """Speed that keeps the lateral acceleration in bounds over the braking distance ahead."""

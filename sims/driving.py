@@ -81,6 +81,7 @@ class DrivingEnvironment(Environment):
         self.time_limit_s = self.route.length_m / (0.5 * self.world.speed_limit) + 60.0
         self._arclength = polyline_arclength(self.route.centreline)
         self._s, self._lateral = 0.0, 0.0
+        self.start_arclength_m = 5.0  # where the car is spawned along the route
 
     # --- the route frame ---------------------------------------------------------------------
     def locate(self, state: np.ndarray) -> tuple[float, float]:
@@ -94,8 +95,9 @@ class DrivingEnvironment(Environment):
 
     def initial_state(self) -> np.ndarray:
         e = self.episode
-        self._s, self._lateral = 5.0, e.lateral_offset_m
-        return self.route.start_state(e.start_speed, e.lateral_offset_m, e.heading_offset_rad, at_m=5.0)
+        self._s, self._lateral = self.start_arclength_m, e.lateral_offset_m
+        return self.route.start_state(e.start_speed, e.lateral_offset_m, e.heading_offset_rad,
+                                      at_m=self.start_arclength_m)
 
     def initial_control(self) -> np.ndarray:
         return np.zeros(2)
@@ -124,26 +126,27 @@ class DrivingEnvironment(Environment):
         self._s = float(arclength)
 
     def active_stop_line(self, state: np.ndarray, time_s: float) -> np.ndarray | None:
-        """The stop line the NLP gets: the next one ahead whose light demands a stop, else None."""
-        stop = self.next_stop(state, time_s)
-        return None if stop is None else stop[1]
+        """The stop line the NLP gets: the next light's line when it is red and full braking still
+        stops the car before it, or yellow and ``yellow_deceleration`` does. A line the car can no
+        longer stop before (it went on at yellow) is not imposed: the NLP would only be infeasible;
+        running the red is counted by :meth:`judge`."""
+        light = self.next_light(time_s)
+        if light is None:
+            return None
+        s_line, points, colour = light
+        room = s_line - self._s - max(self.world.footprint.offsets) - self.world.footprint.radius
+        braking = {"red": -self.world.acceleration_bounds[0], "yellow": self.config.yellow_deceleration}
+        if colour in braking and room >= state[3] ** 2 / (2 * braking[colour]):
+            return points
+        return None
 
-    def next_stop(self, state: np.ndarray, time_s: float) -> tuple[float, np.ndarray] | None:
-        """(arclength, points) of the next stop line ahead whose light demands a stop: red, or
-        yellow when ``yellow_deceleration`` still stops the car before it."""
-        front = max(self.world.footprint.offsets)
-        s_front = self._s + front
+    def next_light(self, time_s: float) -> tuple[float, np.ndarray, str] | None:
+        """(arclength, stop-line points, colour) of the first light ahead whose line the car's front
+        circle centre has not passed, within ``stop_line_lookahead_m``."""
+        s_front = self._s + max(self.world.footprint.offsets)
         for s_line, line in self.route.stop_lines:
-            if s_line < s_front or s_line > s_front + self.config.stop_line_lookahead_m:
-                continue
-            light = self.town.light_state(line.junction, line.axis, time_s)
-            if light == "red":
-                return s_line, line.points
-            if light == "yellow":
-                room = s_line - s_front - self.world.footprint.radius
-                if room >= state[3] ** 2 / (2 * self.config.yellow_deceleration):
-                    return s_line, line.points
-            return None  # the first light ahead decides
+            if s_front <= s_line <= s_front + self.config.stop_line_lookahead_m:
+                return s_line, line.points, self.town.light_state(line.junction, line.axis, time_s)
         return None
 
     def instance(self, state, previous_control, time_s, with_image=False):
@@ -219,7 +222,7 @@ class DrivingEnvironment(Environment):
                 events.append("red_light")
         if self.off_road(state):
             events.append("collision_layout")
-        return tuple(events), self._s
+        return tuple(events), self._s - self.start_arclength_m  # progress from the spawn point
 
     def outcome(self, state, time_s, history: list[StepRecord]):
         if history and "collision_layout" in history[-1].events:
@@ -236,5 +239,6 @@ class DrivingEnvironment(Environment):
         return None
 
     def info(self):
-        return {"route_length_m": self.route.length_m, "planner_dt_s": self.world.dt,
+        # The length the metrics complete: from the spawn point to the end.
+        return {"route_length_m": self.route.length_m - self.start_arclength_m, "planner_dt_s": self.world.dt,
                 "town": f"{self.town.family}{self.town.seed}"}

@@ -14,7 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
-from dcil_opt import NUMPY, Dynamics, Plan, Planner
+from dcil_opt import NUMPY, Dynamics, Plan, Planner, SolveStatus
 
 from .environment import Environment, EpisodeRecord, Outcome, StepRecord
 from .trackers import Tracker
@@ -77,9 +77,12 @@ class PlannerController:
         nlp = instance.world.nlp()
         warm_start = shifted_plan(self._last[0], time_s - self._last[1], state, nlp) if self._last else None
         plan = self.planner.plan(instance, warm_start)
-        if plan.status.is_success:
+        if plan.status.is_success or plan.status is SolveStatus.FALLBACK:
+            # A FALLBACK plan is the planner's own flagged substitute (the hybrid's DCIL plan):
+            # followed, and recorded as such.
             self._last = (plan, time_s)
-            return Decision(self._follow(plan, 0.0, state, env), plan)
+            fallback = "planner_fallback" if plan.status is SolveStatus.FALLBACK else None
+            return Decision(self._follow(plan, 0.0, state, env), plan, fallback)
         if self.failure_policy is FailurePolicy.RAISE:
             raise PlannerFailure(f"{self.planner.name}: {plan.status.value} at t = {time_s:.2f} s")
         if self.failure_policy is FailurePolicy.KEEP_PREVIOUS and self._last is not None:
@@ -101,7 +104,8 @@ def shifted_plan(plan: Plan, elapsed_s: float, state: np.ndarray, nlp) -> Plan:
     times = elapsed_s + np.arange(nlp.horizon) * nlp.dt
     index = np.minimum((times / nlp.dt + 1e-9).astype(int), nlp.horizon - 1)
     controls = np.asarray(plan.controls)[index]
-    return Plan(nlp.unroll(np.asarray(state, float), controls, NUMPY), controls, plan.status)
+    # The multipliers are passed on unshifted: a solver that warm-starts duals gets a close guess.
+    return Plan(nlp.unroll(np.asarray(state, float), controls, NUMPY), controls, plan.status, dual=plan.dual)
 
 
 def rk4_step(dynamics: Dynamics, state: np.ndarray, control: np.ndarray, duration: float, substep: float) -> np.ndarray:

@@ -98,8 +98,8 @@ def run(argv: Sequence[str]) -> int:
         raise UsageError(f"--model: {error}") from None
     try:
         plan = planner.plan(instance, warm_start)
-    except ValueError as error:  # e.g. a warm start of the wrong shape
-        raise UsageError(f"--warm-start: {error}") from None
+    except ValueError as error:  # input the planner cannot use: a warm start or an observation of the wrong shape
+        raise UsageError(str(error)) from None
     text = json.dumps(plan.to_dict(), indent=2) + "\n"
     if args.out:
         write_atomic(args.out, text)

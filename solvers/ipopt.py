@@ -40,12 +40,15 @@ class IpoptOptions:
     tol: float = 1e-8
     constr_viol_tol: float = 1e-8
     acceptable_tol: float = 1e-6
+    # IPOPT's default (1e-2) would let an "acceptable" hard solution violate a lane by 1 cm.
+    acceptable_constr_viol_tol: float = 1e-6
     max_wall_time_s: float = 30.0
     linear_solver: str = "mumps"
     # Adaptive barrier updates: on the driving NLP's kinks (closest-segment switches) the
     # monotone default was seen to cycle to max_iter where adaptive converged in ~20 iterations.
     mu_strategy: str = "adaptive"
-    # Warm start (DESIGN §5): only applied when a warm start with multipliers is given.
+    # Warm start (DESIGN §5): compiled into the solver, so it applies to every solve; give these
+    # options to a planner that is handed warm starts with multipliers.
     warm_start_init_point: bool = False
     mu_init: float | None = None
     warm_start_bound_push: float | None = None
@@ -58,6 +61,7 @@ class IpoptOptions:
             "tol": self.tol,
             "constr_viol_tol": self.constr_viol_tol,
             "acceptable_tol": self.acceptable_tol,
+            "acceptable_constr_viol_tol": self.acceptable_constr_viol_tol,
             "max_wall_time": self.max_wall_time_s,
             "linear_solver": self.linear_solver,
             "mu_strategy": self.mu_strategy,

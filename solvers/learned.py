@@ -61,13 +61,20 @@ class LearnedPlanner(PlannerBase):
 
     def _plan_many(self, instances: list[ProblemInstance]) -> list[Plan]:
         nlp = self.policy.nlp
+        network = self.policy.config.network
+        image_shape = (network.image_channels, network.image_size, network.image_size)
         for instance in instances:
-            if instance.world.nlp() is not nlp:
+            if instance.world != self.policy.world:
                 raise ValueError(f"planner {self.name!r}: the instance's world {instance.world} is not the "
                                  "structure its checkpoint was trained for")
             observation = instance.observation
             if observation is None or observation.image is None or observation.measurement is None:
-                raise ValueError("instance.observation: a learned planner needs an image and a measurement")
+                raise ValueError("image, measurement: a learned planner needs both in the instance")
+            if np.shape(observation.image) != image_shape:
+                raise ValueError(f"image: the checkpoint expects shape {image_shape}, got {np.shape(observation.image)}")
+            if np.shape(observation.measurement) != (network.measurement_size,):
+                raise ValueError(f"measurement: the checkpoint expects {network.measurement_size} numbers, "
+                                 f"got {np.shape(observation.measurement)}")
         images = torch.as_tensor(np.stack([i.observation.image for i in instances]))
         measurements = torch.as_tensor(np.stack([i.observation.measurement for i in instances]), dtype=torch.float32)
         p = np.stack([i.parameter_vector for i in instances])

@@ -96,18 +96,24 @@ class QpSafetyLayer(PlannerBase):
         qp = self._problem(instance.world)
         p = instance.parameter_vector
         target = plan_vector(nlp, warm_start) if warm_start is not None else default_guess(nlp, instance)
-        qp.target.value = target
         point, status, iterations, solver_time = target, SolveStatus.SOLVED, 0, 0.0
         rounds: list[str] = []
-        for _ in range(self.options.sqp_iterations):
-            self._linearise(nlp, qp, point, p)
-            round_status, message = self._solve(qp)
+        if np.all(np.isfinite(target)):
+            qp.target.value = target
+        else:  # e.g. a diverged learned plan: nothing to linearise around
+            status = SolveStatus.NUMERICAL_ERROR
+            rounds.append("non-finite plan to correct")
+        for _ in range(self.options.sqp_iterations if status.is_success else 0):
+            if not self._linearise(nlp, qp, point, p):
+                status = SolveStatus.NUMERICAL_ERROR
+                rounds.append("non-finite linearisation")
+                break
+            status, message = self._solve(qp)
             rounds.append(message)
             stats = qp.problem.solver_stats
             iterations += int(stats.num_iters or 0) if stats is not None else 0
             solver_time += float(stats.solve_time or 0.0) if stats is not None else 0.0
-            status = round_status
-            if not round_status.is_success:
+            if not status.is_success:
                 break
             point = np.asarray(qp.y.value, float)
         g = np.asarray(nlp.casadi.inequalities(point, p)).ravel()
@@ -128,14 +134,18 @@ class QpSafetyLayer(PlannerBase):
         )
 
     @staticmethod
-    def _linearise(nlp: TrajectoryNLP, qp: _LinearisedProblem, point: np.ndarray, p: np.ndarray) -> None:
+    def _linearise(nlp: TrajectoryNLP, qp: _LinearisedProblem, point: np.ndarray, p: np.ndarray) -> bool:
+        """Set the QP's data at ``point``; False (nothing set) when any of it is not finite."""
         functions = nlp.casadi
         jac_h = np.asarray(functions.jacobian_equalities(point, p))
         jac_g = np.asarray(functions.jacobian_inequalities(point, p))
-        qp.jac_h.value = jac_h
-        qp.offset_h.value = np.asarray(functions.equalities(point, p)).ravel() - jac_h @ point
-        qp.jac_g.value = jac_g
-        qp.offset_g.value = np.asarray(functions.inequalities(point, p)).ravel() - jac_g @ point
+        offset_h = np.asarray(functions.equalities(point, p)).ravel() - jac_h @ point
+        offset_g = np.asarray(functions.inequalities(point, p)).ravel() - jac_g @ point
+        if not all(np.all(np.isfinite(a)) for a in (jac_h, jac_g, offset_h, offset_g)):
+            return False
+        qp.jac_h.value, qp.offset_h.value = jac_h, offset_h
+        qp.jac_g.value, qp.offset_g.value = jac_g, offset_g
+        return True
 
     def _solve(self, qp: _LinearisedProblem) -> tuple[SolveStatus, str]:
         options = self.options

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
@@ -115,3 +116,27 @@ def test_vehicle_footprint_numbers():
     footprint = Footprint.vehicle(4.909, 2.112)
     np.testing.assert_allclose(footprint.offsets, [-1.840875, -0.613625, 0.613625, 1.840875])
     assert abs(footprint.radius - math.hypot(4.909 / 8, 2.112 / 2)) < 1e-12
+
+
+def test_sign_beyond_a_sharp_corner():
+    """Closest to the tip of a 135-degree turn from outside: the point is on the right."""
+    polyline = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    value = signed_distance_to_polyline(np.array([1.5]), np.array([0.2]), polyline, NUMPY)[0]
+    assert value == pytest.approx(-np.hypot(0.5, 0.2))
+
+
+@given(angles=st.lists(st.floats(0, 2 * math.pi), min_size=3, max_size=8, unique=True),
+       radius=st.floats(1.0, 20.0), px=st.floats(-30, 30), py=st.floats(-30, 30))
+def test_sign_is_inside_outside_of_a_counter_clockwise_convex_polygon(angles, radius, px, py):
+    angles = np.sort(angles)
+    assume(np.min(np.diff(np.r_[angles, angles[0] + 2 * math.pi])) > 0.1)
+    vertices = radius * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    # Counter-clockwise, so the interior is on the left; start and end at the middle of the
+    # closing edge, so that every corner lies between two segments.
+    middle = 0.5 * (vertices[-1] + vertices[0])
+    polyline = np.vstack([middle, vertices, middle])
+    value = signed_distance_to_polyline(np.array([px]), np.array([py]), polyline, NUMPY)[0]
+    assume(abs(value) > 1e-6)
+    from matplotlib.path import Path
+
+    assert (value > 0) == Path(np.vstack([vertices, vertices[:1]])).contains_point((px, py))

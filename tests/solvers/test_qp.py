@@ -84,3 +84,10 @@ def test_warm_start_of_the_wrong_shape_is_a_clear_error(robot_instance):
     bad = Plan(np.zeros((3, 3)), np.zeros((2, 2)), SolveStatus.SOLVED)
     with pytest.raises(ValueError, match="warm start has states"):
         QpSafetyLayer().plan(robot_instance, bad)
+
+
+def test_a_non_finite_plan_is_a_status_not_an_exception(robot_instance):
+    nan_plan = Plan(np.full((11, 3), np.nan), np.zeros((10, 2)), SolveStatus.SOLVED)
+    plan = QpSafetyLayer().plan(robot_instance, nan_plan)
+    assert plan.status is SolveStatus.NUMERICAL_ERROR
+    assert plan.diagnostics["qp_statuses"] == ["non-finite plan to correct"]
