@@ -90,18 +90,14 @@ class _Recorder:
         return self.expert.act(env, state, previous_control, time_s)
 
 
-def _episodes(spec: DatasetSpec) -> list[tuple[Environment, Any]]:
-    """(environment, expert) per episode, seeded from the spec."""
+def _episode(spec: DatasetSpec, i: int) -> tuple[Environment, Any]:
+    """(environment, expert) of episode ``i``, seeded from the spec."""
     if spec.world == "robot":
-        return [(RobotEnvironment(generate_robot_episode(spec.seed * 100_003 + i, spec.robot_episodes)), DwaExpert())
-                for i in range(spec.n_episodes)]
-    pairs = []
-    for i in range(spec.n_episodes):
-        episode = DrivingEpisode(spec.town_family, spec.seed + i % spec.n_towns, spec.seed * 100_003 + i,
-                                 spec.route_length_m)
-        driver = RuleBasedDriver(DriverConfig(**{**asdict(spec.driver), "seed": spec.seed * 7919 + i}))
-        pairs.append((DrivingEnvironment(episode), driver))
-    return pairs
+        return RobotEnvironment(generate_robot_episode(spec.seed * 100_003 + i, spec.robot_episodes)), DwaExpert()
+    episode = DrivingEpisode(spec.town_family, spec.seed + i % spec.n_towns, spec.seed * 100_003 + i,
+                             spec.route_length_m)
+    driver = RuleBasedDriver(DriverConfig(**{**asdict(spec.driver), "seed": spec.seed * 7919 + i}))
+    return DrivingEnvironment(episode), driver
 
 
 def _rollout_samples(env: Environment, expert) -> dict[str, np.ndarray] | None:
@@ -179,8 +175,7 @@ class Dataset:
 
     def _environment(self, episode: int) -> DrivingEnvironment:
         if episode not in self._environments:
-            env, _ = _episodes(self.spec)[episode]
-            self._environments[episode] = env
+            self._environments[episode] = _episode(self.spec, episode)[0]
         return self._environments[episode]
 
 
@@ -222,8 +217,8 @@ def build_dataset(spec: DatasetSpec, cache_dir: str | Path,
 
 def _build_arrays(spec: DatasetSpec, progress) -> dict[str, np.ndarray]:
     chunks, obstacles, offsets = [], [], [0]
-    pairs = _episodes(spec)
-    for i, (env, expert) in enumerate(pairs):
+    for i in range(spec.n_episodes):
+        env, expert = _episode(spec, i)
         samples = _rollout_samples(env, expert)
         if spec.world == "robot":
             obstacles.append(env.episode.obstacles)
@@ -234,7 +229,7 @@ def _build_arrays(spec: DatasetSpec, progress) -> dict[str, np.ndarray]:
             chunk["episode"] = np.full(int(keep.sum()), i)
             chunks.append(chunk)
         if progress is not None:
-            progress(i + 1, len(pairs))
+            progress(i + 1, spec.n_episodes)
     if not chunks:
         return {"parameters": np.zeros((0, 0)), "episode": np.zeros(0, int)}
     arrays = {name: np.concatenate([c[name] for c in chunks]) for name in chunks[0]}

@@ -158,8 +158,9 @@ class DrivingEnvironment(Environment):
                                    observation=observation)
 
     def measurement(self, state: np.ndarray, previous_control: np.ndarray) -> np.ndarray:
-        """Paper SDE measurement: ego-frame velocity [v_x, v_y] (m/s), acceleration [a_x, a_y]
-        (m/s^2) and the speed limit (m/s)."""
+        """Paper SDE measurement: velocity in the body frame [v_x, v_y] (m/s, from the slip angle of
+        the previous steering), acceleration [a_x, a_y] (m/s^2: the previous longitudinal command,
+        along the velocity, and the centripetal v * yaw rate) and the speed limit (m/s)."""
         vehicle = self.world.vehicle
         ratio = vehicle.rear_axle_to_centre / (vehicle.front_axle_to_centre + vehicle.rear_axle_to_centre)
         beta = np.arctan(ratio * np.tan(previous_control[1]))
