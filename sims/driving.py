@@ -7,7 +7,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from dcil_opt import DrivingWorld, Observation, ProblemInstance
+from dcil_opt import DrivingWorld, Observation
 
 from .environment import Environment, Outcome, StepRecord
 from .geometry import polyline_arclength, project_on_polyline, resample_polyline
