@@ -94,8 +94,14 @@ def signed_distance_to_polyline(
     length_sq = ops.maximum(segment(dx * dx + dy * dy), SEGMENT_LENGTH_EPS)
     raw_along = (rel_x * segment(dx) + rel_y * segment(dy)) / length_sq
     along = ops.clip(raw_along, 0.0, 1.0)
-    distance = ops.hypot(rel_x - along * segment(dx), rel_y - along * segment(dy))
     inside_side = segment(nx) * rel_x + segment(ny) * rel_y
+    # Where the point projects inside the segment the distance is the perpendicular |n . rel|,
+    # linear in the point: the Euclidean form has the same value but a Hessian that blows up as
+    # the point nears the line, and the training-time correction differentiates through it.
+    end_distance = ops.hypot(rel_x - along * segment(dx), rel_y - along * segment(dy))
+    inside_distance = ops.where_nonnegative(inside_side, inside_side, -inside_side)
+    distance = ops.where_nonnegative(-raw_along, end_distance,
+                                     ops.where_nonnegative(raw_along - 1.0, end_distance, inside_distance))
     start_side = segment(start_nx) * rel_x + segment(start_ny) * rel_y
     end_side = segment(end_nx) * (rel_x - segment(dx)) + segment(end_ny) * (rel_y - segment(dy))
     side = ops.where_nonnegative(-raw_along, start_side, ops.where_nonnegative(raw_along - 1.0, end_side, inside_side))

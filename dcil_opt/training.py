@@ -138,7 +138,7 @@ def train(world: World, config: TrainingConfig, train_data: TrainingData,
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
-            running, batches = running + float(loss), batches + 1
+            running, batches = running + float(loss.detach()), batches + 1
         metrics = evaluate(policy, validation_data, device=config.device)
         log.append({"epoch": float(epoch + 1), "train_loss": running / max(batches, 1),
                     **{f"val_{k}": v for k, v in metrics.items()}})

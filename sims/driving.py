@@ -181,6 +181,19 @@ class DrivingEnvironment(Environment):
     def brake_control(self, state, previous_control):
         return np.array([self.world.acceleration_bounds[0], 0.0])
 
+    def constraint_violation(self, state, progress_m=0.0):
+        """How far (m) the worst footprint circle reaches over the lane corridor's boundaries
+        (the NLP's ``lane_corridor`` rows, measured against the route's lane)."""
+        footprint = self.world.footprint
+        centres = state[:2] + np.outer(footprint.offsets, [np.cos(state[2]), np.sin(state[2])])
+        s = progress_m + self.start_arclength_m
+        reach = max(abs(o) for o in footprint.offsets) + footprint.radius + 10.0
+        lo = max(int(np.searchsorted(self._arclength, s - reach)) - 1, 0)
+        hi = min(int(np.searchsorted(self._arclength, s + reach)) + 1, len(self._arclength))
+        _, lateral = project_on_polyline(centres, self.route.centreline[lo:hi])
+        half = self.town.config.lane_width_m / 2
+        return float(max(0.0, np.max(np.abs(lateral) + footprint.radius - half)))
+
     def off_road(self, state: np.ndarray) -> bool:
         """A footprint circle's centre is off the road surface (a layout collision): farther than a
         lane width from every road centreline and outside every junction area (a disc of the

@@ -99,6 +99,11 @@ class Environment(ABC):
         do not reverse it) put right. Default: unchanged."""
         return state
 
+    def constraint_violation(self, state: np.ndarray, progress_m: float) -> float:
+        """How far (m) the vehicle at ``state`` is outside the NLP's feasible set of positions
+        (``progress_m`` as :meth:`judge` returned it, to locate the vehicle). Default: 0."""
+        return 0.0
+
     def brake_control(self, state: np.ndarray, previous_control: np.ndarray) -> np.ndarray:
         """The failure policy "brake": the control that brings the vehicle to a stop."""
         return np.zeros_like(previous_control)

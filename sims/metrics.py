@@ -182,3 +182,38 @@ def driving_summary(records: Sequence[EpisodeRecord]) -> dict[str, float]:
         "wrong_lane_m": float(sum(m.wrong_lane_m for m in metrics)),
         "km_driven": float(km),
     }
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """How an episode that starts outside the feasible set comes back into it."""
+
+    start_violation_m: float
+    max_violation_m: float
+    integrated_violation_m_s: float  # integral of the violation over time
+    recovered: bool  # back inside (violation <= tolerance) and staying there to the episode's end
+    time_to_recover_s: float | None  # None when it never recovered
+
+
+def recovery(violations: Sequence[float], dt: float, tolerance: float = 1e-3, hold_s: float = 1.0,
+             reached_goal: bool = False) -> Recovery:
+    """Recovery from a violation series sampled every ``dt`` s (the simulator step).
+
+    The vehicle has recovered at the first sample after which every sample is within
+    ``tolerance``, provided it then stays inside for at least ``hold_s`` (or the episode ends at
+    its goal); a return inside in the last moments of a timed-out episode does not count.
+    """
+    values = np.asarray(violations, float)
+    if values.size == 0:
+        raise ValueError("recovery needs at least one sample")
+    outside = np.flatnonzero(values > tolerance)
+    first_inside = 0 if outside.size == 0 else int(outside[-1]) + 1
+    held = (values.size - first_inside) * dt >= hold_s - 1e-9
+    recovered = first_inside < values.size and (held or reached_goal)
+    return Recovery(
+        start_violation_m=float(values[0]),
+        max_violation_m=float(values.max()),
+        integrated_violation_m_s=float(values.sum() * dt),
+        recovered=bool(recovered),
+        time_to_recover_s=first_inside * dt if recovered else None,
+    )

@@ -179,6 +179,14 @@ class RobotEnvironment(Environment):
         distance = np.hypot(obstacles[:, 0] - state[0], obstacles[:, 1] - state[1])
         return bool(np.any(distance < self.world.robot_radius + obstacles[:, 2]))
 
+    def constraint_violation(self, state, progress_m=0.0):
+        """Depth (m) of the robot inside the nearest safety distance r_robot + r_j + margin."""
+        obstacles = self.episode.obstacles
+        if obstacles.size == 0:
+            return 0.0
+        distance = np.hypot(obstacles[:, 0] - state[0], obstacles[:, 1] - state[1])
+        return float(max(0.0, np.max(self.episode.safety_distance() - distance)))
+
     def goal_distance(self, state: np.ndarray) -> float:
         return float(np.hypot(*(state[:2] - self.episode.goal)))
 

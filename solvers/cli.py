@@ -19,7 +19,7 @@ import numpy as np
 from dcil_opt import InstanceError, Plan, SolveStatus, load_instance
 
 from .base import available_planners, make_planner
-from .learned import MODEL_METHODS
+from .learned import MODEL_METHODS, OPTIONAL_MODEL_METHODS
 
 EXIT_USAGE = 2
 
@@ -93,7 +93,8 @@ def run(argv: Sequence[str]) -> int:
     instance = load_instance(args.instance)
     warm_start = read_plan(args.warm_start) if args.warm_start else None
     try:
-        planner = make_planner(args.method, model=args.model) if args.method in MODEL_METHODS else make_planner(args.method)
+        takes_model = args.method in MODEL_METHODS or (args.method in OPTIONAL_MODEL_METHODS and args.model)
+        planner = make_planner(args.method, model=args.model) if takes_model else make_planner(args.method)
     except ValueError as error:  # an unreadable or mismatched checkpoint
         raise UsageError(f"--model: {error}") from None
     try:

@@ -24,6 +24,7 @@ from dcil_opt.training import load_checkpoint
 
 from .base import PlannerBase, group_violations, register
 from .ipopt import IpoptOptions, IpoptPlanner, SoftConstraints
+from .qp import QpOptions, QpSafetyLayer
 
 # Warm-start settings for IPOPT handed primal and dual values of a near-solution (DESIGN §5, "Hybrid").
 HYBRID_IPOPT = IpoptOptions(warm_start_init_point=True, mu_init=1e-4, warm_start_bound_push=1e-6,
@@ -139,6 +140,30 @@ class HybridPlanner(PlannerBase):
                        diagnostics={**diagnostics, "ipopt_status": refined.status.value})
 
 
+class SafetyLayeredPlanner(PlannerBase):
+    """A learned planner's plan projected by the QP safety layer (``qp`` with a model).
+
+    When the QP fails, the learned plan is returned with status ``fallback`` and
+    ``fallback_used``, as the hybrid does with IPOPT.
+    """
+
+    name = "qp"
+    needs_image = True
+
+    def __init__(self, learned: LearnedPlanner, layer: QpSafetyLayer):
+        self.learned, self.layer = learned, layer
+
+    def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
+        proposal = self.learned.plan(instance)
+        corrected = self.layer.plan(instance, proposal)
+        diagnostics = {**corrected.diagnostics, "learned_violations": dict(proposal.violations),
+                       "learned_time_s": proposal.solve_time_s, "learned_method": self.learned.name}
+        if corrected.status.is_success:
+            return replace(corrected, diagnostics=diagnostics)
+        return replace(proposal, status=SolveStatus.FALLBACK, fallback_used=True, iterations=corrected.iterations,
+                       diagnostics={**diagnostics, "qp_status": corrected.status.value})
+
+
 def _learned_factory(method: str):
     def factory(model: str | Path | None = None, policy: Policy | None = None) -> LearnedPlanner:
         if policy is None:
@@ -160,7 +185,7 @@ def _make_hybrid(model: str | Path | None = None, policy: Policy | None = None,
                  options: IpoptOptions | None = None) -> HybridPlanner:
     """DCIL + IPOPT with hard constraints."""
     return HybridPlanner(_learned_factory("dcil")(model, policy), IpoptPlanner(options),
-                         IpoptPlanner(options or HYBRID_IPOPT))
+                         IpoptPlanner(_with_warm_start(options)))
 
 
 @register("hybrid-soft")
@@ -169,7 +194,29 @@ def _make_hybrid_soft(model: str | Path | None = None, policy: Policy | None = N
     """DCIL + IPOPT with L1 slacks."""
     soft = soft or SoftConstraints()
     return HybridPlanner(_learned_factory("dcil")(model, policy), IpoptPlanner(options, soft),
-                         IpoptPlanner(options or HYBRID_IPOPT, soft))
+                         IpoptPlanner(_with_warm_start(options), soft))
 
 
-MODEL_METHODS = ("il", "sl", "dkm", "dkm-corr", "dcil", "hybrid", "hybrid-soft")
+def _with_warm_start(options: IpoptOptions | None) -> IpoptOptions:
+    """``options`` (or the defaults) with the hybrid's warm-start settings on top."""
+    if options is None:
+        return HYBRID_IPOPT
+    warm = ("warm_start_init_point", "mu_init", "warm_start_bound_push", "warm_start_mult_bound_push")
+    return replace(options, **{name: getattr(HYBRID_IPOPT, name) for name in warm})
+
+
+@register("qp")
+def _make_qp(options: QpOptions | None = None, model: str | Path | None = None,
+             policy: Policy | None = None) -> PlannerBase:
+    """Linearised QP safety layer (OSQP via cvxpy): on the warm start, or, given a model, on
+    that model's plan (the studies use DKM's)."""
+    layer = QpSafetyLayer(options)
+    if model is None and policy is None:
+        return layer
+    if policy is None:
+        policy, _, _ = load_checkpoint(model)
+    return SafetyLayeredPlanner(LearnedPlanner(policy), layer)
+
+
+MODEL_METHODS = ("il", "sl", "dkm", "dkm-corr", "dcil", "hybrid", "hybrid-soft")  # a model is required
+OPTIONAL_MODEL_METHODS = ("qp",)  # a model is optional

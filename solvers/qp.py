@@ -20,7 +20,7 @@ import osqp
 
 from dcil_opt import Plan, ProblemInstance, SolveStatus, TrajectoryNLP, World
 
-from .base import PlannerBase, default_guess, group_violations, plan_vector, register
+from .base import PlannerBase, default_guess, group_violations, plan_vector
 
 # OSQP 1.0 renamed "polish" to "polishing".
 POLISH_OPTION = "polishing" if int(osqp.__version__.split(".")[0]) >= 1 else "polish"
@@ -163,8 +163,3 @@ class QpSafetyLayer(PlannerBase):
             return SolveStatus.NUMERICAL_ERROR, f"solver error: {error}"
         return CVXPY_STATUS.get(qp.problem.status, SolveStatus.NUMERICAL_ERROR), str(qp.problem.status)
 
-
-@register("qp")
-def _make_qp(options: QpOptions | None = None) -> QpSafetyLayer:
-    """Linearised QP safety layer (OSQP via cvxpy)."""
-    return QpSafetyLayer(options)

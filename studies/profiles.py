@@ -12,6 +12,13 @@ from sims.raster import RasterSpec
 
 PROFILES = ("smoke", "default", "paper")
 
+# gamma of the correction. The paper's 1e-3 is stable for the robot, but gradient descent on the
+# driving penalty needs gamma < 2 / lambda_max, and the largest eigenvalue of its Hessian in the
+# controls [a (m/s^2), delta (rad)] is 1.7e4-1.1e5 on smoke samples: at 1e-3 the five steps
+# amplify errors ~1e10-fold (gradient norm 1.4e9 against 7e3 without correction) and training
+# diverges. 1e-5 keeps gamma * lambda_max near 1.
+CORRECTION_STEP = {"robot": 1e-3, "driving": 1e-5}
+
 
 @dataclass(frozen=True)
 class TrainingSetup:
@@ -48,7 +55,8 @@ def training_setup(world: str, method: str, profile: str, seed: int = 0, device:
                           route_length_m=80.0 if profile == "smoke" else 200.0, raster=_raster(world, image_px))
     batch_size = 16 if profile == "smoke" else 64  # smoke data sets hold a few dozen samples
     training = TrainingConfig(method, epochs=epochs, batch_size=batch_size, learning_rate=1e-3, seed=seed, loss=loss,
-                              correction=CorrectionConfig(step_size=1e-3, n_steps=5), device=device, **network)
+                              correction=CorrectionConfig(step_size=CORRECTION_STEP[world], n_steps=5), device=device,
+                              **network)
     return TrainingSetup(dataset, training)
 
 

@@ -1,0 +1,137 @@
+"""The multi-page PDF report and its loose files.
+
+``Report.write(out)`` writes ``out/report.pdf`` (a title page with the study's configuration,
+then every table and figure with its caption underneath), ``out/figures/NAME.pdf`` (one vector
+file per figure, for papers) and ``out/tables/NAME.tex`` / ``NAME.csv``. Every file is written
+under a temporary name and renamed, so a partial file never carries a final name.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import textwrap
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+import matplotlib.pyplot as plt
+from matplotlib.backends.backend_pdf import PdfPages
+from matplotlib.figure import Figure
+
+from .style import report_style
+from .tables import Table
+
+PAGE_SIZE_IN = (8.27, 11.69)  # A4 portrait
+
+
+@dataclass
+class _FigureItem:
+    name: str
+    figure: Figure
+    caption: str
+
+
+@dataclass
+class Report:
+    """A study's report: a title, title-page facts, then tables and figures in the order added."""
+
+    title: str
+    facts: Mapping[str, str]  # e.g. study, profile, seeds, date, versions, git commit
+    items: list[Table | _FigureItem] = field(default_factory=list)
+
+    def add_table(self, table: Table) -> None:
+        self.items.append(table)
+
+    def add_figure(self, name: str, figure: Figure, caption: str) -> None:
+        if not caption.strip():
+            raise ValueError(f"figure {name!r}: every figure needs a caption")
+        self.items.append(_FigureItem(name, figure, caption))
+
+    @property
+    def page_count(self) -> int:
+        return 1 + len(self.items)
+
+    def write(self, out: str | Path) -> list[Path]:
+        """Write the PDF report, the figure files and the table files; returns their paths."""
+        out = Path(out)
+        written: list[Path] = []
+        with report_style():
+            for item in self.items:
+                if isinstance(item, Table):
+                    written.append(_atomic_text(out / "tables" / f"{item.name}.tex", item.to_latex()))
+                    written.append(_atomic_text(out / "tables" / f"{item.name}.csv", item.to_csv()))
+                else:
+                    written.append(_atomic_figure(out / "figures" / f"{item.name}.pdf", item.figure))
+            target = out / "report.pdf"
+            temporary = _temporary(target)
+            try:
+                with PdfPages(temporary, metadata={"Title": self.title, "Creator": "dcil-opt reports"}) as pdf:
+                    title_page = self._title_page()
+                    pdf.savefig(title_page)
+                    plt.close(title_page)
+                    for item in self.items:
+                        page = _page(item.figure() if isinstance(item, Table) else item.figure,
+                                     item.caption, getattr(item, "name", ""))
+                        pdf.savefig(page, bbox_inches="tight", pad_inches=0.3)
+                        plt.close(page)
+                os.replace(temporary, target)
+            finally:
+                if os.path.exists(temporary):
+                    os.unlink(temporary)
+            written.append(target)
+        for item in self.items:
+            if isinstance(item, _FigureItem):
+                plt.close(item.figure)
+        return written
+
+    def _title_page(self) -> Figure:
+        page = plt.figure(figsize=PAGE_SIZE_IN)
+        page.text(0.1, 0.9, self.title, fontsize=16, weight="bold", va="top")
+        y = 0.84
+        for key, value in self.facts.items():
+            lines = textwrap.wrap(str(value), 80) or [""]
+            page.text(0.1, y, f"{key}:", fontsize=9, weight="bold", va="top")
+            for line in lines:
+                page.text(0.32, y, line, fontsize=9, va="top", family="monospace")
+                y -= 0.022
+            y -= 0.006
+        return page
+
+
+def _page(content: Figure, caption: str, name: str) -> Figure:
+    """``content`` with its caption underneath; the page is cropped to both when saved (the loose
+    figure file was written before, without the caption)."""
+    width, _ = content.get_size_inches()
+    lines = textwrap.wrap((f"{name}: " if name else "") + caption, int(width * 15))
+    content.text(0.0, -0.03, "\n".join(lines), fontsize=8, va="top", ha="left", transform=content.transFigure)
+    return content
+
+
+def _temporary(target: Path) -> str:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    handle, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    os.close(handle)
+    return name
+
+
+def _atomic_text(target: Path, text: str) -> Path:
+    temporary = _temporary(target)
+    try:
+        Path(temporary).write_text(text)
+        os.replace(temporary, target)
+    finally:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+    return target
+
+
+def _atomic_figure(target: Path, figure: Figure) -> Path:
+    temporary = _temporary(target)
+    try:
+        figure.savefig(temporary, format="pdf", bbox_inches="tight")
+        os.replace(temporary, target)
+    finally:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+    return target

@@ -1,0 +1,148 @@
+"""Tables: one object rendered as a PDF page, as LaTeX (booktabs) and as CSV.
+
+A cell is a string, a number, or a :class:`MeanStd`. LaTeX and the PDF show a ``MeanStd`` as
+``mean ± std``; the CSV keeps numbers machine-readable, with a ``COLUMN std`` column next to it.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+from typing import Sequence, Union
+
+import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
+
+from .style import FIGURE_WIDTH_IN
+
+
+@dataclass(frozen=True)
+class MeanStd:
+    mean: float
+    std: float
+
+
+Cell = Union[str, int, float, MeanStd, None]
+
+
+@dataclass(frozen=True)
+class Table:
+    """A captioned table. ``columns`` name the columns (units in brackets, e.g. ``"GRR [%]"``)."""
+
+    name: str  # file stem: tables/NAME.tex and tables/NAME.csv
+    caption: str
+    columns: tuple[str, ...]
+    rows: tuple[tuple[Cell, ...], ...]
+    digits: int = 2
+
+    def __post_init__(self) -> None:
+        if not self.name or any(c in self.name for c in "/\\ "):
+            raise ValueError(f"Table.name must be a plain file stem, got {self.name!r}")
+        for row in self.rows:
+            if len(row) != len(self.columns):
+                raise ValueError(f"Table {self.name!r}: a row has {len(row)} cells for {len(self.columns)} columns")
+
+    def formatted_rows(self) -> list[list[str]]:
+        return [[format_cell(cell, self.digits) for cell in row] for row in self.rows]
+
+    def to_latex(self) -> str:
+        """A booktabs ``table`` environment with the caption and a ``tab:NAME`` label."""
+        spec = "l" + "r" * (len(self.columns) - 1)
+        header = " & ".join(latex_escape(c) for c in self.columns) + r" \\"
+        body = [" & ".join(latex_escape(c).replace("±", r"$\pm$") for c in row) + r" \\"
+                for row in self.formatted_rows()]
+        return "\n".join([
+            r"\begin{table}[t]", r"\centering", rf"\caption{{{latex_escape(self.caption)}}}",
+            rf"\label{{tab:{self.name}}}", rf"\begin{{tabular}}{{{spec}}}", r"\toprule", header, r"\midrule",
+            *body, r"\bottomrule", r"\end{tabular}", r"\end{table}", "",
+        ])
+
+    def to_csv(self) -> str:
+        stats = [any(isinstance(row[i], MeanStd) for row in self.rows) for i in range(len(self.columns))]
+        header: list[str] = []
+        for column, has_std in zip(self.columns, stats):
+            header += [column, f"{column} std"] if has_std else [column]
+        buffer = io.StringIO()
+        writer = csv.writer(buffer, lineterminator="\n")
+        writer.writerow(header)
+        for row in self.rows:
+            line: list[object] = []
+            for cell, has_std in zip(row, stats):
+                if isinstance(cell, MeanStd):
+                    line += [_number(cell.mean), _number(cell.std)]
+                else:
+                    line += [_number(cell), ""] if has_std else [_number(cell)]
+            writer.writerow(line)
+        return buffer.getvalue()
+
+    def figure(self) -> Figure:
+        """The table drawn on a figure (for the PDF report)."""
+        rows = self.formatted_rows()
+        height = 0.6 + 0.25 * (len(rows) + 1)
+        figure, axes = plt.subplots(figsize=(FIGURE_WIDTH_IN, height))
+        axes.axis("off")
+        drawn = axes.table(cellText=rows or [[""] * len(self.columns)], colLabels=list(self.columns),
+                           loc="center", cellLoc="right", colLoc="right")
+        drawn.auto_set_font_size(False)
+        drawn.set_fontsize(7 if len(self.columns) > 7 else 8)
+        drawn.auto_set_column_width(list(range(len(self.columns))))
+        for (row, _), cell in drawn.get_celld().items():
+            cell.set_linewidth(0.0)
+            if row == 0:
+                cell.set_text_props(weight="bold")
+        return figure
+
+
+def format_cell(cell: Cell, digits: int = 2) -> str:
+    if cell is None:
+        return "–"
+    if isinstance(cell, MeanStd):
+        return f"{_fixed(cell.mean, digits)} ± {_fixed(cell.std, digits)}"
+    if isinstance(cell, bool):
+        return "yes" if cell else "no"
+    if isinstance(cell, int):
+        return str(cell)
+    if isinstance(cell, float):
+        return _fixed(cell, digits)
+    return str(cell)
+
+
+def _fixed(value: float, digits: int) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    if math.isinf(value):
+        return "∞" if value > 0 else "-∞"
+    if value != 0 and abs(value) < 10 ** -digits:
+        return f"{value:.1e}"
+    return f"{value:.{digits}f}"
+
+
+def _number(cell: Cell) -> object:
+    if cell is None or (isinstance(cell, float) and math.isnan(cell)):
+        return ""
+    return repr(cell) if isinstance(cell, float) else cell
+
+
+_LATEX_SPECIAL = {"&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_", "{": r"\{", "}": r"\}",
+                  "~": r"\textasciitilde{}", "^": r"\textasciicircum{}", "\\": r"\textbackslash{}",
+                  "≤": r"$\leq$", "≥": r"$\geq$", "↑": r"$\uparrow$", "↓": r"$\downarrow$", "–": "--",
+                  "∞": r"$\infty$"}
+
+
+def latex_escape(text: str) -> str:
+    """``text`` with LaTeX's special characters escaped (``±`` is left for the caller)."""
+    return "".join(_LATEX_SPECIAL.get(c, c) for c in text)
+
+
+def mean_std_rows(methods: Sequence[str], columns: Sequence[str], summaries: dict) -> tuple[tuple[Cell, ...], ...]:
+    """Rows ``(method, MeanStd...)`` from ``summaries[method][metric] = {"mean", "std"}``."""
+    rows = []
+    for method in methods:
+        cells: list[Cell] = [method]
+        for column in columns:
+            summary = summaries[method].get(column)
+            cells.append(None if summary is None else MeanStd(summary["mean"], summary["std"]))
+        rows.append(tuple(cells))
+    return tuple(rows)

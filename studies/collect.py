@@ -1,0 +1,103 @@
+"""From episode results to the ``worlds`` part of results.json, and the shared report pieces."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from reports import Bar, MeanStd, Series, Table, method_sort_key
+
+from .episodes import EpisodeResult
+from .results import summarise_rows
+
+ROBOT_METRICS = ("goal_reached", "collision", "duration_s", "kcv_count", "kcv_percent")
+DRIVING_METRICS = ("success", "driving_score", "route_completion_percent", "infraction_penalty_percent",
+                   "collision", "distance_km")
+START_METRICS = ("first_step_failed", "first_step_infeasible", "recovered", "time_to_recover_s", "max_violation_m",
+                 "integrated_violation_m_s", "failed_steps")
+
+
+def group(results: Iterable[EpisodeResult], key: str = "method") -> dict[str, dict[str, list[EpisodeResult]]]:
+    """Results by world, then by ``row[key]``, in the report's method order."""
+    grouped: dict[str, dict[str, list[EpisodeResult]]] = defaultdict(lambda: defaultdict(list))
+    for result in results:
+        grouped[result.row["world"]][result.row[key]].append(result)
+    return {world: {name: grouped[world][name] for name in sorted(grouped[world], key=method_sort_key)}
+            for world in ("robot", "driving") if world in grouped}
+
+
+def worlds_section(grouped: Mapping[str, Mapping[str, Sequence[EpisodeResult]]],
+                   metrics: Mapping[str, Sequence[str]]) -> dict[str, Any]:
+    """``{world: {"methods": {method: {"metrics": summaries, "episodes": rows}}}}``."""
+    section: dict[str, Any] = {}
+    for world, methods in grouped.items():
+        section[world] = {"methods": {}}
+        for method, results in methods.items():
+            rows = [r.row for r in results]
+            section[world]["methods"][method] = {"metrics": summarise_rows(rows, metrics[world]), "episodes": rows}
+    return section
+
+
+def per_km(rows: Sequence[Mapping[str, Any]]) -> dict[str, float]:
+    """Infractions per km driven over all of a method's routes (the paper's Table II rates)."""
+    km = sum(r.get("distance_km", 0.0) for r in rows)
+    names = ("collision_layout", "red_light", "blocked", "outside_lane", "wrong_lane")
+    return {f"{name}_per_km": (sum(r.get(f"{name}_count", 0) for r in rows) / km if km > 0 else float("nan"))
+            for name in names}
+
+
+def cell(summary: Mapping[str, Any] | None, scale: float = 1.0) -> MeanStd | None:
+    if summary is None or summary.get("mean") is None:
+        return None
+    return MeanStd(summary["mean"] * scale, (summary["std"] or 0.0) * scale)
+
+
+def metric_table(name: str, caption: str, section: Mapping[str, Any],
+                 columns: Sequence[tuple[str, str, float]]) -> Table:
+    """Methods as rows; ``columns`` are ``(header, metric, scale)`` (scale 100 turns a rate into %)."""
+    methods = section["methods"]
+    rows = []
+    for method, entry in methods.items():
+        rows.append((method, *[cell(entry["metrics"].get(metric), scale) for _, metric, scale in columns]))
+    return Table(name, caption, ("method", *[header for header, _, _ in columns]), tuple(rows))
+
+
+def metric_bars(section: Mapping[str, Any], metric: str, scale: float = 1.0,
+                error: str = "ci95") -> list[Bar]:
+    """One bar per method: the mean, with the 95 % CI half-width (or the std) as error bar."""
+    bars = []
+    for method, entry in section["methods"].items():
+        summary = entry["metrics"].get(metric) or {}
+        mean = summary.get("mean")
+        if mean is None:
+            bars.append(Bar(method, method, float("nan")))
+            continue
+        if error == "ci95":
+            half = (summary["ci95_high"] - summary["ci95_low"]) / 2
+        else:
+            half = summary["std"] or 0.0
+        bars.append(Bar(method, method, mean * scale, half * scale))
+    return bars
+
+
+def mean_violation_series(results_by_method: Mapping[str, Sequence[EpisodeResult]]) -> list[Series]:
+    """Per method, the violation over time averaged over its episodes (shorter ones padded with
+    their last value), with the min-max band."""
+    series = []
+    for method, results in results_by_method.items():
+        traces = [r.trace.violation_m for r in results if len(r.trace.violation_m)]
+        if not traces:
+            continue
+        length = max(len(t) for t in traces)
+        padded = np.array([np.pad(t, (0, length - len(t)), mode="edge") for t in traces])
+        dt = _dt(results[0])
+        x = np.arange(length) * dt
+        series.append(Series(method, method, x, padded.mean(axis=0), band=(padded.min(axis=0), padded.max(axis=0))))
+    return series
+
+
+def _dt(result: EpisodeResult) -> float:
+    time_s = result.trace.time_s
+    return float(time_s[1] - time_s[0]) if len(time_s) > 1 else 0.1

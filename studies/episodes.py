@@ -1,0 +1,225 @@
+"""Closed-loop episodes of the studies: scenarios, the controller of each method, per-episode rows.
+
+A :class:`EpisodeTask` is self-contained and picklable (a scenario, a method and the cache paths
+of the models it needs), so any executor can run it; :func:`run_episode_task` returns an
+:class:`EpisodeResult`: a JSON-ready row of metrics and a small trace for the figures.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from dcil_opt import SolveStatus
+from sims import RobotEnvironment, generate_robot_episode
+from sims.driver import DriverConfig, RuleBasedDriver
+from sims.driving import DrivingEnvironment, DrivingEnvironmentConfig, DrivingEpisode
+from sims.dwa import DwaExpert
+from sims.environment import EpisodeRecord, Outcome
+from sims.metrics import driving_episode_metrics, kinematic_violations, recovery
+from sims.raster import RasterSpec
+from sims.robot import RobotEnvironmentConfig, RobotEpisodeConfig
+from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, run_episode
+from sims.trackers import UnicycleFlatnessTracker, VehiclePidTracker
+from solvers import IpoptOptions, make_planner
+
+from .models import load_policy
+
+# Which trained model each learned method plans with (dkm-corr and qp reuse DKM; the hybrids DCIL).
+MODEL_OF = {"il": "il", "sl": "sl", "dkm": "dkm", "dkm-corr": "dkm", "dcil": "dcil", "hybrid": "dcil",
+            "hybrid-soft": "dcil", "qp": "dkm"}
+DIRECT_METHODS = ("ipopt", "ipopt-soft")
+ALL_METHODS = ("ipopt", "ipopt-soft", "qp", "il", "sl", "dkm", "dkm-corr", "dcil", "hybrid", "hybrid-soft")
+# A real-time budget for IPOPT in the closed loop: a warm-started feasible step needs ~10-40
+# iterations (50 at most seen, soft, from the wrong lane), while proving a wrong-lane start
+# infeasible took up to 500 (1.1 s per step). A solve stopped by the cap is reported as max_iter,
+# a failure like any other.
+STUDY_IPOPT = IpoptOptions(max_iter=60, max_wall_time_s=2.0)
+TEST_SEED_OFFSET = 900_000  # robot test episodes never share a seed with the data sets' episodes
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop start (lengths in m, angles in rad, times in s)."""
+
+    world: str  # "robot" or "driving"
+    seed: int  # robot: the episode's seed; driving: the route's seed
+    town_seed: int = 0  # driving: which test town
+    route_length_m: float = 200.0  # driving
+    lateral_offset_m: float = 0.0  # driving: +4 m is the opposite lane's centre
+    heading_offset_rad: float = 0.0  # driving
+    start_speed: float = 0.0  # driving, m/s
+    margin_depth_m: float = 0.0  # robot: start this deep inside an added obstacle's safety margin
+    time_limit_s: float | None = None  # None: the world's own limit
+
+    @property
+    def label(self) -> str:
+        if self.world == "robot":
+            return f"robot-{self.seed}" + (f"-margin{self.margin_depth_m:.2f}" if self.margin_depth_m else "")
+        return (f"driving-test{self.town_seed}-route{self.seed}-lat{self.lateral_offset_m:+.1f}"
+                f"-yaw{self.heading_offset_rad:+.2f}")
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    scenario: Scenario
+    method: str  # a backend name, or "expert"
+    models: Mapping[str, str] = field(default_factory=dict)  # trained method -> checkpoint path
+    raster: RasterSpec | None = None  # the learned planners' image spec
+    seed: int = 0  # the training seed of the models
+
+
+@dataclass(frozen=True)
+class EpisodeTrace:
+    """What the figures need of an episode: the executed poses, the violation and two plans."""
+
+    time_s: np.ndarray
+    states: np.ndarray  # (n + 1, n_x) executed, including the final state
+    violation_m: np.ndarray  # per step (see Environment.constraint_violation)
+    first_plan: np.ndarray | None  # planned states at t = 0
+    recovery_plan: np.ndarray | None  # planned states when it recovered (or at the end)
+    recovery_index: int | None
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    row: dict[str, Any]
+    trace: EpisodeTrace
+
+
+def environment(scenario: Scenario, raster: RasterSpec | None = None):
+    """The closed-loop environment of a scenario (the robot's added obstacle included)."""
+    if scenario.world == "robot":
+        config = RobotEpisodeConfig(time_limit_s=scenario.time_limit_s or RobotEpisodeConfig().time_limit_s)
+        episode = generate_robot_episode(TEST_SEED_OFFSET + scenario.seed, config)
+        if scenario.margin_depth_m > 0:
+            episode = _with_margin_obstacle(episode, scenario.margin_depth_m)
+        env_config = RobotEnvironmentConfig(raster=raster) if raster is not None else RobotEnvironmentConfig()
+        return RobotEnvironment(episode, env_config)
+    if scenario.world == "driving":
+        episode = DrivingEpisode("test", scenario.town_seed, scenario.seed, scenario.route_length_m,
+                                 scenario.lateral_offset_m, scenario.heading_offset_rad, scenario.start_speed)
+        config = DrivingEnvironmentConfig(raster=raster) if raster is not None else DrivingEnvironmentConfig()
+        return DrivingEnvironment(episode, config)
+    raise ValueError(f"Scenario.world must be 'robot' or 'driving', got {scenario.world!r}")
+
+
+def _with_margin_obstacle(episode, depth: float):
+    """The episode with a 1 m obstacle ahead-left of the start, the robot ``depth`` m inside its
+    safety distance r_robot + r + margin (but not touching it: depth < margin)."""
+    world = episode.world
+    if not 0 < depth < world.obstacle_margin:
+        raise ValueError(f"Scenario.margin_depth_m must be in (0, {world.obstacle_margin}) m, got {depth}")
+    radius = 1.0
+    bearing = episode.start[2] + np.pi / 4
+    distance = world.robot_radius + radius + world.obstacle_margin - depth
+    centre = episode.start[:2] + distance * np.array([np.cos(bearing), np.sin(bearing)])
+    return dataclasses.replace(episode, obstacles=np.vstack([episode.obstacles, [*centre, radius]]))
+
+
+def controller(task: EpisodeTask):
+    """The method's controller: an expert, or its planner with the world's tracker (brake on failure)."""
+    world = task.scenario.world
+    if task.method == "expert":
+        return DwaExpert() if world == "robot" else RuleBasedDriver(DriverConfig())
+    if task.method in DIRECT_METHODS:
+        planner = make_planner(task.method, options=STUDY_IPOPT)
+    else:
+        trained = MODEL_OF.get(task.method)
+        if trained is None:
+            raise ValueError(f"method: unknown method {task.method!r}")
+        if trained not in task.models:
+            raise ValueError(f"method {task.method!r} needs a trained {trained!r} model")
+        options = {"options": STUDY_IPOPT} if task.method.startswith("hybrid") else {}
+        planner = make_planner(task.method, policy=load_policy(task.models[trained]), **options)
+    tracker = UnicycleFlatnessTracker() if world == "robot" else VehiclePidTracker()
+    return PlannerController(planner, tracker, FailurePolicy.BRAKE)
+
+
+def run_episode_task(task: EpisodeTask) -> EpisodeResult:
+    """Run one closed-loop episode and measure it. A planner that raises is a failed episode
+    (outcome ``planner_error`` with the message), never a crashed study."""
+    env = environment(task.scenario, task.raster)
+    max_steps = None if task.scenario.time_limit_s is None else int(round(task.scenario.time_limit_s / env.sim_dt))
+    started = time.perf_counter()
+    try:
+        record = run_episode(env, controller(task), SimulatorConfig(max_steps=max_steps))
+    except Exception as error:  # noqa: BLE001 - a backend's bug must end this episode, not the study
+        return _error_result(task, env, f"{type(error).__name__}: {error}")
+    return measure(task, env, record, time.perf_counter() - started)
+
+
+def measure(task: EpisodeTask, env, record: EpisodeRecord, wall_s: float) -> EpisodeResult:
+    """The per-episode row and trace of a finished episode."""
+    steps = record.steps
+    violations = np.array([env.constraint_violation(s.state, steps[i - 1].progress_m if i else 0.0)
+                           for i, s in enumerate(steps)] or [0.0])
+    rec = recovery(violations, record.sim_dt, reached_goal=record.outcome is Outcome.GOAL)
+    statuses = [s.status for s in steps if s.status is not None]
+    solve_ms = np.array([1e3 * s.solve_time_s for s in steps if s.status is not None])
+    row: dict[str, Any] = {
+        "episode_id": task.scenario.label, "seed": task.seed, "method": task.method, "world": task.scenario.world,
+        "scenario": dataclasses.asdict(task.scenario), "outcome": record.outcome.value, "steps": len(steps),
+        "duration_s": record.duration_s,
+        "first_status": statuses[0].value if statuses else "expert",
+        "first_step_infeasible": bool(statuses and statuses[0] is SolveStatus.INFEASIBLE),
+        "first_step_failed": bool(statuses and not statuses[0].is_success),
+        "failed_steps": sum(s.fallback is not None for s in steps),
+        "infeasible_steps": sum(s is SolveStatus.INFEASIBLE for s in statuses),
+        "start_violation_m": rec.start_violation_m, "max_violation_m": rec.max_violation_m,
+        "integrated_violation_m_s": rec.integrated_violation_m_s, "recovered": rec.recovered,
+        "time_to_recover_s": rec.time_to_recover_s,
+        "timing": {"wall_s": wall_s,
+                   "solve_ms_p50": float(np.median(solve_ms)) if solve_ms.size else None,
+                   "solve_ms_p95": float(np.percentile(solve_ms, 95)) if solve_ms.size else None},
+    }
+    if task.scenario.world == "robot":
+        kcv = kinematic_violations(record)
+        row.update(goal_reached=record.outcome is Outcome.GOAL,
+                   collision=record.outcome is Outcome.COLLISION or any("collision" in s.events for s in steps),
+                   kcv_count=kcv.count, kcv_checks=kcv.checks, kcv_percent=kcv.percent)
+    else:
+        metrics = driving_episode_metrics(record)
+        row.update(success=metrics.success, driving_score=metrics.driving_score,
+                   route_completion_percent=metrics.route_completion_percent,
+                   infraction_penalty_percent=100.0 * metrics.infraction_penalty, distance_km=metrics.distance_km,
+                   outside_lane_m=metrics.outside_lane_m, wrong_lane_m=metrics.wrong_lane_m,
+                   collision=metrics.infractions["collision_layout"] > 0,
+                   **{f"{name}_count": count for name, count in metrics.infractions.items()})
+    index = None if rec.time_to_recover_s is None else min(int(round(rec.time_to_recover_s / record.sim_dt)),
+                                                           len(steps) - 1)
+    plans = [s.plan_states for s in steps]
+    trace = EpisodeTrace(
+        time_s=np.arange(len(violations)) * record.sim_dt,
+        states=np.vstack([np.array([s.state for s in steps]).reshape(-1, len(record.final_state)),
+                          record.final_state[None]]),
+        violation_m=violations,
+        first_plan=plans[0] if plans else None,
+        recovery_plan=(plans[index] if index is not None else plans[-1]) if plans else None,
+        recovery_index=index,
+    )
+    return EpisodeResult(row, trace)
+
+
+def _error_result(task: EpisodeTask, env, message: str) -> EpisodeResult:
+    state = env.initial_state()
+    violation = env.constraint_violation(state, 0.0)
+    row: dict[str, Any] = {
+        "episode_id": task.scenario.label, "seed": task.seed, "method": task.method, "world": task.scenario.world,
+        "scenario": dataclasses.asdict(task.scenario), "outcome": Outcome.PLANNER_ERROR.value, "steps": 0,
+        "duration_s": 0.0, "first_status": "error", "first_step_infeasible": False, "first_step_failed": True, "failed_steps": 0,
+        "infeasible_steps": 0, "start_violation_m": violation, "max_violation_m": violation,
+        "integrated_violation_m_s": 0.0, "recovered": False, "time_to_recover_s": None, "error": message,
+        "collision": False, "timing": {"wall_s": 0.0, "solve_ms_p50": None, "solve_ms_p95": None},
+    }
+    if task.scenario.world == "robot":
+        row.update(goal_reached=False, kcv_count=0, kcv_checks=0, kcv_percent=0.0)
+    else:
+        row.update(success=False, driving_score=0.0, route_completion_percent=0.0, infraction_penalty_percent=100.0,
+                   distance_km=0.0, outside_lane_m=0.0, wrong_lane_m=0.0)
+    trace = EpisodeTrace(np.zeros(1), state[None], np.array([violation]), None, None, None)
+    return EpisodeResult(row, trace)

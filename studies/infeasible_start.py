@@ -1,0 +1,227 @@
+"""Robustness to infeasible initial states (paper §V-B, Q2; DESIGN §6):
+``python -m studies.infeasible_start``.
+
+Every backend drives closed loop from the same infeasible starts: the car spawned towards or on
+the opposite lane (lateral offsets up to its centre, with heading offsets), the robot spawned
+inside an obstacle's safety margin. Reported per method: the first step's solver status,
+the recovery rate (every footprint circle back inside the corridor / margin, and staying there),
+the time to recover, maximum and integrated violation, collisions and route completion.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Sequence
+
+import numpy as np
+
+from reports import Path2D, Report, Table, TrajectoryPanel, bar_chart, line_plot, trajectory_panels
+from reports.figures import Series
+
+from .collect import (DRIVING_METRICS, ROBOT_METRICS, START_METRICS, group, mean_violation_series, metric_bars,
+                      metric_table, worlds_section)
+from .episodes import ALL_METHODS, MODEL_OF, EpisodeResult, EpisodeTask, Scenario, environment, run_episode_task
+from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
+
+STUDY = "infeasible_start"
+DEFAULT_SEEDS = {"smoke": 1, "default": 1, "paper": 3}
+TRAINED = ("il", "sl", "dkm", "dcil")
+
+
+def scenarios(profile: str) -> list[Scenario]:
+    """The infeasible starts of a profile (the same for every method)."""
+    if profile == "smoke":
+        return [Scenario("robot", 0, margin_depth_m=0.05, time_limit_s=1.5),
+                Scenario("driving", 0, route_length_m=40.0, lateral_offset_m=4.0, time_limit_s=1.0)]
+    robot_episodes, depths, robot_time = (6, (0.03, 0.06, 0.09), 15.0) if profile == "default" else (
+        76, (0.03, 0.06, 0.09), 40.0)
+    robot = [Scenario("robot", i, margin_depth_m=depths[i % len(depths)], time_limit_s=robot_time)
+             for i in range(robot_episodes)]
+    if profile == "default":
+        starts = [(0, 1.0, 0.0), (0, 2.0, 0.0), (0, 3.0, 0.0), (0, 4.0, 0.0), (1, 2.5, 0.3), (1, 4.0, -0.3)]
+        driving_time, route = 8.0, 60.0
+    else:
+        starts = [(r, lat, yaw) for r in range(25) for lat in (1.0, 2.0, 3.0, 4.0) for yaw in (-0.3, 0.0, 0.3)]
+        driving_time, route = 12.0, 100.0
+    driving = [Scenario("driving", r, route_length_m=route, lateral_offset_m=lat, heading_offset_rad=yaw,
+                        time_limit_s=driving_time) for r, lat, yaw in starts]
+    return robot + driving
+
+
+def run(run: StudyRun) -> list[str]:
+    options = run.options
+    starts = scenarios(options.profile)
+    worlds = sorted({s.world for s in starts})
+    setups = [run.setup(world, method, seed) for world in worlds for seed in options.seeds for method in TRAINED]
+    models = run.train(setups)
+    paths = {(s.dataset.world, s.training.seed, m.method): str(m.path) for s, m in zip(setups, models)}
+    rasters = {s.dataset.world: s.dataset.raster_spec for s in setups}
+    tasks = []
+    for scenario in starts:
+        for method in ALL_METHODS:
+            learned = method in MODEL_OF
+            for seed in (options.seeds if learned else options.seeds[:1]):
+                chosen = {m: paths[(scenario.world, seed, m)] for m in TRAINED} if learned else {}
+                tasks.append(EpisodeTask(scenario, method, chosen, rasters[scenario.world], seed))
+    with run.phase("episodes"):
+        results = run.executor.map(run_episode_task, tasks, "episodes")
+    grouped = group(results)
+    metrics = {"robot": START_METRICS + ROBOT_METRICS, "driving": START_METRICS + DRIVING_METRICS}
+    section = worlds_section(grouped, metrics)
+    config = {"scenarios": starts, "methods": ALL_METHODS, "trained": TRAINED,
+              "models": {f"{w}/seed{s}/{m}": p for (w, s, m), p in paths.items()},
+              "training": {f"{s.dataset.world}/{s.training.method}": s.training for s in setups[:len(TRAINED) * 2]},
+              "recovery": "violation <= 1e-3 m from then on, held >= 1 s (or to the goal)"}
+    result = document(run, section, config)
+    report = Report("Robustness to infeasible initial states", title_facts(result))
+    for world in section:
+        report.add_table(_table(world, section[world]))
+    for world in section:
+        report.add_figure(f"robustness_{world}", _robustness_figure(world, grouped[world], starts),
+                          _robustness_caption(world))
+    report.add_figure("recovery_rate", bar_chart(
+        [(world, metric_bars(section[world], "recovered", 100.0)) for world in section], "recovery rate [%]",
+        ylim=(0, 105)),
+        "Recovery rate per method (mean over starts and seeds; error bars: 95 % CI). A start has recovered "
+        "when every footprint circle is back inside the corridor (driving) or outside every safety margin "
+        "(robot) and stays there for at least 1 s, or until the goal.")
+    report.add_figure("violation_over_time", line_plot(
+        [(world, mean_violation_series(grouped[world])) for world in section], "time [s]",
+        "constraint violation [m]"),
+        "Violation of the feasible set over time, mean over starts (bands: min-max). Driving: how far the "
+        "worst footprint circle reaches over the lane boundaries; robot: depth inside the safety margin.")
+    report.add_figure("success_vs_offset", line_plot(
+        [(world, _success_vs_offset(world, grouped[world])) for world in section],
+        "start offset [m] (driving: lateral; robot: depth in the margin)", "recovery rate [%]", ylim=(-5, 105)),
+        "Recovery rate against how far outside the feasible set the start is.")
+    write_outputs(run, result, config, report)
+    return _summary(section)
+
+
+def _table(world: str, section) -> Table:
+    columns = [("first-step fail [%]", "first_step_failed", 100.0), ("infeasible [%]", "first_step_infeasible", 100.0),
+               ("recovered [%]", "recovered", 100.0), ("t recover [s]", "time_to_recover_s", 1.0),
+               ("max viol. [m]", "max_violation_m", 1.0), ("int. viol. [m s]", "integrated_violation_m_s", 1.0),
+               ("collision [%]", "collision", 100.0)]
+    if world == "driving":
+        columns.append(("route compl. [%]", "route_completion_percent", 1.0))
+    else:
+        columns.append(("goal [%]", "goal_reached", 100.0))
+    return metric_table(f"infeasible_start_{world}",
+                        f"Infeasible starts, {world} world: first-step solver failures (any failed status) and "
+                        "infeasible reports, recovery, violation and task metrics, mean ± std over starts "
+                        "(and seeds). The hard ipopt is reported as failing where it fails; the closed loop then "
+                        "brakes.", section, columns)
+
+
+def _robustness_caption(world: str) -> str:
+    what = ("the car spawned on the opposite lane" if world == "driving"
+            else "the robot spawned inside an obstacle's safety margin (grey: obstacles, dotted: margins)")
+    return (f"Robustness ({world}): {what}. Left: t = 0 s, with the first plan (dashed) and the footprint "
+            "circles; right: when the method recovered (or at the end), with the executed path (solid) and the "
+            "plan of that moment. One row per method.")
+
+
+FIGURE_METHODS = ("ipopt", "ipopt-soft", "dcil")
+
+
+def _robustness_figure(world: str, by_method, starts: Sequence[Scenario]):
+    """Paper-style panels for the start with the largest offset: t = 0 and after recovery."""
+    candidates = [s for s in starts if s.world == world]
+    key = (lambda s: (abs(s.lateral_offset_m), -abs(s.heading_offset_rad))) if world == "driving" else (
+        lambda s: s.margin_depth_m)
+    scenario = max(candidates, key=key)
+    env = environment(scenario)
+    panels = []
+    for method in [m for m in FIGURE_METHODS if m in by_method]:
+        result = next(r for r in by_method[method] if r.row["episode_id"] == scenario.label)
+        panels += _panels(world, env, method, result)
+    return trajectory_panels(panels, rows=max(1, len(panels) // 2))
+
+
+def _panels(world: str, env, method: str, result: EpisodeResult) -> list[TrajectoryPanel]:
+    trace = result.trace
+    index = trace.recovery_index if trace.recovery_index is not None else len(trace.states) - 2
+    index = max(0, min(index, len(trace.states) - 1))
+    moments = [(0, trace.first_plan, "t = 0 s"),
+               (index, trace.recovery_plan, f"t = {index * 0.1:.1f} s" + (" (recovered)" if trace.recovery_index
+                                                                           is not None else " (end)"))]
+    panels = []
+    for k, plan, title in moments:
+        state = trace.states[k]
+        paths = [Path2D(trace.states[:k + 1, :2], "executed", method, "-", 1.4)] if k else []
+        if plan is not None:
+            paths.append(Path2D(np.asarray(plan)[:, :2], "planned", method, "--", 1.0))
+        centres, radius = _footprint(env, state)
+        window = _window(trace.states[:, :2], plan, state)
+        if world == "driving":
+            route = env.route
+            from sims.town import offset_polyline
+
+            half = env.town.config.lane_width_m / 2
+            boundaries = [route.right_boundary(), route.left_boundary(),
+                          offset_polyline(route.centreline, 3 * half)]
+            panels.append(TrajectoryPanel(f"{method}, {title}", boundaries=boundaries,
+                                          footprints=[(centres, radius, method)], paths=paths, window=window))
+        else:
+            obstacles = env.episode.obstacles
+            margins = obstacles.copy()
+            margins[:, 2] += env.world.obstacle_margin + env.world.robot_radius
+            paths += [Path2D(_circle(o), "safety distance" if i == 0 else "_margin", None, ":", 0.6)
+                      for i, o in enumerate(margins)]
+            panels.append(TrajectoryPanel(f"{method}, {title}", obstacles=obstacles,
+                                          footprints=[(centres, radius, method)], paths=paths, window=window))
+    return panels
+
+
+def _footprint(env, state: np.ndarray) -> tuple[np.ndarray, float]:
+    footprint = env.world.footprint
+    centres = state[:2] + np.outer(footprint.offsets, [np.cos(state[2]), np.sin(state[2])])
+    return centres, footprint.radius
+
+
+def _circle(obstacle: np.ndarray) -> np.ndarray:
+    angle = np.linspace(0, 2 * np.pi, 60)
+    return np.c_[obstacle[0] + obstacle[2] * np.cos(angle), obstacle[1] + obstacle[2] * np.sin(angle)]
+
+
+def _window(executed: np.ndarray, plan, state: np.ndarray, margin: float = 6.0):
+    points = [executed, state[None, :2]] + ([np.asarray(plan)[:, :2]] if plan is not None else [])
+    stacked = np.vstack(points)
+    low, high = stacked.min(axis=0) - margin, stacked.max(axis=0) + margin
+    return float(low[0]), float(high[0]), float(low[1]), float(high[1])
+
+
+def _success_vs_offset(world: str, by_method) -> list[Series]:
+    offset = (lambda row: abs(row["scenario"]["lateral_offset_m"])) if world == "driving" else (
+        lambda row: row["scenario"]["margin_depth_m"])
+    series = []
+    for method, results in by_method.items():
+        values: dict[float, list[float]] = {}
+        for result in results:
+            values.setdefault(round(offset(result.row), 3), []).append(float(result.row["recovered"]))
+        x = np.array(sorted(values))
+        series.append(Series(method, method, x, np.array([100.0 * np.mean(values[v]) for v in x]), marker="o"))
+    return series
+
+
+def _summary(section) -> list[str]:
+    lines = []
+    for world, entry in section.items():
+        lines.append(f"{world}: method: first-step failed / infeasible, recovered, time to recover, max violation")
+        for method, data in entry["methods"].items():
+            m = data["metrics"]
+            fmt = lambda name, scale=1.0, unit="": ("   n/a" if m[name]["mean"] is None  # noqa: E731
+                                                    else f"{m[name]['mean'] * scale:6.1f}{unit}")
+            lines.append(f"  {method:<12} {fmt('first_step_failed', 100, '%')} / {fmt('first_step_infeasible', 100, '%')}"
+                         f"  {fmt('recovered', 100, '%')}  {fmt('time_to_recover_s', 1, ' s')}"
+                         f"  {fmt('max_violation_m', 1, ' m')}")
+    return lines
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run_main(STUDY, __doc__.split("\n\n")[0], DEFAULT_SEEDS, run, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,139 @@
+"""Trained models, cached by a hash of everything that determines them and shared by studies.
+
+The key covers the data set (its own content key), the training configuration (method, loss and
+its norm, correction, network, epochs, seed, device) and the checkpoint format, so a second study
+that needs the same model loads the first one's. Checkpoints are written atomically; one that no
+longer loads is retrained.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from dcil_opt import DrivingWorld, RobotWorld, World
+from dcil_opt.policy import Policy
+from dcil_opt.training import CHECKPOINT_FORMAT, TrainingConfig, TrainingData, load_checkpoint, save_checkpoint, train
+from sims.datasets import Dataset, DatasetSpec, DatasetSplits, build_dataset
+
+from .profiles import TrainingSetup
+
+MODEL_FORMAT = 1
+
+
+def world_of(name: str) -> World:
+    if name == "robot":
+        return RobotWorld()
+    if name == "driving":
+        return DrivingWorld()
+    raise ValueError(f"world: expected 'robot' or 'driving', got {name!r}")
+
+
+def model_key(dataset_key: str, training: TrainingConfig) -> str:
+    """The cache key of the model ``training`` makes from the data set ``dataset_key``."""
+    config = {k: v for k, v in dataclasses.asdict(training).items() if k != "progress"}
+    text = json.dumps({"dataset": dataset_key, "training": config, "checkpoint": CHECKPOINT_FORMAT,
+                       "format": MODEL_FORMAT}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+@dataclass(frozen=True)
+class TrainedModel:
+    """Where a trained model lives in the cache, and how it trained."""
+
+    path: Path
+    key: str
+    method: str
+    log: tuple[dict[str, float], ...]
+    cache_hit: bool
+
+
+@dataclass(frozen=True)
+class TrainingJob:
+    """One model to train (a picklable task for the executors)."""
+
+    setup: TrainingSetup
+    cache: str
+
+
+def prepare_training_data(spec: DatasetSpec, cache: Path, progress: bool = False) -> DatasetSplits:
+    """Build (or load) the data set and render (or load) its training and validation images, so
+    that training jobs running in parallel find everything in the cache."""
+    bar = tqdm(total=spec.n_episodes, desc=f"{spec.world} expert episodes", disable=not progress, leave=False)
+    splits = build_dataset(spec, cache, lambda done, total: bar.update(done - bar.n))
+    bar.close()
+    for split, name in ((splits.train, "train"), (splits.validation, "validation")):
+        rendered_data(split, name, Path(cache), progress)
+    return splits
+
+
+def rendered_data(dataset: Dataset, split: str, cache: Path, progress: bool = False) -> TrainingData:
+    """A split as training arrays; its images are rendered once and kept in the cache."""
+    path = Path(cache) / "images" / f"{dataset.key}-{split}.npy"
+    images = None
+    if path.exists():
+        try:
+            images = np.load(path)
+        except (OSError, ValueError, EOFError):
+            images = None  # damaged: render again
+        if images is not None and len(images) != len(dataset):
+            images = None
+    if images is None:
+        images = np.stack([dataset.image(i) for i in tqdm(range(len(dataset)), desc=f"render {split}",
+                                                           disable=not progress, leave=False)])
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handle, temporary = tempfile.mkstemp(dir=path.parent, suffix=".npy.tmp")
+        with os.fdopen(handle, "wb") as stream:
+            np.save(stream, images)
+        os.replace(temporary, path)
+    return TrainingData(images, dataset.measurements, dataset.parameters, dataset.targets)
+
+
+def train_job(job: TrainingJob) -> TrainedModel:
+    return trained_model(job.setup, Path(job.cache))
+
+
+def trained_model(setup: TrainingSetup, cache: Path, progress: bool = False) -> TrainedModel:
+    """The model of ``setup``: loaded from the cache, or trained (and stored) now."""
+    cache = Path(cache)
+    splits = build_dataset(setup.dataset, cache)
+    key = model_key(splits.key, setup.training)
+    path = cache / "models" / f"{setup.training.method}-{key}.pt"
+    world = world_of(setup.dataset.world)
+    if path.exists():
+        try:
+            _, _, log = load_checkpoint(path, world)
+            return TrainedModel(path, key, setup.training.method, tuple(log), True)
+        except ValueError:
+            pass  # damaged: retrain below
+    if len(splits.train) < 2 or len(splits.validation) < 1:
+        raise ValueError(f"profile: data set {splits.key} is too small to train on")
+    # One thread whatever the executor: the same seed then gives the same weights in a worker
+    # process as in this one.
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        training = dataclasses.replace(setup.training, progress=progress)
+        policy, log = train(world, training, rendered_data(splits.train, "train", cache),
+                            rendered_data(splits.validation, "validation", cache))
+    finally:
+        torch.set_num_threads(threads)
+    save_checkpoint(path, policy, world, log, {"dataset_key": splits.key, "model_key": key})
+    return TrainedModel(path, key, setup.training.method, tuple(log), False)
+
+
+@lru_cache(maxsize=32)
+def load_policy(path: str) -> Policy:
+    """A cached model's policy, loaded once per process (workers load from the cache by path)."""
+    policy, _, _ = load_checkpoint(path)
+    return policy

@@ -1,0 +1,216 @@
+"""The common runner of the studies: CLI flags (DESIGN §6), output layout, training through the
+cache, the results document, the report and the one-screen summary.
+
+Every study is ``python -m studies.NAME [--profile smoke|default|paper] [--out DIR] [--seeds N]
+[--executor serial|process] [--workers N] [--device cpu|cuda] [--cache DIR] [--quiet]``. User
+errors print one line naming the flag and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import datetime
+import json
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping, Sequence
+
+from reports import Report
+
+from .executors import EXECUTORS, Executor
+from .models import TrainedModel, TrainingJob, prepare_training_data, train_job
+from .profiles import PROFILES, TrainingSetup, training_setup, with_norm
+from .results import SCHEMA_VERSION, git_commit, plain, software_versions, validate
+
+DEFAULT_CACHE = Path(os.environ.get("DCIL_OPT_CACHE", ".dcil-cache"))
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """A user error: one line on stderr, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:
+        raise UsageError(message)
+
+
+@dataclass(frozen=True)
+class StudyOptions:
+    study: str
+    profile: str
+    out: Path
+    seeds: tuple[int, ...]
+    executor: str
+    workers: int | None
+    device: str
+    cache: Path
+    progress: bool
+
+
+def build_parser(study: str, description: str, default_seeds: Mapping[str, int]) -> argparse.ArgumentParser:
+    parser = _Parser(prog=f"python -m studies.{study}", description=description,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--profile", choices=PROFILES, default="default",
+                        help="smoke: plumbing check in <= 60 s; default: meaningful results in minutes on a "
+                             "laptop; paper: the paper's sizes (hours on a CPU). Default: default")
+    parser.add_argument("--out", type=Path, default=None,
+                        help=f"output folder (default: results/{study}-PROFILE); holds report.pdf, figures/, "
+                             "tables/, results.json, config.json")
+    seeds = ", ".join(f"{k} {v}" for k, v in default_seeds.items())
+    parser.add_argument("--seeds", type=int, default=None,
+                        help=f"number of training seeds, 0..N-1 (default per profile: {seeds})")
+    parser.add_argument("--executor", choices=EXECUTORS, default="process",
+                        help="serial: this process; process: a pool on local cores (default). Results are "
+                             "identical either way")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="worker processes of --executor process (default: the number of CPU cores)")
+    parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu",
+                        help="torch device for training and the networks (default cpu)")
+    parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE,
+                        help="cache of data sets, rendered images and trained models, shared by all studies "
+                             "(default .dcil-cache, or $DCIL_OPT_CACHE)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    return parser
+
+
+def parse_options(study: str, description: str, argv: Sequence[str] | None,
+                  default_seeds: Mapping[str, int]) -> StudyOptions:
+    args = build_parser(study, description, default_seeds).parse_args(argv)
+    seeds = args.seeds if args.seeds is not None else default_seeds[args.profile]
+    if seeds < 1:
+        raise UsageError(f"--seeds: must be >= 1, got {seeds}")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    if args.device == "cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            raise UsageError("--device: cuda requested but torch sees no GPU")
+    out = args.out if args.out is not None else Path("results") / f"{study}-{args.profile}"
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {str(out)!r} exists and is not a folder")
+    if args.cache.exists() and not args.cache.is_dir():
+        raise UsageError(f"--cache: {str(args.cache)!r} exists and is not a folder")
+    return StudyOptions(study, args.profile, out, tuple(range(seeds)), args.executor, args.workers, args.device,
+                        args.cache, not args.quiet)
+
+
+@dataclass
+class StudyRun:
+    """A running study: its options, executor and the wall time of each phase."""
+
+    options: StudyOptions
+    timing: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def executor(self) -> Executor:
+        return Executor(self.options.executor, self.options.workers, self.options.progress)
+
+    @contextlib.contextmanager
+    def phase(self, name: str) -> Iterator[None]:
+        started = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.timing[f"{name}_s"] = self.timing.get(f"{name}_s", 0.0) + time.perf_counter() - started
+
+    def setup(self, world: str, method: str, seed: int, norm: str = "unsquared") -> TrainingSetup:
+        base = training_setup(world, method, self.options.profile, seed, self.options.device)
+        return with_norm(base, norm)
+
+    def train(self, setups: Sequence[TrainingSetup]) -> list[TrainedModel]:
+        """Trained models of ``setups`` (from the cache where they are there): data sets and their
+        images are prepared first, here; the training jobs then run on the executor."""
+        with self.phase("data"):
+            for spec in dict.fromkeys(s.dataset for s in setups):
+                prepare_training_data(spec, self.options.cache, self.options.progress)
+        with self.phase("training"):
+            jobs = [TrainingJob(setup, str(self.options.cache)) for setup in setups]
+            return self.executor.map(train_job, jobs, "training")
+
+
+def document(run: StudyRun, worlds: Mapping[str, Any], config: Mapping[str, Any],
+             comparisons: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The results.json document (validated against the schema before it is written)."""
+    options = run.options
+    result = {
+        "schema_version": SCHEMA_VERSION,
+        "study": options.study,
+        "profile": options.profile,
+        "seeds": list(options.seeds),
+        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "git_commit": git_commit(),
+        "versions": software_versions(),
+        "config": plain(config),
+        "worlds": plain(worlds),
+        "timing": plain(run.timing),
+    }
+    if comparisons is not None:
+        result["comparisons"] = plain(comparisons)
+    validate(result)
+    return result
+
+
+def title_facts(result: Mapping[str, Any]) -> dict[str, str]:
+    versions = result["versions"]
+    return {
+        "study": result["study"], "profile": result["profile"],
+        "seeds": ", ".join(map(str, result["seeds"])), "date": result["created"],
+        "git commit": result["git_commit"],
+        "versions": ", ".join(f"{k} {v}" for k, v in versions.items()),
+    }
+
+
+def write_outputs(run: StudyRun, result: dict[str, Any], config: Mapping[str, Any], report: Report) -> list[Path]:
+    out = run.options.out
+    with run.phase("report"):
+        files = report.write(out)
+    result["timing"] = plain(run.timing)
+    files.append(_write_json(out / "results.json", result))
+    files.append(_write_json(out / "config.json", {"study": run.options.study, "profile": run.options.profile,
+                                                   "options": plain({k: str(v) if isinstance(v, Path) else v for k, v
+                                                                     in dataclasses.asdict(run.options).items()}),
+                                                   "config": plain(config)}))
+    return files
+
+
+def _write_json(path: Path, data: Any) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "w") as stream:
+            json.dump(data, stream, indent=1, allow_nan=False)
+        os.replace(temporary, path)
+    finally:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+    return path
+
+
+def main(study: str, description: str, default_seeds: Mapping[str, int],
+         run_study: Callable[[StudyRun], list[str]], argv: Sequence[str] | None = None) -> int:
+    """Parse the flags, run the study and print its summary; user errors exit 2 with one line."""
+    try:
+        options = parse_options(study, description, argv, default_seeds)
+    except UsageError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_USAGE
+    run = StudyRun(options)
+    started = time.perf_counter()
+    try:
+        summary = run_study(run)
+    except UsageError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_USAGE
+    print(f"{study} ({options.profile} profile, seeds {list(options.seeds)}) "
+          f"in {time.perf_counter() - started:.0f} s -> {options.out}")
+    for line in summary:
+        print(line)
+    return 0
