@@ -132,7 +132,8 @@ def trajectory_panels(panels: Sequence[TrajectoryPanel], rows: int = 1) -> Figur
             colour = "0.5" if path.method is None else method_colour(path.method)
             (line,) = axis.plot(path.points[:, 0], path.points[:, 1], path.style, color=colour,
                                 linewidth=path.width, label=path.label)
-            handles.setdefault(path.label, line)
+            if not path.label.startswith("_"):  # Matplotlib's convention: "_..." stays out of the legend
+                handles.setdefault(path.label, line)
         axis.set_aspect("equal", adjustable="box" if panel.window is not None else "datalim")
         if panel.window is not None:
             axis.set_xlim(panel.window[0], panel.window[1])

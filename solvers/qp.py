@@ -11,6 +11,7 @@ structure with parameters (DPP), so each call only refreshes numbers.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -150,15 +151,18 @@ class QpSafetyLayer(PlannerBase):
     def _solve(self, qp: _LinearisedProblem) -> tuple[SolveStatus, str]:
         options = self.options
         try:
-            qp.problem.solve(
-                solver=cp.OSQP,
-                warm_start=True,
-                eps_abs=options.eps_abs,
-                eps_rel=options.eps_rel,
-                max_iter=options.max_iter,
-                time_limit=options.time_limit_s,
-                **{POLISH_OPTION: options.polish},
-            )
+            with warnings.catch_warnings():
+                # cvxpy warns on inaccurate solutions; here that is the SOLVED_INACCURATE status.
+                warnings.simplefilter("ignore", UserWarning)
+                qp.problem.solve(
+                    solver=cp.OSQP,
+                    warm_start=True,
+                    eps_abs=options.eps_abs,
+                    eps_rel=options.eps_rel,
+                    max_iter=options.max_iter,
+                    time_limit=options.time_limit_s,
+                    **{POLISH_OPTION: options.polish},
+                )
         except cp.error.SolverError as error:
             return SolveStatus.NUMERICAL_ERROR, f"solver error: {error}"
         return CVXPY_STATUS.get(qp.problem.status, SolveStatus.NUMERICAL_ERROR), str(qp.problem.status)

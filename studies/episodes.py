@@ -25,7 +25,7 @@ from sims.raster import RasterSpec
 from sims.robot import RobotEnvironmentConfig, RobotEpisodeConfig
 from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, run_episode
 from sims.trackers import UnicycleFlatnessTracker, VehiclePidTracker
-from solvers import IpoptOptions, make_planner
+from solvers import IpoptOptions, QpOptions, make_planner
 
 from .models import load_policy
 
@@ -39,6 +39,9 @@ ALL_METHODS = ("ipopt", "ipopt-soft", "qp", "il", "sl", "dkm", "dkm-corr", "dcil
 # infeasible took up to 500 (1.1 s per step). A solve stopped by the cap is reported as max_iter,
 # a failure like any other.
 STUDY_IPOPT = IpoptOptions(max_iter=60, max_wall_time_s=2.0)
+# OSQP's default cap (20 000 iterations) made an infeasible driving QP cost 0.7 s per step; it
+# reports infeasibility or converges well within 2000 on these problems.
+STUDY_QP = QpOptions(max_iter=2000)
 TEST_SEED_OFFSET = 900_000  # robot test episodes never share a seed with the data sets' episodes
 
 
@@ -71,6 +74,11 @@ class EpisodeTask:
     models: Mapping[str, str] = field(default_factory=dict)  # trained method -> checkpoint path
     raster: RasterSpec | None = None  # the learned planners' image spec
     seed: int = 0  # the training seed of the models
+    variant: str = ""  # e.g. the loss ablation's norm; reported as "METHOD/VARIANT"
+
+    @property
+    def label(self) -> str:
+        return f"{self.method}/{self.variant}" if self.variant else self.method
 
 
 @dataclass(frozen=True)
@@ -134,7 +142,8 @@ def controller(task: EpisodeTask):
             raise ValueError(f"method: unknown method {task.method!r}")
         if trained not in task.models:
             raise ValueError(f"method {task.method!r} needs a trained {trained!r} model")
-        options = {"options": STUDY_IPOPT} if task.method.startswith("hybrid") else {}
+        options = {"options": STUDY_IPOPT} if task.method.startswith("hybrid") else (
+            {"options": STUDY_QP} if task.method == "qp" else {})
         planner = make_planner(task.method, policy=load_policy(task.models[trained]), **options)
     tracker = UnicycleFlatnessTracker() if world == "robot" else VehiclePidTracker()
     return PlannerController(planner, tracker, FailurePolicy.BRAKE)
@@ -162,8 +171,8 @@ def measure(task: EpisodeTask, env, record: EpisodeRecord, wall_s: float) -> Epi
     statuses = [s.status for s in steps if s.status is not None]
     solve_ms = np.array([1e3 * s.solve_time_s for s in steps if s.status is not None])
     row: dict[str, Any] = {
-        "episode_id": task.scenario.label, "seed": task.seed, "method": task.method, "world": task.scenario.world,
-        "scenario": dataclasses.asdict(task.scenario), "outcome": record.outcome.value, "steps": len(steps),
+        "episode_id": task.scenario.label, "seed": task.seed, "method": task.label, "planner": task.method,
+        "world": task.scenario.world, "scenario": dataclasses.asdict(task.scenario), "outcome": record.outcome.value, "steps": len(steps),
         "duration_s": record.duration_s,
         "first_status": statuses[0].value if statuses else "expert",
         "first_step_infeasible": bool(statuses and statuses[0] is SolveStatus.INFEASIBLE),
@@ -209,8 +218,9 @@ def _error_result(task: EpisodeTask, env, message: str) -> EpisodeResult:
     state = env.initial_state()
     violation = env.constraint_violation(state, 0.0)
     row: dict[str, Any] = {
-        "episode_id": task.scenario.label, "seed": task.seed, "method": task.method, "world": task.scenario.world,
-        "scenario": dataclasses.asdict(task.scenario), "outcome": Outcome.PLANNER_ERROR.value, "steps": 0,
+        "episode_id": task.scenario.label, "seed": task.seed, "method": task.label, "planner": task.method,
+        "world": task.scenario.world, "scenario": dataclasses.asdict(task.scenario),
+        "outcome": Outcome.PLANNER_ERROR.value, "steps": 0,
         "duration_s": 0.0, "first_status": "error", "first_step_infeasible": False, "first_step_failed": True, "failed_steps": 0,
         "infeasible_steps": 0, "start_violation_m": violation, "max_violation_m": violation,
         "integrated_violation_m_s": 0.0, "recovered": False, "time_to_recover_s": None, "error": message,

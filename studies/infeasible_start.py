@@ -153,7 +153,7 @@ def _panels(world: str, env, method: str, result: EpisodeResult) -> list[Traject
         if plan is not None:
             paths.append(Path2D(np.asarray(plan)[:, :2], "planned", method, "--", 1.0))
         centres, radius = _footprint(env, state)
-        window = _window(trace.states[:, :2], plan, state)
+        window = _window(trace.states[:k + 1, :2], plan, state)
         if world == "driving":
             route = env.route
             from sims.town import offset_polyline
@@ -167,7 +167,7 @@ def _panels(world: str, env, method: str, result: EpisodeResult) -> list[Traject
             obstacles = env.episode.obstacles
             margins = obstacles.copy()
             margins[:, 2] += env.world.obstacle_margin + env.world.robot_radius
-            paths += [Path2D(_circle(o), "safety distance" if i == 0 else "_margin", None, ":", 0.6)
+            paths += [Path2D(_circle(o), "safety distance" if i == 0 else "_safety distance", None, ":", 0.6)
                       for i, o in enumerate(margins)]
             panels.append(TrajectoryPanel(f"{method}, {title}", obstacles=obstacles,
                                           footprints=[(centres, radius, method)], paths=paths, window=window))

@@ -148,3 +148,16 @@ def test_hybrid_uses_the_multipliers_of_a_previous_solution():
     assert first.dual is not None and second.status.is_success
     assert second.iterations < first.iterations
     np.testing.assert_allclose(second.states, first.states, atol=1e-5)
+
+
+def test_qp_with_a_model_projects_that_models_plan():
+    policy, _ = trained("robot", "dkm")
+    _, instance = robot_step(5)
+    proposal = make_planner("dkm", policy=policy).plan(instance)
+    layered = make_planner("qp", policy=policy).plan(instance)
+    assert layered.status.is_success and not layered.fallback_used
+    assert layered.diagnostics["learned_method"] == "dkm"
+    assert max(layered.violations.values()) <= max(max(proposal.violations.values()), 1e-5)
+    # The layer alone, handed the same plan as warm start, gives the same projection.
+    alone = make_planner("qp").plan(instance, proposal)
+    np.testing.assert_allclose(layered.states, alone.states, atol=1e-9)

@@ -1,0 +1,163 @@
+"""Closed-loop performance of every method in both worlds (paper Tables I and II; DESIGN §6):
+``python -m studies.closed_loop``.
+
+Robot: goal reaching rate (GRR), collision rate (CR), time as % of the expert's (DWA) on the same
+episode, kinematic constraint violations (KCV). Driving, on routes of the unseen test town:
+success rate, driving score, route completion, infraction penalty and infractions per km
+(layout collisions, red lights, blocked, outside lane, wrong lane), with Roach's coefficients.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Sequence
+
+from reports import Report, Table, bar_chart
+from reports.tables import MeanStd
+
+from .collect import DRIVING_METRICS, ROBOT_METRICS, group, metric_bars, per_km, worlds_section
+from .episodes import ALL_METHODS, MODEL_OF, EpisodeTask, Scenario, run_episode_task
+from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
+
+STUDY = "closed_loop"
+DEFAULT_SEEDS = {"smoke": 1, "default": 1, "paper": 3}
+TRAINED = ("il", "sl", "dkm", "dcil")
+
+
+def closed_loop_scenarios(profile: str) -> list[Scenario]:
+    """Normal (feasible) starts: unseen robot episodes and routes of the test town."""
+    if profile == "smoke":
+        return [Scenario("robot", 0, time_limit_s=2.0), Scenario("driving", 0, route_length_m=30.0, time_limit_s=1.5)]
+    robot_episodes, routes, length = (6, 4, 100.0) if profile == "default" else (76, 25, 300.0)
+    return ([Scenario("robot", i) for i in range(robot_episodes)]
+            + [Scenario("driving", r, town_seed=r % 2, route_length_m=length) for r in range(routes)])
+
+
+def episode_tasks(run: StudyRun, starts: Sequence[Scenario], methods: Sequence[str], trained: Sequence[str],
+                  with_expert: bool, norm: str = "") -> tuple[list[EpisodeTask], list]:
+    """Train what ``methods`` need (per seed) and the episode tasks of every method and start."""
+    worlds = sorted({s.world for s in starts})
+    setups = [run.setup(world, method, seed, norm or "unsquared") for world in worlds for seed in run.options.seeds
+              for method in trained]
+    models = run.train(setups)
+    paths = {(s.dataset.world, s.training.seed, m.method): str(m.path) for s, m in zip(setups, models)}
+    rasters = {s.dataset.world: s.dataset.raster_spec for s in setups}
+    tasks = []
+    for scenario in starts:
+        if with_expert:
+            tasks.append(EpisodeTask(scenario, "expert", {}, None, run.options.seeds[0]))
+        for method in methods:
+            learned = method in MODEL_OF
+            for seed in (run.options.seeds if learned else run.options.seeds[:1]):
+                chosen = {m: paths[(scenario.world, seed, m)] for m in trained} if learned else {}
+                tasks.append(EpisodeTask(scenario, method, chosen, rasters.get(scenario.world), seed,
+                                         norm if learned else ""))
+    return tasks, list(zip(setups, models))
+
+
+def run(run: StudyRun) -> list[str]:
+    starts = closed_loop_scenarios(run.options.profile)
+    tasks, trained = episode_tasks(run, starts, ALL_METHODS, TRAINED, with_expert=True)
+    with run.phase("episodes"):
+        results = run.executor.map(run_episode_task, tasks, "episodes")
+    _add_time_percent(results)
+    grouped = group(results)
+    metrics = {"robot": ROBOT_METRICS + ("time_percent_of_expert",), "driving": DRIVING_METRICS}
+    section = worlds_section(grouped, metrics)
+    if "driving" in section:
+        for method, entry in section["driving"]["methods"].items():
+            entry["aggregate"] = per_km(entry["episodes"])
+    config = {"scenarios": starts, "methods": ("expert",) + ALL_METHODS,
+              "models": {f"{s.dataset.world}/seed{s.training.seed}/{m.method}": str(m.path) for s, m in trained}}
+    result = document(run, section, config)
+    report = Report("Closed-loop performance", title_facts(result))
+    if "robot" in section:
+        report.add_table(table_one(section["robot"]))
+    if "driving" in section:
+        report.add_table(table_two(section["driving"]))
+    panels = []
+    if "robot" in section:
+        panels.append(("robot: goal reaching rate", metric_bars(section["robot"], "goal_reached", 100.0)))
+    if "driving" in section:
+        panels.append(("driving: driving score", metric_bars(section["driving"], "driving_score")))
+    report.add_figure("closed_loop_scores", bar_chart(panels, "[%]", ylim=(0, 105)),
+                      "Closed-loop scores per method: robot goal reaching rate and driving score (mean over "
+                      "episodes and seeds; error bars: 95 % CI).")
+    write_outputs(run, result, config, report)
+    return summary_lines(section)
+
+
+def _add_time_percent(results) -> None:
+    """Robot Time: the episode's duration as % of the expert's on the same episode (both at the goal)."""
+    expert = {r.row["episode_id"]: r.row["duration_s"] for r in results
+              if r.row["world"] == "robot" and r.row["method"] == "expert" and r.row.get("goal_reached")}
+    for r in results:
+        if r.row["world"] == "robot":
+            reference = expert.get(r.row["episode_id"])
+            r.row["time_percent_of_expert"] = (100.0 * r.row["duration_s"] / reference
+                                               if reference and r.row.get("goal_reached") else None)
+
+
+def table_one(section) -> Table:
+    rows = []
+    for method, entry in section["methods"].items():
+        m = entry["metrics"]
+        kcv = m["kcv_percent"]["mean"]
+        count = sum(row.get("kcv_count", 0) for row in entry["episodes"])
+        rows.append((method, _pct(m["goal_reached"]), _pct(m["collision"]), _plain(m["time_percent_of_expert"]),
+                     "–" if kcv is None else f"{kcv:.2f} ({count})"))
+    return Table("table1_robot", "Closed loop, robot world (paper Table I): GRR ↑, CR ↓, Time (% of the expert's "
+                 "time on the episodes both finished) ↓, KCV (% of checks, tolerance 1e-4; total count) ↓. Mean ± std "
+                 "over episodes and seeds.", ("method", "GRR [%]", "CR [%]", "Time [%]", "KCV [% (#)]"), tuple(rows))
+
+
+def table_two(section) -> Table:
+    rows = []
+    for method, entry in section["methods"].items():
+        m, rates = entry["metrics"], entry.get("aggregate", per_km(entry["episodes"]))
+        rows.append((method, _pct(m["success"]), _plain(m["driving_score"]), _plain(m["route_completion_percent"]),
+                     _plain(m["infraction_penalty_percent"]), rates["collision_layout_per_km"],
+                     rates["red_light_per_km"], rates["blocked_per_km"], rates["outside_lane_per_km"],
+                     rates["wrong_lane_per_km"]))
+    return Table("table2_driving", "Closed loop, driving world on the unseen test town (paper Table II): success, "
+                 "driving score, route completion, infraction penalty (%, ↑; mean ± std over routes and seeds) and "
+                 "infractions per km driven (↓).",
+                 ("method", "success [%]", "DS [%]", "RC [%]", "IP [%]", "coll. [/km]", "red [/km]",
+                  "blocked [/km]", "outside [/km]", "wrong [/km]"), tuple(rows))
+
+
+def _pct(summary) -> MeanStd | None:
+    return None if summary["mean"] is None else MeanStd(100.0 * summary["mean"], 100.0 * summary["std"])
+
+
+def _plain(summary) -> MeanStd | None:
+    return None if summary["mean"] is None else MeanStd(summary["mean"], summary["std"])
+
+
+def summary_lines(section) -> list[str]:
+    lines = []
+    if "robot" in section:
+        lines.append("robot: method  GRR  CR  Time  KCV%")
+        for method, entry in section["robot"]["methods"].items():
+            m = entry["metrics"]
+            lines.append(f"  {method:<16} {_f(m['goal_reached'], 100)} {_f(m['collision'], 100)} "
+                         f"{_f(m['time_percent_of_expert'])} {_f(m['kcv_percent'])}")
+    if "driving" in section:
+        lines.append("driving: method  success  DS  RC")
+        for method, entry in section["driving"]["methods"].items():
+            m = entry["metrics"]
+            lines.append(f"  {method:<16} {_f(m['success'], 100)} {_f(m['driving_score'])} "
+                         f"{_f(m['route_completion_percent'])}")
+    return lines
+
+
+def _f(summary, scale: float = 1.0) -> str:
+    return "   n/a" if summary["mean"] is None else f"{summary['mean'] * scale:6.1f}"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run_main(STUDY, __doc__.split("\n\n")[0], DEFAULT_SEEDS, run, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,152 @@
+"""The soft loss' norm (paper §V-C, "Discussion"; DESIGN §6): ``python -m studies.loss_ablation``.
+
+SL and DCIL are trained with the unsquared soft loss (the default, as DC3's code and the paper)
+and with the squared one, for several seeds, and driven closed loop in both worlds. Reported:
+mean ± std per method and norm, the paired difference squared - unsquared (same seed, same
+episode) with its 95 % confidence interval, and the training curves (loss, violation).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import defaultdict
+from typing import Sequence
+
+import numpy as np
+
+from reports import Report, Series, Table, line_plot
+
+from .closed_loop import closed_loop_scenarios, episode_tasks
+from .collect import DRIVING_METRICS, ROBOT_METRICS, group, metric_table, worlds_section
+from .episodes import run_episode_task
+from .results import paired_difference
+from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
+
+STUDY = "loss_ablation"
+DEFAULT_SEEDS = {"smoke": 1, "default": 2, "paper": 5}
+METHODS = ("sl", "dcil")
+NORMS = ("unsquared", "squared")
+# The metric each world's paired difference is taken on (and the others reported beside it).
+KEY_METRICS = {"robot": ("goal_reached", "collision", "kcv_percent", "duration_s"),
+               "driving": ("driving_score", "route_completion_percent", "success", "collision")}
+
+
+def run(run: StudyRun) -> list[str]:
+    starts = closed_loop_scenarios(run.options.profile)
+    tasks, trained = [], []
+    for norm in NORMS:
+        more_tasks, more_trained = episode_tasks(run, starts, METHODS, METHODS, with_expert=False, norm=norm)
+        tasks += more_tasks
+        trained += [(setup, model, norm) for setup, model in more_trained]
+    with run.phase("episodes"):
+        results = run.executor.map(run_episode_task, tasks, "episodes")
+    grouped = group(results)
+    section = worlds_section(grouped, {"robot": ROBOT_METRICS, "driving": DRIVING_METRICS})
+    comparisons = paired_comparisons(section)
+    curves = training_curves(trained)
+    config = {"scenarios": starts, "methods": METHODS, "norms": NORMS,
+              "models": {f"{s.dataset.world}/seed{s.training.seed}/{m.method}/{norm}": str(m.path)
+                         for s, m, norm in trained}}
+    result = document(run, section, config, {"squared_minus_unsquared": comparisons, "training_curves": curves})
+    report = Report("Soft-loss norm: unsquared vs squared", title_facts(result))
+    for world in section:
+        columns = [(name, metric, 100.0 if metric in ("goal_reached", "collision", "success") else 1.0)
+                   for name, metric in zip(_headers(world), KEY_METRICS[world])]
+        report.add_table(metric_table(f"loss_ablation_{world}", f"Loss ablation, {world} world: closed-loop metrics "
+                                      "per method and norm, mean ± std over episodes and seeds.", section[world],
+                                      columns))
+        report.add_table(difference_table(world, comparisons[world]))
+    for world in section:
+        report.add_figure(f"training_curves_{world}", _curve_figure(curves[world]),
+                          f"Training curves, {world} world: validation loss and mean inequality violation per "
+                          "epoch, mean over seeds (bands: min-max). Solid: unsquared norm; dashed: squared.")
+    write_outputs(run, result, config, report)
+    return _summary(comparisons)
+
+
+def _headers(world: str) -> tuple[str, ...]:
+    if world == "robot":
+        return ("GRR [%]", "CR [%]", "KCV [%]", "time [s]")
+    return ("DS [%]", "RC [%]", "success [%]", "collision [%]")
+
+
+def paired_comparisons(section) -> dict:
+    """squared - unsquared per method and metric, paired by (seed, episode)."""
+    comparisons: dict = {}
+    for world, entry in section.items():
+        comparisons[world] = {}
+        for method in METHODS:
+            rows = {norm: {(r["seed"], r["episode_id"]): r for r in entry["methods"].get(f"{method}/{norm}",
+                                                                                          {"episodes": []})["episodes"]}
+                    for norm in NORMS}
+            keys = sorted(set(rows["squared"]) & set(rows["unsquared"]))
+            comparisons[world][method] = {
+                metric: paired_difference([_value(rows["squared"][k].get(metric)) for k in keys],
+                                          [_value(rows["unsquared"][k].get(metric)) for k in keys])
+                for metric in KEY_METRICS[world]}
+    return comparisons
+
+
+def _value(value):
+    return None if value is None else float(value)
+
+
+def difference_table(world: str, comparison) -> Table:
+    rows = []
+    for method, metrics in comparison.items():
+        cells: list = [method]
+        for metric in KEY_METRICS[world]:
+            d = metrics[metric]
+            scale = 100.0 if metric in ("goal_reached", "collision", "success") else 1.0
+            cells.append("–" if d["mean"] is None else
+                         f"{d['mean'] * scale:+.2f} [{d['ci95_low'] * scale:+.2f}, {d['ci95_high'] * scale:+.2f}]")
+        cells.append(metrics[KEY_METRICS[world][0]]["n"])
+        rows.append(tuple(cells))
+    return Table(f"loss_ablation_{world}_difference",
+                 f"Paired difference squared - unsquared, {world} world (same seed and episode): mean and 95 % "
+                 "confidence interval (Student t); n pairs. An interval that contains 0 is no evidence of a "
+                 "difference.", ("method", *_headers(world), "pairs"), tuple(rows))
+
+
+def training_curves(trained) -> dict:
+    """Per world and ``method/norm``: per-epoch validation loss and summed mean violation, per seed."""
+    curves: dict = defaultdict(lambda: defaultdict(dict))
+    for setup, model, norm in trained:
+        log = model.log
+        violation = [sum(v for k, v in entry.items() if k.startswith("val_violation/")) for entry in log]
+        curves[setup.dataset.world][f"{model.method}/{norm}"][str(setup.training.seed)] = {
+            "epoch": [entry["epoch"] for entry in log], "val_loss": [entry["val_loss"] for entry in log],
+            "val_violation": violation}
+    return {world: dict(methods) for world, methods in curves.items()}
+
+
+def _curve_figure(curves):
+    panels = []
+    for quantity, title in (("val_loss", "validation loss"), ("val_violation", "mean violation (sum of groups)")):
+        series = []
+        for label, seeds in curves.items():
+            values = np.array([seed[quantity] for seed in seeds.values()])
+            epochs = np.array(next(iter(seeds.values()))["epoch"])
+            series.append(Series(label, label, epochs, values.mean(axis=0), band=(values.min(axis=0),
+                                                                                  values.max(axis=0))))
+        panels.append((title, series))
+    return line_plot(panels, "epoch", "value", logy=True)
+
+
+def _summary(comparisons) -> list[str]:
+    lines = ["squared - unsquared (mean [95 % CI], paired by seed and episode):"]
+    for world, methods in comparisons.items():
+        metric = KEY_METRICS[world][0]
+        for method, metrics in methods.items():
+            d = metrics[metric]
+            text = "n/a" if d["mean"] is None else f"{d['mean']:+.3f} [{d['ci95_low']:+.3f}, {d['ci95_high']:+.3f}]"
+            lines.append(f"  {world:<8} {method:<5} {metric}: {text} over {d['n']} pairs")
+    return lines
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run_main(STUDY, __doc__.split("\n\n")[0], DEFAULT_SEEDS, run, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

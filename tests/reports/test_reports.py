@@ -1,0 +1,85 @@
+"""Report builders: tables in three formats, vector figures, the multi-page PDF with captions."""
+
+from __future__ import annotations
+
+import csv
+import io
+
+import numpy as np
+import pypdf
+import pytest
+
+from reports import (Bar, MeanStd, Path2D, Report, Series, Table, TrajectoryPanel, bar_chart, line_plot,
+                     method_colour, trajectory_panels)
+from reports.style import METHOD_COLOURS
+
+
+def _table() -> Table:
+    return Table("demo", "Demo table with 5 % and under_score.", ("method", "GRR [%]", "count"),
+                 (("dcil", MeanStd(97.5, 1.25), 3), ("ipopt", None, float("nan"))))
+
+
+def test_latex_is_booktabs_with_escaped_text_and_label():
+    latex = _table().to_latex()
+    for piece in (r"\toprule", r"\midrule", r"\bottomrule", r"\label{tab:demo}", r"GRR [\%]", r"under\_score",
+                  r"97.50 $\pm$ 1.25"):
+        assert piece in latex
+    assert latex.count(r"\\") == 3  # header + two rows
+
+
+def test_csv_keeps_numbers_and_splits_mean_and_std():
+    rows = list(csv.reader(io.StringIO(_table().to_csv())))
+    assert rows[0] == ["method", "GRR [%]", "GRR [%] std", "count"]
+    assert rows[1] == ["dcil", "97.5", "1.25", "3"]
+    assert rows[2] == ["ipopt", "", "", ""]
+
+
+def test_table_rejects_ragged_rows_and_bad_names():
+    with pytest.raises(ValueError, match="cells"):
+        Table("t", "c", ("a", "b"), (("x",),))
+    with pytest.raises(ValueError, match="file stem"):
+        Table("a/b", "c", ("a",), ())
+
+
+def test_every_method_has_its_own_colour():
+    assert len(set(METHOD_COLOURS.values())) == len(METHOD_COLOURS)
+    assert method_colour("dcil/squared") == method_colour("dcil")
+    assert method_colour("my-planner") == method_colour("my-planner")  # stable for unknown methods
+
+
+def test_report_pdf_has_title_page_pages_captions_and_vector_figures(tmp_path):
+    report = Report("A study", {"study": "demo", "profile": "smoke", "git commit": "abc"})
+    report.add_table(_table())
+    report.add_figure("bars", bar_chart([("robot", [Bar("dcil", "dcil", 1.0, 0.2), Bar("sq", "dcil/squared", 2.0)])],
+                                        "rate [%]"), "Bar caption here.")
+    report.add_figure("lines", line_plot([("a", [Series("dcil", "dcil", np.arange(4), np.arange(4.0),
+                                                        band=(np.zeros(4), np.ones(4) * 3))])], "t [s]", "v [m]"),
+                      "Line caption here.")
+    report.add_figure("paths", trajectory_panels([TrajectoryPanel(
+        "t = 0 s", boundaries=[np.c_[np.arange(5.0), np.full(5, 2.0)]], obstacles=np.array([[2.0, 0.0, 1.0]]),
+        footprints=[(np.array([[0.0, 0.0]]), 1.0, "dcil")],
+        paths=[Path2D(np.c_[np.arange(3.0), np.ones(3)], "executed", "dcil")])]), "Paths caption here.")
+    with pytest.raises(ValueError, match="caption"):
+        report.add_figure("x", bar_chart([("a", [])], "y"), " ")
+    written = report.write(tmp_path)
+    assert {p.name for p in written} >= {"report.pdf", "bars.pdf", "lines.pdf", "paths.pdf", "demo.tex", "demo.csv"}
+    reader = pypdf.PdfReader(tmp_path / "report.pdf")
+    assert len(reader.pages) == report.page_count == 5
+    text = [page.extract_text() for page in reader.pages]
+    assert "A study" in text[0] and "abc" in text[0]
+    assert "Demo table" in text[1]
+    for page, caption in zip(text[2:], ("Bar caption", "Line caption", "Paths caption")):
+        assert caption in page
+    for name in ("bars", "lines", "paths"):
+        figure = pypdf.PdfReader(tmp_path / "figures" / f"{name}.pdf")
+        assert _image_count(figure) == 0  # vector: no raster images inside
+    assert not list(tmp_path.rglob("*.tmp"))
+
+
+def _image_count(reader: pypdf.PdfReader) -> int:
+    count = 0
+    for page in reader.pages:
+        resources = page.get("/Resources") or {}
+        objects = resources.get("/XObject") or {}
+        count += sum(1 for name in objects if objects[name].get_object().get("/Subtype") == "/Image")
+    return count

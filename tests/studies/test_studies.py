@@ -1,0 +1,133 @@
+"""The four studies end to end on the smoke profile: outputs, schema, PDF, determinism, CLI errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pypdf
+import pytest
+
+from studies import closed_loop, infeasible_start, loss_ablation, runtime
+from studies.results import validate, without_timing
+
+STUDIES = {"infeasible_start": infeasible_start, "loss_ablation": loss_ablation, "closed_loop": closed_loop,
+           "runtime": runtime}
+SMOKE_BUDGET_S = 60.0  # DESIGN §7 (measured here with a warm model cache after the first study)
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("study-cache")
+
+
+@pytest.fixture(scope="module")
+def smoke_runs(cache, tmp_path_factory) -> dict[str, tuple[Path, float]]:
+    runs = {}
+    for name, module in STUDIES.items():
+        out = tmp_path_factory.mktemp(name)
+        started = time.perf_counter()
+        code = module.main(["--profile", "smoke", "--out", str(out), "--cache", str(cache), "--quiet",
+                            "--executor", "serial"])
+        assert code == 0, name
+        runs[name] = (out, time.perf_counter() - started)
+    return runs
+
+
+@pytest.mark.parametrize("name", list(STUDIES))
+def test_smoke_study_writes_every_output(smoke_runs, name):
+    out, elapsed = smoke_runs[name]
+    assert elapsed < 3 * SMOKE_BUDGET_S  # loose bound for a loaded CI machine; the budget itself is printed
+    result = json.loads((out / "results.json").read_text())
+    validate(result)
+    assert result["study"] == name and result["profile"] == "smoke" and result["seeds"] == [0]
+    assert json.loads((out / "config.json").read_text())["study"] == name
+    tables = sorted(p.stem for p in (out / "tables").glob("*.tex"))
+    assert tables and tables == sorted(p.stem for p in (out / "tables").glob("*.csv"))
+    figures = sorted((out / "figures").glob("*.pdf"))
+    assert figures
+    reader = pypdf.PdfReader(out / "report.pdf")
+    assert len(reader.pages) == 1 + len(tables) + len(figures)  # title page, then one page per item
+    assert name in reader.pages[0].extract_text()
+    for figure in figures:  # vector figures: no raster images embedded
+        for page in pypdf.PdfReader(figure).pages:
+            objects = (page.get("/Resources") or {}).get("/XObject") or {}
+            assert not any(objects[k].get_object().get("/Subtype") == "/Image" for k in objects)
+    for world in result["worlds"].values():
+        for entry in world["methods"].values():
+            assert entry["episodes"] and all(s["n"] >= 0 for s in entry["metrics"].values())
+
+
+def test_infeasible_start_reports_hard_ipopt_failing(smoke_runs):
+    result = json.loads((smoke_runs["infeasible_start"][0] / "results.json").read_text())
+    for world in ("robot", "driving"):
+        methods = result["worlds"][world]["methods"]
+        assert set(methods) == set(infeasible_start.ALL_METHODS)
+        ipopt = methods["ipopt"]
+        assert ipopt["metrics"]["first_step_infeasible"]["mean"] == 1.0  # reported, never replaced
+        assert all(row["first_status"] == "infeasible" for row in ipopt["episodes"])
+        assert all(row["start_violation_m"] > 0 for row in ipopt["episodes"])  # the starts really are infeasible
+        soft = methods["ipopt-soft"]
+        assert soft["metrics"]["first_step_failed"]["mean"] == 0.0
+
+
+def test_loss_ablation_pairs_both_norms(smoke_runs):
+    result = json.loads((smoke_runs["loss_ablation"][0] / "results.json").read_text())
+    for world in ("robot", "driving"):
+        assert set(result["worlds"][world]["methods"]) == {"sl/unsquared", "sl/squared", "dcil/unsquared",
+                                                           "dcil/squared"}
+        for method in ("sl", "dcil"):
+            differences = result["comparisons"]["squared_minus_unsquared"][world][method]
+            assert all(d["n"] == 1 for d in differences.values())
+        curves = result["comparisons"]["training_curves"][world]
+        assert set(curves) == {"sl/unsquared", "sl/squared", "dcil/unsquared", "dcil/squared"}
+
+
+def test_closed_loop_has_the_paper_tables(smoke_runs):
+    out = smoke_runs["closed_loop"][0]
+    assert (out / "tables" / "table1_robot.tex").exists() and (out / "tables" / "table2_driving.tex").exists()
+    result = json.loads((out / "results.json").read_text())
+    assert "expert" in result["worlds"]["robot"]["methods"]
+    assert "red_light_per_km" in result["worlds"]["driving"]["methods"]["dcil"]["aggregate"]
+
+
+def test_runtime_prints_every_ratio(smoke_runs):
+    result = json.loads((smoke_runs["runtime"][0] / "results.json").read_text())
+    ratios = result["comparisons"]["timing"]["ratios"]
+    assert set(ratios) == set(runtime.TARGETS)
+    assert all(r["verdict"] == "meets" or r["verdict"].startswith("misses") for r in ratios.values())
+
+
+def test_same_seed_gives_the_same_results(smoke_runs, cache, tmp_path):
+    first = json.loads((smoke_runs["infeasible_start"][0] / "results.json").read_text())
+    assert infeasible_start.main(["--profile", "smoke", "--out", str(tmp_path), "--cache", str(cache), "--quiet",
+                                  "--executor", "serial"]) == 0
+    second = json.loads((tmp_path / "results.json").read_text())
+    assert without_timing(first) == without_timing(second)
+
+
+@pytest.mark.parametrize("arguments, field", [
+    (["--seeds", "0"], "--seeds"), (["--profile", "huge"], "--profile"), (["--executor", "cluster"], "--executor"),
+    (["--workers", "0"], "--workers"),
+])
+def test_bad_flags_exit_2_with_one_line(arguments, field, capsys):
+    assert infeasible_start.main(arguments) == 2
+    error = capsys.readouterr().err.strip()
+    assert len(error.splitlines()) == 1 and field in error
+
+
+def test_out_that_is_a_file_is_a_usage_error(tmp_path, capsys):
+    target = tmp_path / "file"
+    target.write_text("x")
+    assert loss_ablation.main(["--out", str(target)]) == 2
+    assert "--out" in capsys.readouterr().err
+
+
+def test_help_documents_every_flag():
+    text = subprocess.run([sys.executable, "-m", "studies.infeasible_start", "--help"], capture_output=True,
+                          text=True, check=True).stdout
+    for flag in ("--profile", "--out", "--seeds", "--executor", "--workers", "--device", "--cache", "--quiet"):
+        assert flag in text
