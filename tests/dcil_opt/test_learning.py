@@ -11,6 +11,8 @@ from dcil_opt.correction import CorrectionConfig, FastCorrection, alpha_vector, 
 from dcil_opt.losses import SoftLossConfig, soft_loss
 from dcil_opt.training import TrainingConfig, load_checkpoint, save_checkpoint, train
 
+from studies.profiles import CORRECTION_STEP
+
 from ..conftest import straight_lane
 from ..learned_fixtures import smoke_data, trained
 
@@ -87,10 +89,9 @@ def test_soft_loss_norms():
         SoftLossConfig(norm="cubed")
 
 
-# Driving DCIL is left out on purpose: with the paper's gamma = 1e-3 its smoke validation loss
-# rose over 4 epochs (1895 -> 2363, measured); see the README, "Learned planners".
 @pytest.mark.parametrize("world, method", [("robot", "il"), ("robot", "sl"), ("robot", "dkm"), ("robot", "dcil"),
-                                           ("driving", "il"), ("driving", "sl"), ("driving", "dkm")])
+                                           ("driving", "il"), ("driving", "sl"), ("driving", "dkm"),
+                                           ("driving", "dcil")])
 def test_training_reduces_the_validation_loss(world, method):
     _, log = trained(world, method)
     losses = [entry["val_loss"] for entry in log]
@@ -135,3 +136,23 @@ def test_checkpoints_round_trip_and_refuse_another_world(tmp_path):
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(ValueError, match="cannot read checkpoint"):
         load_checkpoint(tmp_path / "junk.pt")
+
+
+def test_driving_correction_step_is_stable():
+    """gamma * lambda_max < 2: the driving correction must not amplify errors (gamma = 1e-3 did,
+    ~1e10-fold over five steps, and training diverged)."""
+    train_data, _, _ = smoke_data("driving")
+    nlp = DrivingWorld().nlp()
+    alpha = torch.as_tensor(alpha_vector(nlp), dtype=torch.float64)
+    generator = torch.Generator().manual_seed(0)
+    largest = 0.0
+    for i in range(0, len(train_data.targets), max(1, len(train_data.targets) // 6)):
+        p = torch.as_tensor(train_data.parameters[i:i + 1])
+        _, controls = nlp.variables.split(train_data.targets[i])
+        x0 = p[:, nlp.parameters.slice("initial_state")]
+        u = torch.as_tensor(controls) + 0.3 * torch.randn(controls.shape, generator=generator, dtype=torch.float64)
+        penalty = lambda v: inequality_penalty(nlp, complete(nlp, x0, v[None]), p, alpha).sum()  # noqa: E731
+        hessian = torch.autograd.functional.hessian(penalty, u).reshape(u.numel(), u.numel())
+        largest = max(largest, float(torch.linalg.eigvalsh(hessian).abs().max()))
+    assert CORRECTION_STEP["driving"] * largest < 2.0
+    assert 1e-3 * largest > 2.0  # the paper's gamma would be unstable here, which is why it differs
