@@ -95,7 +95,9 @@ class LearnedPlanner(PlannerBase):
         plans = []
         for k in range(len(instances)):
             states, controls = nlp.variables.split(y[k])
-            plans.append(Plan(states, controls, SolveStatus.SOLVED,
+            # A network fed non-finite inputs (or diverged) returns NaN: a numerical error, not a plan.
+            status = SolveStatus.SOLVED if np.all(np.isfinite(y[k])) else SolveStatus.NUMERICAL_ERROR
+            plans.append(Plan(states, controls, status,
                               iterations=self.policy.config.correction.n_steps if self.corrects else 0,
                               objective=float(nlp.objective(y[k], p[k])),
                               violations=group_violations(nlp, g[k], h[k]),
@@ -123,6 +125,8 @@ class HybridPlanner(PlannerBase):
 
     def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
         proposal = self.learned.plan(instance)
+        if not proposal.status.is_success:
+            return proposal  # nothing to warm-start IPOPT with
         parameters = dict(instance.parameters)
         parameters["reference_states"] = proposal.states
         parameters["objective_weights"] = np.array([1.0, self.task_weight])
@@ -155,6 +159,8 @@ class SafetyLayeredPlanner(PlannerBase):
 
     def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
         proposal = self.learned.plan(instance)
+        if not proposal.status.is_success:
+            return proposal  # nothing to project
         corrected = self.layer.plan(instance, proposal)
         diagnostics = {**corrected.diagnostics, "learned_violations": dict(proposal.violations),
                        "learned_time_s": proposal.solve_time_s, "learned_method": self.learned.name}

@@ -16,7 +16,7 @@ from reports import Report, Table, bar_chart
 from reports.tables import MeanStd
 
 from .collect import DRIVING_METRICS, ROBOT_METRICS, group, metric_bars, per_km, worlds_section
-from .episodes import ALL_METHODS, MODEL_OF, EpisodeTask, Scenario, run_episode_task
+from .episodes import ALL_METHODS, MODEL_OF, EpisodeTask, Scenario
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 
 STUDY = "closed_loop"
@@ -58,8 +58,7 @@ def episode_tasks(run: StudyRun, starts: Sequence[Scenario], methods: Sequence[s
 def run(run: StudyRun) -> list[str]:
     starts = closed_loop_scenarios(run.options.profile)
     tasks, trained = episode_tasks(run, starts, ALL_METHODS, TRAINED, with_expert=True)
-    with run.phase("episodes"):
-        results = run.executor.map(run_episode_task, tasks, "episodes")
+    results = run.episodes(tasks)
     _add_time_percent(results)
     grouped = group(results)
     metrics = {"robot": ROBOT_METRICS + ("time_percent_of_expert",), "driving": DRIVING_METRICS}

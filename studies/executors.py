@@ -9,46 +9,124 @@ from __future__ import annotations
 import concurrent.futures
 import multiprocessing
 import os
-from typing import Callable, Sequence, TypeVar
+import pickle
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence, TypeVar
 
 from tqdm import tqdm
 
 Task = TypeVar("Task")
 Result = TypeVar("Result")
-EXECUTORS = ("serial", "process")
+EXECUTORS = ("serial", "process", "dask")
 
 
 class Executor:
-    """Maps a picklable function over tasks, with a progress bar, keeping the task order."""
+    """Maps a picklable function over tasks, with a progress bar, keeping the task order.
 
-    def __init__(self, kind: str = "serial", workers: int | None = None, progress: bool = True):
+    ``process``: a pool of local worker processes; a pool whose worker died is replaced and the
+    unfinished tasks run again (``retries`` times). ``dask``: the dask.distributed cluster at
+    ``scheduler`` (its workers need this package installed), or a LocalCluster of ``workers``
+    processes; dask retries a task whose worker died.
+    """
+
+    def __init__(self, kind: str = "serial", workers: int | None = None, progress: bool = True,
+                 scheduler: str | None = None, retries: int = 2):
         if kind not in EXECUTORS:
             raise ValueError(f"--executor: expected one of {EXECUTORS}, got {kind!r}")
-        self.kind = kind
+        if scheduler is not None and kind != "dask":
+            raise ValueError("--scheduler: only with --executor dask")
+        self.kind, self.scheduler, self.retries = kind, scheduler, retries
         self.workers = max(1, workers or os.cpu_count() or 1)
         self.progress = progress
 
     def map(self, function: Callable[[Task], Result], tasks: Sequence[Task], description: str) -> list[Result]:
         bar = tqdm(total=len(tasks), desc=description, disable=not self.progress, leave=False)
         try:
+            if self.kind == "dask":
+                return self._dask(function, tasks, bar)
             if self.kind == "serial" or len(tasks) <= 1 or self.workers == 1:
                 results = []
                 for task in tasks:
                     results.append(function(task))
                     bar.update()
                 return results
-            context = multiprocessing.get_context("spawn")  # no torch/CasADi state forked into workers
-            with concurrent.futures.ProcessPoolExecutor(self.workers, mp_context=context,
-                                                        initializer=_one_thread) as pool:
-                futures = [pool.submit(function, task) for task in tasks]
-                for _ in concurrent.futures.as_completed(futures):
-                    bar.update()
-                return [future.result() for future in futures]
+            return self._processes(function, tasks, bar)
         finally:
             bar.close()
+
+    def _processes(self, function, tasks, bar) -> list:
+        done: dict[int, Any] = {}
+        context = multiprocessing.get_context("spawn")  # no torch/CasADi state forked into workers
+        for attempt in range(self.retries + 1):
+            pending = [i for i in range(len(tasks)) if i not in done]
+            try:
+                with concurrent.futures.ProcessPoolExecutor(min(self.workers, len(pending)), mp_context=context,
+                                                            initializer=_one_thread) as pool:
+                    futures = {pool.submit(function, tasks[i]): i for i in pending}
+                    for future in concurrent.futures.as_completed(futures):
+                        done[futures[future]] = future.result()
+                        bar.update()
+                break
+            except concurrent.futures.process.BrokenProcessPool:
+                if attempt == self.retries:
+                    raise
+        return [done[i] for i in range(len(tasks))]
+
+    def _dask(self, function, tasks, bar) -> list:
+        from dask.distributed import Client, LocalCluster, as_completed
+
+        cluster = None
+        if self.scheduler is None:
+            cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+        client = Client(self.scheduler if cluster is None else cluster)
+        try:
+            client.run(_one_thread)
+            futures = client.map(function, list(tasks), pure=False, retries=self.retries)
+            for _ in as_completed(futures):
+                bar.update()
+            return client.gather(futures)
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
 
 
 def _one_thread() -> None:
     import torch
 
     torch.set_num_threads(1)
+
+
+@dataclass(frozen=True)
+class PersistedTask:
+    """A task whose result is kept in ``path`` once finished (for resuming an interrupted study)."""
+
+    function: Callable[[Any], Any]
+    task: Any
+    path: str
+
+
+def run_persisted(job: PersistedTask) -> Any:
+    """The stored result of ``job`` if it finished before, else run it and store the result
+    atomically (a temporary file renamed into place: never a partial file under the final name)."""
+    path = Path(job.path)
+    if path.exists():
+        try:
+            with path.open("rb") as stream:
+                return pickle.load(stream)
+        except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ValueError):
+            pass  # damaged: run again
+    result = job.function(job.task)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            pickle.dump(result, stream)
+        os.replace(temporary, path)
+    finally:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+    return result

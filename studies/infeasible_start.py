@@ -20,7 +20,7 @@ from reports.figures import Series
 
 from .collect import (DRIVING_METRICS, ROBOT_METRICS, START_METRICS, group, mean_violation_series, metric_bars,
                       metric_table, worlds_section)
-from .episodes import ALL_METHODS, MODEL_OF, EpisodeResult, EpisodeTask, Scenario, environment, run_episode_task
+from .episodes import ALL_METHODS, MODEL_OF, EpisodeResult, EpisodeTask, Scenario, environment
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 
 STUDY = "infeasible_start"
@@ -63,8 +63,7 @@ def run(run: StudyRun) -> list[str]:
             for seed in (options.seeds if learned else options.seeds[:1]):
                 chosen = {m: paths[(scenario.world, seed, m)] for m in TRAINED} if learned else {}
                 tasks.append(EpisodeTask(scenario, method, chosen, rasters[scenario.world], seed))
-    with run.phase("episodes"):
-        results = run.executor.map(run_episode_task, tasks, "episodes")
+    results = run.episodes(tasks)
     grouped = group(results)
     metrics = {"robot": START_METRICS + ROBOT_METRICS, "driving": START_METRICS + DRIVING_METRICS}
     section = worlds_section(grouped, metrics)

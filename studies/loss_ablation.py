@@ -18,7 +18,6 @@ from reports import Report, Series, Table, line_plot
 
 from .closed_loop import closed_loop_scenarios, episode_tasks
 from .collect import DRIVING_METRICS, ROBOT_METRICS, group, metric_table, worlds_section
-from .episodes import run_episode_task
 from .results import paired_difference
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 
@@ -38,8 +37,7 @@ def run(run: StudyRun) -> list[str]:
         more_tasks, more_trained = episode_tasks(run, starts, METHODS, METHODS, with_expert=False, norm=norm)
         tasks += more_tasks
         trained += [(setup, model, norm) for setup, model in more_trained]
-    with run.phase("episodes"):
-        results = run.executor.map(run_episode_task, tasks, "episodes")
+    results = run.episodes(tasks)
     grouped = group(results)
     section = worlds_section(grouped, {"robot": ROBOT_METRICS, "driving": DRIVING_METRICS})
     comparisons = paired_comparisons(section)

@@ -2,7 +2,7 @@
 cache, the results document, the report and the one-screen summary.
 
 Every study is ``python -m studies.NAME [--profile smoke|default|paper] [--out DIR] [--seeds N]
-[--executor serial|process] [--workers N] [--device cpu|cuda] [--cache DIR] [--quiet]``. User
+[--executor serial|process|dask] [--scheduler ADDRESS] [--workers N] [--device cpu|cuda] [--cache DIR] [--quiet]``. User
 errors print one line naming the flag and exit 2.
 """
 
@@ -12,8 +12,10 @@ import argparse
 import contextlib
 import dataclasses
 import datetime
+import hashlib
 import json
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -23,7 +25,8 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 
 from reports import Report
 
-from .executors import EXECUTORS, Executor
+from . import episodes as episode_module
+from .executors import EXECUTORS, Executor, PersistedTask, run_persisted
 from .models import TrainedModel, TrainingJob, prepare_training_data, train_job
 from .profiles import PROFILES, TrainingSetup, training_setup, with_norm
 from .results import SCHEMA_VERSION, git_commit, plain, software_versions, validate
@@ -48,6 +51,7 @@ class StudyOptions:
     out: Path
     seeds: tuple[int, ...]
     executor: str
+    scheduler: str | None
     workers: int | None
     device: str
     cache: Path
@@ -67,8 +71,12 @@ def build_parser(study: str, description: str, default_seeds: Mapping[str, int])
     parser.add_argument("--seeds", type=int, default=None,
                         help=f"number of training seeds, 0..N-1 (default per profile: {seeds})")
     parser.add_argument("--executor", choices=EXECUTORS, default="process",
-                        help="serial: this process; process: a pool on local cores (default). Results are "
-                             "identical either way")
+                        help="serial: this process; process: a pool on local cores (default); dask: a "
+                             "dask.distributed cluster. Results are identical either way")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="with --executor dask: the address of an existing dask.distributed scheduler "
+                             "(e.g. tcp://host:8786; its workers need dcil-opt installed); without it, a "
+                             "LocalCluster")
     parser.add_argument("--workers", type=int, default=None,
                         help="worker processes of --executor process (default: the number of CPU cores)")
     parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu",
@@ -86,6 +94,8 @@ def parse_options(study: str, description: str, argv: Sequence[str] | None,
     seeds = args.seeds if args.seeds is not None else default_seeds[args.profile]
     if seeds < 1:
         raise UsageError(f"--seeds: must be >= 1, got {seeds}")
+    if args.scheduler is not None and args.executor != "dask":
+        raise UsageError("--scheduler: only with --executor dask")
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
     if args.device == "cuda":
@@ -98,8 +108,8 @@ def parse_options(study: str, description: str, argv: Sequence[str] | None,
         raise UsageError(f"--out: {str(out)!r} exists and is not a folder")
     if args.cache.exists() and not args.cache.is_dir():
         raise UsageError(f"--cache: {str(args.cache)!r} exists and is not a folder")
-    return StudyOptions(study, args.profile, out, tuple(range(seeds)), args.executor, args.workers, args.device,
-                        args.cache, not args.quiet)
+    return StudyOptions(study, args.profile, out, tuple(range(seeds)), args.executor, args.scheduler, args.workers,
+                        args.device, args.cache, not args.quiet)
 
 
 @dataclass
@@ -111,7 +121,7 @@ class StudyRun:
 
     @property
     def executor(self) -> Executor:
-        return Executor(self.options.executor, self.options.workers, self.options.progress)
+        return Executor(self.options.executor, self.options.workers, self.options.progress, self.options.scheduler)
 
     @contextlib.contextmanager
     def phase(self, name: str) -> Iterator[None]:
@@ -134,6 +144,24 @@ class StudyRun:
         with self.phase("training"):
             jobs = [TrainingJob(setup, str(self.options.cache)) for setup in setups]
             return self.executor.map(train_job, jobs, "training")
+
+    @property
+    def work_folder(self) -> Path:
+        """Finished episodes of an interrupted run (removed when the study completes)."""
+        return self.options.out / ".work"
+
+    def episodes(self, tasks: Sequence[Any]) -> list[Any]:
+        """Run episode tasks on the executor; each finished one is stored, so a rerun of an
+        interrupted study only runs what is missing."""
+        with self.phase("episodes"):
+            jobs = [PersistedTask(episode_module.run_episode_task, task,
+                                  str(self.work_folder / "episodes" / f"{task_key(task)}.pkl")) for task in tasks]
+            return self.executor.map(run_persisted, jobs, "episodes")
+
+
+def task_key(task: Any) -> str:
+    """A stable name for a task's stored result: the hash of its content."""
+    return hashlib.sha256(json.dumps(plain(task), sort_keys=True).encode()).hexdigest()[:24]
 
 
 def document(run: StudyRun, worlds: Mapping[str, Any], config: Mapping[str, Any],
@@ -174,6 +202,7 @@ def write_outputs(run: StudyRun, result: dict[str, Any], config: Mapping[str, An
         files = report.write(out)
     result["timing"] = plain(run.timing)
     files.append(_write_json(out / "results.json", result))
+    shutil.rmtree(run.work_folder, ignore_errors=True)  # complete: nothing left to resume
     files.append(_write_json(out / "config.json", {"study": run.options.study, "profile": run.options.profile,
                                                    "options": plain({k: str(v) if isinstance(v, Path) else v for k, v
                                                                      in dataclasses.asdict(run.options).items()}),

@@ -48,3 +48,9 @@ def wrong_lane_instance(driving_world):
     """The car on the opposite lane's centre (4 m left of its lane's centre)."""
     left, right = straight_lane()
     return driving_world.instance([0.0, 4.0, 0.0, 5.0], left, right, previous_control=[0.0, 0.0])
+
+
+@pytest.fixture(scope="session")
+def study_cache(tmp_path_factory):
+    """One data-set and model cache for every study test (models train once per session)."""
+    return tmp_path_factory.mktemp("study-cache")

@@ -5,37 +5,14 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
-from pathlib import Path
 
 import pypdf
 import pytest
 
-from studies import closed_loop, infeasible_start, loss_ablation, runtime
+from studies import infeasible_start, loss_ablation, runtime
 from studies.results import validate, without_timing
 
-STUDIES = {"infeasible_start": infeasible_start, "loss_ablation": loss_ablation, "closed_loop": closed_loop,
-           "runtime": runtime}
-SMOKE_BUDGET_S = 60.0  # DESIGN §7 (measured here with a warm model cache after the first study)
-
-
-@pytest.fixture(scope="module")
-def cache(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("study-cache")
-
-
-@pytest.fixture(scope="module")
-def smoke_runs(cache, tmp_path_factory) -> dict[str, tuple[Path, float]]:
-    runs = {}
-    for name, module in STUDIES.items():
-        out = tmp_path_factory.mktemp(name)
-        started = time.perf_counter()
-        code = module.main(["--profile", "smoke", "--out", str(out), "--cache", str(cache), "--quiet",
-                            "--executor", "serial"])
-        assert code == 0, name
-        runs[name] = (out, time.perf_counter() - started)
-    return runs
-
+from .conftest import SMOKE_BUDGET_S, STUDIES
 
 @pytest.mark.parametrize("name", list(STUDIES))
 def test_smoke_study_writes_every_output(smoke_runs, name):
@@ -101,10 +78,10 @@ def test_runtime_prints_every_ratio(smoke_runs):
     assert all(r["verdict"] == "meets" or r["verdict"].startswith("misses") for r in ratios.values())
 
 
-def test_same_seed_gives_the_same_results(smoke_runs, cache, tmp_path):
+def test_same_seed_gives_the_same_results(smoke_runs, study_cache, tmp_path):
     first = json.loads((smoke_runs["infeasible_start"][0] / "results.json").read_text())
-    assert infeasible_start.main(["--profile", "smoke", "--out", str(tmp_path), "--cache", str(cache), "--quiet",
-                                  "--executor", "serial"]) == 0
+    assert infeasible_start.main(["--profile", "smoke", "--out", str(tmp_path), "--cache", str(study_cache),
+                                  "--quiet", "--executor", "serial"]) == 0
     second = json.loads((tmp_path / "results.json").read_text())
     assert without_timing(first) == without_timing(second)
 

@@ -1,0 +1,100 @@
+"""Executors give the serial results, survive a dying worker, and studies resume."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+import studies.episodes
+from studies import infeasible_start
+from studies.executors import Executor, PersistedTask, run_persisted
+from studies.results import without_timing
+
+
+def square(x: int) -> int:
+    return x * x
+
+
+def die_once(task: tuple[str, int]) -> int:
+    """Kills its worker process the first time it is called (a marker file remembers)."""
+    marker, value = task
+    if value == 3 and not os.path.exists(marker):
+        Path(marker).write_text("died")
+        os._exit(1)
+    return value * 10
+
+
+@pytest.mark.parametrize("kind", ["serial", "process", "dask"])
+def test_every_executor_keeps_the_task_order(kind):
+    executor = Executor(kind, workers=2, progress=False)
+    assert executor.map(square, list(range(7)), "squares") == [x * x for x in range(7)]
+
+
+def test_a_dead_worker_process_is_replaced_and_its_task_rerun(tmp_path):
+    marker = str(tmp_path / "marker")
+    results = Executor("process", workers=2, progress=False).map(die_once, [(marker, i) for i in range(6)], "tasks")
+    assert results == [i * 10 for i in range(6)]
+    assert Path(marker).exists()  # the worker really died once
+
+
+def test_unknown_executor_and_stray_scheduler_are_errors():
+    with pytest.raises(ValueError, match="--executor"):
+        Executor("cluster")
+    with pytest.raises(ValueError, match="--scheduler"):
+        Executor("process", scheduler="tcp://localhost:8786")
+
+
+def test_persisted_results_are_reused_and_never_partial(tmp_path):
+    path = tmp_path / "r.pkl"
+    assert run_persisted(PersistedTask(square, 4, str(path))) == 16
+    assert run_persisted(PersistedTask(square, 5, str(path))) == 16  # stored: not run again
+    path.write_bytes(b"garbage")
+    assert run_persisted(PersistedTask(square, 5, str(path))) == 25  # damaged: run again
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+class Interrupted(Exception):
+    pass
+
+
+def test_an_interrupted_study_resumes_with_the_same_results(smoke_runs, study_cache, tmp_path, monkeypatch):
+    cache, arguments = study_cache, ["--profile", "smoke", "--quiet", "--executor", "serial"]
+    reference = smoke_runs["infeasible_start"][0]
+    original, calls = studies.episodes.run_episode_task, []
+
+    def interrupted_after_five(task):
+        if len(calls) == 5:
+            raise Interrupted
+        calls.append(task)
+        return original(task)
+
+    out = tmp_path / "resumed"
+    monkeypatch.setattr(studies.episodes, "run_episode_task", interrupted_after_five)
+    with pytest.raises(Interrupted):
+        infeasible_start.main(arguments + ["--out", str(out), "--cache", str(cache)])
+    assert not (out / "results.json").exists()
+    assert len(list((out / ".work" / "episodes").glob("*.pkl"))) == 5
+
+    def counting(task):
+        calls.append(task)
+        return original(task)
+
+    monkeypatch.setattr(studies.episodes, "run_episode_task", counting)
+    assert infeasible_start.main(arguments + ["--out", str(out), "--cache", str(cache)]) == 0
+    total = len(json.loads((reference / "config.json").read_text())["config"]["methods"]) * 2  # 2 smoke starts
+    assert len(calls) == total  # 5 before the interruption, the rest after: none twice
+    assert without_timing(json.loads((out / "results.json").read_text())) == without_timing(
+        json.loads((reference / "results.json").read_text()))
+    assert not (out / ".work").exists()
+
+
+@pytest.mark.parametrize("kind", ["process", "dask"])
+def test_parallel_executors_give_the_serial_results(kind, smoke_runs, study_cache, tmp_path):
+    serial = smoke_runs["infeasible_start"][0]  # run with --executor serial
+    assert infeasible_start.main(["--profile", "smoke", "--quiet", "--executor", kind, "--workers", "2",
+                                  "--out", str(tmp_path), "--cache", str(study_cache)]) == 0
+    assert without_timing(json.loads((tmp_path / "results.json").read_text())) == without_timing(
+        json.loads((serial / "results.json").read_text()))
