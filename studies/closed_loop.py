@@ -28,9 +28,16 @@ def closed_loop_scenarios(profile: str) -> list[Scenario]:
     """Normal (feasible) starts: unseen robot episodes and routes of the test town."""
     if profile == "smoke":
         return [Scenario("robot", 0, time_limit_s=2.0), Scenario("driving", 0, route_length_m=30.0, time_limit_s=1.5)]
-    robot_episodes, routes, length = (6, 4, 100.0) if profile == "default" else (76, 25, 300.0)
-    return ([Scenario("robot", i) for i in range(robot_episodes)]
-            + [Scenario("driving", r, town_seed=r % 2, route_length_m=length) for r in range(routes)])
+    # Time caps of about twice the expert's time (robot: 26 s on average; car: ~4 s per 10 m plus
+    # the lights): a stuck method then ends by timeout instead of idling through the worlds' own
+    # blocked windows (20 s, 45 s).
+    if profile == "default":
+        robot_episodes, routes, length, robot_limit, driving_limit = 6, 4, 100.0, 60.0, 50.0
+    else:
+        robot_episodes, routes, length, robot_limit, driving_limit = 76, 25, 300.0, 90.0, None
+    return ([Scenario("robot", i, time_limit_s=robot_limit) for i in range(robot_episodes)]
+            + [Scenario("driving", r, town_seed=r % 2, route_length_m=length, time_limit_s=driving_limit)
+               for r in range(routes)])
 
 
 def episode_tasks(run: StudyRun, starts: Sequence[Scenario], methods: Sequence[str], trained: Sequence[str],

@@ -80,7 +80,7 @@ def build_parser(study: str, description: str, default_seeds: Mapping[str, int])
     parser.add_argument("--workers", type=int, default=None,
                         help="worker processes of --executor process (default: the number of CPU cores)")
     parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu",
-                        help="torch device for training and the networks (default cpu)")
+                        help="torch device for training (default cpu); closed-loop inference runs on the CPU")
     parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE,
                         help="cache of data sets, rendered images and trained models, shared by all studies "
                              "(default .dcil-cache, or $DCIL_OPT_CACHE)")
