@@ -15,7 +15,7 @@ from typing import Sequence
 from reports import Report, Table, bar_chart
 from reports.tables import MeanStd
 
-from .collect import DRIVING_METRICS, ROBOT_METRICS, group, metric_bars, per_km, worlds_section
+from .collect import DRIVING_METRICS, ROBOT_METRICS, error_lines, group, metric_bars, per_km, worlds_section
 from .episodes import ALL_METHODS, MODEL_OF, EpisodeTask, Scenario
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 
@@ -28,11 +28,11 @@ def closed_loop_scenarios(profile: str) -> list[Scenario]:
     """Normal (feasible) starts: unseen robot episodes and routes of the test town."""
     if profile == "smoke":
         return [Scenario("robot", 0, time_limit_s=2.0), Scenario("driving", 0, route_length_m=30.0, time_limit_s=1.5)]
-    # Time caps of about twice the expert's time (robot: 26 s on average; car: ~4 s per 10 m plus
-    # the lights): a stuck method then ends by timeout instead of idling through the worlds' own
-    # blocked windows (20 s, 45 s).
+    # Time caps of about twice the expert's time (robot: 26 s on average; car: 15-31 s per 100 m,
+    # with the lights): a stuck method then ends by timeout instead of idling through the worlds'
+    # own blocked windows (20 s, 45 s).
     if profile == "default":
-        robot_episodes, routes, length, robot_limit, driving_limit = 6, 4, 100.0, 60.0, 50.0
+        robot_episodes, routes, length, robot_limit, driving_limit = 6, 4, 80.0, 50.0, 35.0
     else:
         robot_episodes, routes, length, robot_limit, driving_limit = 76, 25, 300.0, 90.0, None
     return ([Scenario("robot", i, time_limit_s=robot_limit) for i in range(robot_episodes)]
@@ -90,7 +90,7 @@ def run(run: StudyRun) -> list[str]:
                       "Closed-loop scores per method: robot goal reaching rate and driving score (mean over "
                       "episodes and seeds; error bars: 95 % CI).")
     write_outputs(run, result, config, report)
-    return summary_lines(section)
+    return error_lines(section) + summary_lines(section)
 
 
 def _add_time_percent(results) -> None:

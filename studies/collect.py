@@ -12,9 +12,9 @@ from reports import Bar, MeanStd, Series, Table, method_sort_key
 from .episodes import EpisodeResult
 from .results import summarise_rows
 
-ROBOT_METRICS = ("goal_reached", "collision", "duration_s", "kcv_count", "kcv_percent")
+ROBOT_METRICS = ("goal_reached", "collision", "duration_s", "kcv_count", "kcv_percent", "planner_error")
 DRIVING_METRICS = ("success", "driving_score", "route_completion_percent", "infraction_penalty_percent",
-                   "collision", "distance_km")
+                   "collision", "distance_km", "planner_error")
 START_METRICS = ("first_step_failed", "first_step_infeasible", "recovered", "time_to_recover_s", "max_violation_m",
                  "integrated_violation_m_s", "failed_steps")
 
@@ -101,3 +101,15 @@ def mean_violation_series(results_by_method: Mapping[str, Sequence[EpisodeResult
 def _dt(result: EpisodeResult) -> float:
     time_s = result.trace.time_s
     return float(time_s[1] - time_s[0]) if len(time_s) > 1 else 0.1
+
+
+def error_lines(section: Mapping[str, Any]) -> list[str]:
+    """One summary line per method whose planner raised in some episode (counted, not hidden)."""
+    lines = []
+    for world, entry in section.items():
+        for method, data in entry["methods"].items():
+            errors = [row for row in data["episodes"] if row.get("planner_error")]
+            if errors:
+                lines.append(f"  WARNING {world} {method}: {len(errors)} of {len(data['episodes'])} episodes ended "
+                             f"with a planner error, e.g. {errors[0].get('error', '?')}")
+    return lines

@@ -39,9 +39,10 @@ ALL_METHODS = ("ipopt", "ipopt-soft", "qp", "il", "sl", "dkm", "dkm-corr", "dcil
 # infeasible took up to 500 (1.1 s per step). A solve stopped by the cap is reported as max_iter,
 # a failure like any other.
 STUDY_IPOPT = IpoptOptions(max_iter=60, max_wall_time_s=2.0)
-# OSQP's default cap (20 000 iterations) made an infeasible driving QP cost 0.7 s per step; it
-# reports infeasibility or converges well within 2000 on these problems.
-STUDY_QP = QpOptions(max_iter=2000)
+# OSQP's default cap (20 000 iterations) made an infeasible driving QP cost 0.7 s per step. In the
+# studies it stops at 2000 iterations and 1e-4 tolerances (1e-4 m on a constraint), which about
+# halves the iterations of a solve; a capped solve is a failed status (the layer then falls back).
+STUDY_QP = QpOptions(max_iter=2000, eps_abs=1e-4, eps_rel=1e-4)
 TEST_SEED_OFFSET = 900_000  # robot test episodes never share a seed with the data sets' episodes
 
 
@@ -179,6 +180,7 @@ def measure(task: EpisodeTask, env, record: EpisodeRecord, wall_s: float) -> Epi
         "first_step_failed": bool(statuses and not statuses[0].is_success),
         "failed_steps": sum(s.fallback is not None for s in steps),
         "infeasible_steps": sum(s is SolveStatus.INFEASIBLE for s in statuses),
+        "planner_error": False,
         "start_violation_m": rec.start_violation_m, "max_violation_m": rec.max_violation_m,
         "integrated_violation_m_s": rec.integrated_violation_m_s, "recovered": rec.recovered,
         "time_to_recover_s": rec.time_to_recover_s,
@@ -222,7 +224,7 @@ def _error_result(task: EpisodeTask, env, message: str) -> EpisodeResult:
         "world": task.scenario.world, "scenario": dataclasses.asdict(task.scenario),
         "outcome": Outcome.PLANNER_ERROR.value, "steps": 0,
         "duration_s": 0.0, "first_status": "error", "first_step_infeasible": False, "first_step_failed": True, "failed_steps": 0,
-        "infeasible_steps": 0, "start_violation_m": violation, "max_violation_m": violation,
+        "infeasible_steps": 0, "planner_error": True, "start_violation_m": violation, "max_violation_m": violation,
         "integrated_violation_m_s": 0.0, "recovered": False, "time_to_recover_s": None, "error": message,
         "collision": False, "timing": {"wall_s": 0.0, "solve_ms_p50": None, "solve_ms_p95": None},
     }

@@ -18,8 +18,8 @@ import numpy as np
 from reports import Path2D, Report, Table, TrajectoryPanel, bar_chart, line_plot, trajectory_panels
 from reports.figures import Series
 
-from .collect import (DRIVING_METRICS, ROBOT_METRICS, START_METRICS, group, mean_violation_series, metric_bars,
-                      metric_table, worlds_section)
+from .collect import (DRIVING_METRICS, ROBOT_METRICS, START_METRICS, error_lines, group, mean_violation_series,
+                      metric_bars, metric_table, worlds_section)
 from .episodes import ALL_METHODS, MODEL_OF, EpisodeResult, EpisodeTask, Scenario, environment
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 
@@ -94,7 +94,7 @@ def run(run: StudyRun) -> list[str]:
         "start offset [m] (driving: lateral; robot: depth in the margin)", "recovery rate [%]", ylim=(-5, 105)),
         "Recovery rate against how far outside the feasible set the start is.")
     write_outputs(run, result, config, report)
-    return _summary(section)
+    return error_lines(section) + _summary(section)
 
 
 def _table(world: str, section) -> Table:

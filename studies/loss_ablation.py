@@ -17,7 +17,7 @@ import numpy as np
 from reports import Report, Series, Table, line_plot
 
 from .closed_loop import closed_loop_scenarios, episode_tasks
-from .collect import DRIVING_METRICS, ROBOT_METRICS, group, metric_table, worlds_section
+from .collect import DRIVING_METRICS, ROBOT_METRICS, error_lines, group, metric_table, worlds_section
 from .results import paired_difference
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 
@@ -59,7 +59,7 @@ def run(run: StudyRun) -> list[str]:
                           f"Training curves, {world} world: validation loss and mean inequality violation per "
                           "epoch, mean over seeds (bands: min-max). Solid: unsquared norm; dashed: squared.")
     write_outputs(run, result, config, report)
-    return _summary(comparisons)
+    return error_lines(section) + _summary(comparisons)
 
 
 def _headers(world: str) -> tuple[str, ...]:

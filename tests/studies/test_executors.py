@@ -10,6 +10,7 @@ import pytest
 
 import studies.episodes
 from studies import infeasible_start
+from studies.collect import ROBOT_METRICS, error_lines, group, worlds_section
 from studies.executors import Executor, PersistedTask, run_persisted
 from studies.results import without_timing
 
@@ -98,3 +99,20 @@ def test_parallel_executors_give_the_serial_results(kind, smoke_runs, study_cach
                                   "--out", str(tmp_path), "--cache", str(study_cache)]) == 0
     assert without_timing(json.loads((tmp_path / "results.json").read_text())) == without_timing(
         json.loads((serial / "results.json").read_text()))
+
+
+def test_a_planner_that_raises_is_a_counted_failure_not_a_crash(monkeypatch):
+    class Exploding:
+        name, needs_image = "ipopt", False
+
+        def plan(self, instance, warm_start=None):
+            raise RuntimeError("solver blew up")
+
+    monkeypatch.setattr(studies.episodes, "make_planner", lambda *args, **kwargs: Exploding())
+    scenario = studies.episodes.Scenario("robot", 0, time_limit_s=1.0)
+    result = studies.episodes.run_episode_task(studies.episodes.EpisodeTask(scenario, "ipopt"))
+    assert result.row["outcome"] == "planner_error" and result.row["planner_error"]
+    assert "solver blew up" in result.row["error"] and result.row["goal_reached"] is False
+    section = worlds_section(group([result]), {"robot": ROBOT_METRICS})
+    assert section["robot"]["methods"]["ipopt"]["metrics"]["planner_error"]["mean"] == 1.0
+    assert "planner error" in error_lines(section)[0]
