@@ -1,7 +1,8 @@
 """Tables: one object rendered as a PDF page, as LaTeX (booktabs) and as CSV.
 
-A cell is a string, a number, or a :class:`MeanStd`. LaTeX and the PDF show a ``MeanStd`` as
-``mean ± std``; the CSV keeps numbers machine-readable, with a ``COLUMN std`` column next to it.
+A cell is a string, a number, a :class:`MeanStd` or an :class:`Interval`. LaTeX and the PDF show
+them as ``mean ± std`` and ``mean [low, high]``; the CSV keeps numbers machine-readable, with
+``COLUMN std`` (or ``COLUMN ci95_low`` and ``COLUMN ci95_high``) columns next to the mean.
 """
 
 from __future__ import annotations
@@ -24,7 +25,16 @@ class MeanStd:
     std: float
 
 
-Cell = Union[str, int, float, MeanStd, None]
+@dataclass(frozen=True)
+class Interval:
+    """A value with its confidence interval, shown as ``mean [low, high]``."""
+
+    mean: float
+    low: float
+    high: float
+
+
+Cell = Union[str, int, float, MeanStd, Interval, None]
 
 
 @dataclass(frozen=True)
@@ -60,20 +70,22 @@ class Table:
         ])
 
     def to_csv(self) -> str:
-        stats = [any(isinstance(row[i], MeanStd) for row in self.rows) for i in range(len(self.columns))]
+        extra = [_extra_columns([row[i] for row in self.rows]) for i in range(len(self.columns))]
         header: list[str] = []
-        for column, has_std in zip(self.columns, stats):
-            header += [column, f"{column} std"] if has_std else [column]
+        for column, suffixes in zip(self.columns, extra):
+            header += [column] + [f"{column} {suffix}" for suffix in suffixes]
         buffer = io.StringIO()
         writer = csv.writer(buffer, lineterminator="\n")
         writer.writerow(header)
         for row in self.rows:
             line: list[object] = []
-            for cell, has_std in zip(row, stats):
+            for cell, suffixes in zip(row, extra):
                 if isinstance(cell, MeanStd):
                     line += [_number(cell.mean), _number(cell.std)]
+                elif isinstance(cell, Interval):
+                    line += [_number(cell.mean), _number(cell.low), _number(cell.high)]
                 else:
-                    line += [_number(cell), ""] if has_std else [_number(cell)]
+                    line += [_number(cell)] + [""] * len(suffixes)
             writer.writerow(line)
         return buffer.getvalue()
 
@@ -95,9 +107,19 @@ class Table:
         return figure
 
 
+def _extra_columns(cells: list[Cell]) -> tuple[str, ...]:
+    if any(isinstance(c, Interval) for c in cells):
+        return ("ci95_low", "ci95_high")
+    if any(isinstance(c, MeanStd) for c in cells):
+        return ("std",)
+    return ()
+
+
 def format_cell(cell: Cell, digits: int = 2) -> str:
     if cell is None:
         return "–"
+    if isinstance(cell, Interval):
+        return f"{_signed(cell.mean, digits)} [{_signed(cell.low, digits)}, {_signed(cell.high, digits)}]"
     if isinstance(cell, MeanStd):
         return f"{_fixed(cell.mean, digits)} ± {_fixed(cell.std, digits)}"
     if isinstance(cell, bool):
@@ -117,6 +139,11 @@ def _fixed(value: float, digits: int) -> str:
     if value != 0 and abs(value) < 10 ** -digits:
         return f"{value:.1e}"
     return f"{value:.{digits}f}"
+
+
+def _signed(value: float, digits: int) -> str:
+    text = _fixed(value, digits)
+    return text if text.startswith("-") or text == "–" else "+" + text
 
 
 def _number(cell: Cell) -> object:

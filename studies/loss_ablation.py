@@ -14,7 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
-from reports import Report, Series, Table, line_plot
+from reports import Interval, Report, Series, Table, line_plot
 
 from .closed_loop import closed_loop_scenarios, episode_tasks
 from .collect import DRIVING_METRICS, ROBOT_METRICS, error_lines, group, metric_table, worlds_section
@@ -96,8 +96,8 @@ def difference_table(world: str, comparison) -> Table:
         for metric in KEY_METRICS[world]:
             d = metrics[metric]
             scale = 100.0 if metric in ("goal_reached", "collision", "success") else 1.0
-            cells.append("–" if d["mean"] is None else
-                         f"{d['mean'] * scale:+.2f} [{d['ci95_low'] * scale:+.2f}, {d['ci95_high'] * scale:+.2f}]")
+            cells.append(None if d["mean"] is None else
+                         Interval(d["mean"] * scale, d["ci95_low"] * scale, d["ci95_high"] * scale))
         cells.append(metrics[KEY_METRICS[world][0]]["n"])
         rows.append(tuple(cells))
     return Table(f"loss_ablation_{world}_difference",

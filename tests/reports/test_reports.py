@@ -9,7 +9,7 @@ import numpy as np
 import pypdf
 import pytest
 
-from reports import (Bar, MeanStd, Path2D, Report, Series, Table, TrajectoryPanel, bar_chart, line_plot,
+from reports import (Bar, Interval, MeanStd, Path2D, Report, Series, Table, TrajectoryPanel, bar_chart, line_plot,
                      method_colour, trajectory_panels)
 from reports.style import METHOD_COLOURS
 
@@ -83,3 +83,12 @@ def _image_count(reader: pypdf.PdfReader) -> int:
         objects = resources.get("/XObject") or {}
         count += sum(1 for name in objects if objects[name].get_object().get("/Subtype") == "/Image")
     return count
+
+
+def test_intervals_render_signed_and_split_in_csv():
+    table = Table("diff", "Differences.", ("method", "DS [%]"), (("sl", Interval(-7.27, -13.5, -1.03)),
+                                                                 ("dcil", None)))
+    assert "-7.27 [-13.50, -1.03]" in table.to_latex()
+    rows = list(csv.reader(io.StringIO(table.to_csv())))
+    assert rows[0] == ["method", "DS [%]", "DS [%] ci95_low", "DS [%] ci95_high"]
+    assert rows[1] == ["sl", "-7.27", "-13.5", "-1.03"] and rows[2] == ["dcil", "", "", ""]
