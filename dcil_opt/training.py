@@ -10,8 +10,6 @@ from __future__ import annotations
 import dataclasses
 import io
 import pickle
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,6 +18,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from .atomic import write_atomic
 from .correction import CorrectionConfig
 from .losses import SoftLossConfig
 from .networks import NetworkConfig
@@ -169,10 +168,7 @@ def save_checkpoint(path: str | Path, policy: Policy, world: World, log: list[di
     }
     buffer = io.BytesIO()
     torch.save(payload, buffer)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, suffix=".pt.tmp")
-    with os.fdopen(handle, "wb") as stream:
-        stream.write(buffer.getvalue())
-    os.replace(temporary, path)
+    write_atomic(path, buffer.getvalue())
 
 
 def load_checkpoint(path: str | Path, world: World | None = None) -> tuple[Policy, World, list[dict[str, float]]]:

@@ -8,8 +8,6 @@ under a temporary name and renamed, so a partial file never carries a final name
 
 from __future__ import annotations
 
-import os
-import tempfile
 import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,6 +16,8 @@ from typing import Mapping
 import matplotlib.pyplot as plt
 from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
+
+from dcil_opt.atomic import atomic_path, write_atomic
 
 from .style import report_style
 from .tables import Table
@@ -59,13 +59,12 @@ class Report:
         with report_style():
             for item in self.items:
                 if isinstance(item, Table):
-                    written.append(_atomic_text(out / "tables" / f"{item.name}.tex", item.to_latex()))
-                    written.append(_atomic_text(out / "tables" / f"{item.name}.csv", item.to_csv()))
+                    written.append(write_atomic(out / "tables" / f"{item.name}.tex", item.to_latex()))
+                    written.append(write_atomic(out / "tables" / f"{item.name}.csv", item.to_csv()))
                 else:
                     written.append(_atomic_figure(out / "figures" / f"{item.name}.pdf", item.figure))
             target = out / "report.pdf"
-            temporary = _temporary(target)
-            try:
+            with atomic_path(target) as temporary:
                 with PdfPages(temporary, metadata={"Title": self.title, "Creator": "dcil-opt reports"}) as pdf:
                     title_page = self._title_page()
                     pdf.savefig(title_page)
@@ -75,10 +74,6 @@ class Report:
                                      item.caption, getattr(item, "name", ""))
                         pdf.savefig(page, bbox_inches="tight", pad_inches=0.3)
                         plt.close(page)
-                os.replace(temporary, target)
-            finally:
-                if os.path.exists(temporary):
-                    os.unlink(temporary)
             written.append(target)
         for item in self.items:
             if isinstance(item, _FigureItem):
@@ -108,30 +103,7 @@ def _page(content: Figure, caption: str, name: str) -> Figure:
     return content
 
 
-def _temporary(target: Path) -> str:
-    target.parent.mkdir(parents=True, exist_ok=True)
-    handle, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    os.close(handle)
-    return name
-
-
-def _atomic_text(target: Path, text: str) -> Path:
-    temporary = _temporary(target)
-    try:
-        Path(temporary).write_text(text)
-        os.replace(temporary, target)
-    finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-    return target
-
-
 def _atomic_figure(target: Path, figure: Figure) -> Path:
-    temporary = _temporary(target)
-    try:
+    with atomic_path(target) as temporary:
         figure.savefig(temporary, format="pdf", bbox_inches="tight")
-        os.replace(temporary, target)
-    finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
     return target

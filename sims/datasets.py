@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 import zipfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -25,6 +23,7 @@ from typing import Any, Callable
 import numpy as np
 
 from dcil_opt import NUMPY, DrivingWorld, RobotWorld
+from dcil_opt.atomic import atomic_path, write_atomic
 
 from .driver import DriverConfig, RuleBasedDriver
 from .driving import DrivingEnvironment, DrivingEpisode
@@ -244,17 +243,12 @@ def _digest(path: Path) -> str:
 
 
 def _store(cache_dir: Path, key: str, arrays: dict[str, np.ndarray]) -> None:
-    cache_dir.mkdir(parents=True, exist_ok=True)
     data_path = cache_dir / f"dataset-{key}.npz"
-    handle, temporary = tempfile.mkstemp(dir=cache_dir, suffix=".npz.tmp")
-    with os.fdopen(handle, "wb") as stream:  # a file object: np.savez would append ".npz" to a name
+    # A file object: np.savez would append ".npz" to a file name.
+    with atomic_path(data_path) as temporary, open(temporary, "wb") as stream:
         np.savez(stream, **arrays)
-    os.replace(temporary, data_path)
     meta = {"key": key, "sha256": _digest(data_path), "samples": int(arrays["parameters"].shape[0])}
-    handle, temporary = tempfile.mkstemp(dir=cache_dir, suffix=".json.tmp")
-    with os.fdopen(handle, "w") as stream:
-        json.dump(meta, stream)
-    os.replace(temporary, cache_dir / f"dataset-{key}.json")
+    write_atomic(cache_dir / f"dataset-{key}.json", json.dumps(meta))
 
 
 def _load_verified(cache_dir: Path, key: str) -> dict[str, np.ndarray] | None:

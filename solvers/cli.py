@@ -8,15 +8,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
 from dcil_opt import InstanceError, Plan, SolveStatus, load_instance
+from dcil_opt.atomic import write_atomic
 
 from .base import available_planners, make_planner
 from .learned import MODEL_METHODS, OPTIONAL_MODEL_METHODS
@@ -69,19 +68,6 @@ def _matrix(rows) -> np.ndarray:
     if matrix.ndim != 2 or not np.all(np.isfinite(matrix)):
         raise ValueError("states and controls must be finite 2-D lists")
     return matrix
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write through a temporary file in the same folder, then rename: never a partial file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
 
 
 def run(argv: Sequence[str]) -> int:

@@ -10,12 +10,13 @@ import concurrent.futures
 import multiprocessing
 import os
 import pickle
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence, TypeVar
 
 from tqdm import tqdm
+
+from dcil_opt.atomic import write_atomic
 
 Task = TypeVar("Task")
 Result = TypeVar("Result")
@@ -120,13 +121,5 @@ def run_persisted(job: PersistedTask) -> Any:
         except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ValueError):
             pass  # damaged: run again
     result = job.function(job.task)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            pickle.dump(result, stream)
-        os.replace(temporary, path)
-    finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
+    write_atomic(path, pickle.dumps(result))
     return result

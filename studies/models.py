@@ -11,8 +11,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
-import tempfile
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -22,6 +20,7 @@ import torch
 from tqdm import tqdm
 
 from dcil_opt import DrivingWorld, RobotWorld, World
+from dcil_opt.atomic import atomic_path
 from dcil_opt.policy import Policy
 from dcil_opt.training import CHECKPOINT_FORMAT, TrainingConfig, TrainingData, load_checkpoint, save_checkpoint, train
 from sims.datasets import Dataset, DatasetSpec, DatasetSplits, build_dataset
@@ -91,11 +90,8 @@ def rendered_data(dataset: Dataset, split: str, cache: Path, progress: bool = Fa
     if images is None:
         images = np.stack([dataset.image(i) for i in tqdm(range(len(dataset)), desc=f"render {split}",
                                                            disable=not progress, leave=False)])
-        path.parent.mkdir(parents=True, exist_ok=True)
-        handle, temporary = tempfile.mkstemp(dir=path.parent, suffix=".npy.tmp")
-        with os.fdopen(handle, "wb") as stream:
+        with atomic_path(path) as temporary, open(temporary, "wb") as stream:
             np.save(stream, images)
-        os.replace(temporary, path)
     return TrainingData(images, dataset.measurements, dataset.parameters, dataset.targets)
 
 

@@ -17,12 +17,12 @@ import json
 import os
 import shutil
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
+from dcil_opt.atomic import write_atomic
 from reports import Report
 
 from . import episodes as episode_module
@@ -211,16 +211,7 @@ def write_outputs(run: StudyRun, result: dict[str, Any], config: Mapping[str, An
 
 
 def _write_json(path: Path, data: Any) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            json.dump(data, stream, indent=1, allow_nan=False)
-        os.replace(temporary, path)
-    finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-    return path
+    return write_atomic(path, json.dumps(data, indent=1, allow_nan=False))
 
 
 def main(study: str, description: str, default_seeds: Mapping[str, int],
