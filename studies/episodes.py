@@ -60,6 +60,20 @@ class Scenario:
     margin_depth_m: float = 0.0  # robot: start this deep inside an added obstacle's safety margin
     time_limit_s: float | None = None  # None: the world's own limit
 
+    def __post_init__(self) -> None:
+        if self.world not in ("robot", "driving"):
+            raise ValueError(f"Scenario.world must be 'robot' or 'driving', got {self.world!r}")
+        numbers = {"route_length_m": self.route_length_m, "lateral_offset_m": self.lateral_offset_m,
+                   "heading_offset_rad": self.heading_offset_rad, "start_speed": self.start_speed,
+                   "margin_depth_m": self.margin_depth_m}
+        for name, value in numbers.items():
+            if not np.isfinite(value):
+                raise ValueError(f"Scenario.{name} must be finite, got {value!r}")
+        if self.route_length_m <= 0 or self.start_speed < 0 or self.margin_depth_m < 0:
+            raise ValueError("Scenario: route_length_m must be > 0 m, start_speed and margin_depth_m >= 0")
+        if self.time_limit_s is not None and not (np.isfinite(self.time_limit_s) and self.time_limit_s > 0):
+            raise ValueError(f"Scenario.time_limit_s must be > 0 s or None, got {self.time_limit_s!r}")
+
     @property
     def label(self) -> str:
         if self.world == "robot":
@@ -76,6 +90,11 @@ class EpisodeTask:
     raster: RasterSpec | None = None  # the learned planners' image spec
     seed: int = 0  # the training seed of the models
     variant: str = ""  # e.g. the loss ablation's norm; reported as "METHOD/VARIANT"
+
+    def __post_init__(self) -> None:
+        if self.method != "expert" and self.method not in DIRECT_METHODS and self.method not in MODEL_OF:
+            raise ValueError(f"EpisodeTask.method: unknown method {self.method!r}; expected expert or one of "
+                             f"{ALL_METHODS}")
 
     @property
     def label(self) -> str:

@@ -20,7 +20,9 @@ from dcil_opt import Plan, ProblemInstance
 from reports import Bar, Report, Table, bar_chart
 from solvers import make_planner
 
-from .episodes import ALL_METHODS, MODEL_OF, STUDY_IPOPT, STUDY_QP, Scenario, environment
+from .episodes import (ALL_METHODS, MODEL_OF, STUDY_IPOPT, STUDY_QP, EpisodeTask, Scenario, environment,
+                       run_episode_task)
+from .executors import Executor
 from .models import load_policy
 from .results import summarise
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
@@ -38,6 +40,7 @@ TARGETS = {  # DESIGN §8
     "hybrid IPOPT wall / cold (robot, median)": 0.5,
     "QP safety layer p50 (robot) [ms]": 1.0,
 }
+PARALLEL_TARGET = 1.8  # DESIGN §8: 2 worker processes >= 1.8 x one
 
 
 def instances(world: str, count: int, raster) -> list[ProblemInstance]:
@@ -91,6 +94,7 @@ def run(run: StudyRun) -> list[str]:
                                "mean_ms": 1e3 * float(np.mean(walls))},
                 }
         ratios = _ratios(plans_of, paths, rasters["robot"], steps)
+        ratios["episodes with 2 worker processes: speed-up over 1"] = _parallel_speedup(run.options.profile)
     config = {"steps": steps, "methods": ALL_METHODS, "torch_threads": 1, "ipopt": STUDY_IPOPT,
               "models": {f"{w}/{m}": p for (w, m), p in paths.items()}}
     result = document(run, section, config, {"timing": {"ratios": ratios}})
@@ -103,7 +107,8 @@ def run(run: StudyRun) -> list[str]:
         "Wall time of one plan() call per backend: bar p50, whisker up to p95 (one core, first steps of unseen "
         "episodes). Learned methods include the network on the image; the hybrids include DCIL.")
     write_outputs(run, result, config, report)
-    return [f"{name}: {r['measured']:.3f} (target <= {r['target']}) -> {r['verdict']}" for name, r in ratios.items()]
+    return [f"{name}: {r['measured']:.3f} (target {'>=' if r.get('higher_is_better') else '<='} {r['target']})"
+            f" -> {r['verdict']}" for name, r in ratios.items()]
 
 
 def _planner(method: str, paths, world: str):
@@ -145,6 +150,21 @@ def _ratios(plans_of, paths, raster, steps: int) -> dict:
             for name, value in measured.items()}
 
 
+def _parallel_speedup(profile: str) -> dict:
+    """Wall time of the same robot ipopt episodes on one process and on a pool of two (the pool's
+    start-up included, as a study pays it)."""
+    count, seconds = (2, 1.0) if profile == "smoke" else (8, 10.0)
+    tasks = [EpisodeTask(Scenario("robot", k, time_limit_s=seconds), "ipopt") for k in range(count)]
+    walls = {}
+    for kind in ("serial", "process"):
+        started = time.perf_counter()
+        Executor(kind, workers=2, progress=False).map(run_episode_task, tasks, kind)
+        walls[kind] = time.perf_counter() - started
+    speedup = walls["serial"] / walls["process"]
+    return {"measured": speedup, "target": PARALLEL_TARGET, "higher_is_better": True,
+            "verdict": "meets" if speedup >= PARALLEL_TARGET else f"misses by {PARALLEL_TARGET / speedup:.1f}x"}
+
+
 def _latency_table(section) -> Table:
     rows = []
     for world, entry in section.items():
@@ -158,9 +178,10 @@ def _latency_table(section) -> Table:
 
 
 def _ratio_table(ratios) -> Table:
-    return Table("ratios", "DESIGN §8 ratios measured in this run, with their targets.",
-                 ("ratio", "measured", "target ≤", "verdict"),
-                 tuple((name, r["measured"], r["target"], r["verdict"]) for name, r in ratios.items()), digits=3)
+    return Table("ratios", "DESIGN §8 ratios measured in this run, with their targets (at most the target; the "
+                 "parallel speed-up: at least).", ("ratio", "measured", "target", "verdict"),
+                 tuple((name, r["measured"], ("≥ " if r.get("higher_is_better") else "≤ ") + str(r["target"]),
+                        r["verdict"]) for name, r in ratios.items()), digits=3)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

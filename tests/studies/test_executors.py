@@ -116,3 +116,15 @@ def test_a_planner_that_raises_is_a_counted_failure_not_a_crash(monkeypatch):
     section = worlds_section(group([result]), {"robot": ROBOT_METRICS})
     assert section["robot"]["methods"]["ipopt"]["metrics"]["planner_error"]["mean"] == 1.0
     assert "planner error" in error_lines(section)[0]
+
+
+@pytest.mark.parametrize("fields, name", [
+    ({"world": "moon", "seed": 0}, "world"), ({"world": "driving", "seed": 0, "route_length_m": -1.0}, "route_length"),
+    ({"world": "driving", "seed": 0, "lateral_offset_m": float("nan")}, "lateral_offset_m"),
+    ({"world": "robot", "seed": 0, "time_limit_s": 0.0}, "time_limit_s"),
+])
+def test_scenarios_validate_their_fields(fields, name):
+    with pytest.raises(ValueError, match=name):
+        studies.episodes.Scenario(**fields)
+    with pytest.raises(ValueError, match="method"):
+        studies.episodes.EpisodeTask(studies.episodes.Scenario("robot", 0), "magic")

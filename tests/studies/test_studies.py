@@ -74,7 +74,7 @@ def test_closed_loop_has_the_paper_tables(smoke_runs):
 def test_runtime_prints_every_ratio(smoke_runs):
     result = json.loads((smoke_runs["runtime"][0] / "results.json").read_text())
     ratios = result["comparisons"]["timing"]["ratios"]
-    assert set(ratios) == set(runtime.TARGETS)
+    assert set(ratios) == set(runtime.TARGETS) | {"episodes with 2 worker processes: speed-up over 1"}
     assert all(r["verdict"] == "meets" or r["verdict"].startswith("misses") for r in ratios.values())
 
 
