@@ -26,6 +26,10 @@ from .base import PlannerBase, default_guess, group_violations, plan_vector
 # OSQP 1.0 renamed "polish" to "polishing".
 POLISH_OPTION = "polishing" if int(osqp.__version__.split(".")[0]) >= 1 else "polish"
 
+# Linearisations with entries beyond this are a numerical error: far from any meaningful geometry
+# (metres, seconds) and near OSQP's own "infinity" (1e30).
+DATA_LIMIT = 1e15
+
 CVXPY_STATUS: dict[str, SolveStatus] = {
     cp.OPTIMAL: SolveStatus.SOLVED,
     cp.OPTIMAL_INACCURATE: SolveStatus.SOLVED_INACCURATE,
@@ -107,7 +111,7 @@ class QpSafetyLayer(PlannerBase):
         for _ in range(self.options.sqp_iterations if status.is_success else 0):
             if not self._linearise(nlp, qp, point, p):
                 status = SolveStatus.NUMERICAL_ERROR
-                rounds.append("non-finite linearisation")
+                rounds.append("non-finite or out-of-range linearisation")
                 break
             status, message = self._solve(qp)
             rounds.append(message)
@@ -136,13 +140,15 @@ class QpSafetyLayer(PlannerBase):
 
     @staticmethod
     def _linearise(nlp: TrajectoryNLP, qp: _LinearisedProblem, point: np.ndarray, p: np.ndarray) -> bool:
-        """Set the QP's data at ``point``; False (nothing set) when any of it is not finite."""
+        """Set the QP's data at ``point``; False (nothing set) when any of it is not finite or
+        beyond ``DATA_LIMIT`` (OSQP treats |x| >= 1e30 as infinite, and on such bounds it
+        rejects the problem printing to the process's stdout, which a caller's JSON must not get)."""
         functions = nlp.casadi
         jac_h = np.asarray(functions.jacobian_equalities(point, p))
         jac_g = np.asarray(functions.jacobian_inequalities(point, p))
         offset_h = np.asarray(functions.equalities(point, p)).ravel() - jac_h @ point
         offset_g = np.asarray(functions.inequalities(point, p)).ravel() - jac_g @ point
-        if not all(np.all(np.isfinite(a)) for a in (jac_h, jac_g, offset_h, offset_g)):
+        if not all(np.all(np.isfinite(a)) and np.all(np.abs(a) < DATA_LIMIT) for a in (jac_h, jac_g, offset_h, offset_g)):
             return False
         qp.jac_h.value, qp.offset_h.value = jac_h, offset_h
         qp.jac_g.value, qp.offset_g.value = jac_g, offset_g

@@ -153,7 +153,8 @@ def _ratios(plans_of, paths, raster, steps: int) -> dict:
 def _parallel_speedup(profile: str) -> dict:
     """Wall time of the same robot ipopt episodes on one process and on a pool of two (the pool's
     start-up included, as a study pays it)."""
-    count, seconds = (2, 1.0) if profile == "smoke" else (8, 10.0)
+    # Enough work (about 40 s on one process) that the pool's start-up (~3 s) is not the measurement.
+    count, seconds = (2, 1.0) if profile == "smoke" else (16, 30.0)
     tasks = [EpisodeTask(Scenario("robot", k, time_limit_s=seconds), "ipopt") for k in range(count)]
     walls = {}
     for kind in ("serial", "process"):

@@ -118,8 +118,8 @@ def test_learned_planners_on_hostile_robot_instances(data, image):
     for method in ("dcil", "hybrid", "qp"):
         try:
             plan = make_planner(method, policy=policy).plan(instance)
-        except ValueError as error:  # an observation of the wrong shape: named, not a crash
-            assert "image" in str(error) and image == "shape"
+        except ValueError as error:  # a wrong image shape or another structure (e.g. 4 obstacles): named
+            assert ("image" in str(error) and image == "shape") or "structure its checkpoint" in str(error)
             continue
         assert plan.status.value in STATUSES
         if plan.status.is_success:
