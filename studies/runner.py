@@ -193,7 +193,19 @@ def title_facts(result: Mapping[str, Any]) -> dict[str, str]:
         "seeds": ", ".join(map(str, result["seeds"])), "date": result["created"],
         "git commit": result["git_commit"],
         "versions": ", ".join(f"{k} {v}" for k, v in versions.items()),
+        "planner errors": _planner_errors(result["worlds"]),
     }
+
+
+def _planner_errors(worlds: Mapping[str, Any]) -> str:
+    """Episodes whose planner raised, per world and method (they count as failures everywhere)."""
+    counts = []
+    for world, entry in worlds.items():
+        for method, data in entry["methods"].items():
+            errors = sum(bool(row.get("planner_error")) for row in data["episodes"])
+            if errors:
+                counts.append(f"{world}/{method}: {errors} of {len(data['episodes'])} episodes")
+    return "; ".join(counts) if counts else "none"
 
 
 def write_outputs(run: StudyRun, result: dict[str, Any], config: Mapping[str, Any], report: Report) -> list[Path]:

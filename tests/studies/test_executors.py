@@ -34,9 +34,10 @@ def test_every_executor_keeps_the_task_order(kind):
     assert executor.map(square, list(range(7)), "squares") == [x * x for x in range(7)]
 
 
-def test_a_dead_worker_process_is_replaced_and_its_task_rerun(tmp_path):
+@pytest.mark.parametrize("kind", ["process", "dask"])
+def test_a_dead_worker_is_replaced_and_its_task_rerun(kind, tmp_path):
     marker = str(tmp_path / "marker")
-    results = Executor("process", workers=2, progress=False).map(die_once, [(marker, i) for i in range(6)], "tasks")
+    results = Executor(kind, workers=2, progress=False).map(die_once, [(marker, i) for i in range(6)], "tasks")
     assert results == [i * 10 for i in range(6)]
     assert Path(marker).exists()  # the worker really died once
 

@@ -28,7 +28,8 @@ def test_smoke_study_writes_every_output(smoke_runs, name):
     assert figures
     reader = pypdf.PdfReader(out / "report.pdf")
     assert len(reader.pages) == 1 + len(tables) + len(figures)  # title page, then one page per item
-    assert name in reader.pages[0].extract_text()
+    title = reader.pages[0].extract_text()
+    assert name in title and "planner errors" in title and "git commit" in title
     for figure in figures:  # vector figures: no raster images embedded
         for page in pypdf.PdfReader(figure).pages:
             objects = (page.get("/Resources") or {}).get("/XObject") or {}
