@@ -64,12 +64,15 @@ def bar_chart(panels: Sequence[tuple[str, Sequence[Bar]]], ylabel: str, ylim: tu
     return figure
 
 
-def line_plot(panels: Sequence[tuple[str, Sequence[Series]]], xlabel: str, ylabel: str, logy: bool = False,
-              ylim: tuple[float, float] | None = None) -> Figure:
-    """One line plot per ``(title, series)`` panel, side by side, one legend for all."""
+def line_plot(panels: Sequence[tuple[str, Sequence[Series]]], xlabel: str | Sequence[str],
+              ylabel: str | Sequence[str], logy: bool = False, ylim: tuple[float, float] | None = None) -> Figure:
+    """One line plot per ``(title, series)`` panel, side by side, one legend for all. ``xlabel``
+    and ``ylabel`` are shared, or one per panel."""
     figure, axes = plt.subplots(1, len(panels), figsize=(FIGURE_WIDTH_IN, 2.6), squeeze=False)
+    xlabels = [xlabel] * len(panels) if isinstance(xlabel, str) else list(xlabel)
+    ylabels = [ylabel] + [""] * (len(panels) - 1) if isinstance(ylabel, str) else list(ylabel)
     handles: dict[str, object] = {}
-    for axis, (title, series) in zip(axes[0], panels):
+    for axis, (title, series), x_text, y_text in zip(axes[0], panels, xlabels, ylabels):
         for s in series:
             colour = method_colour(s.method)
             (line,) = axis.plot(s.x, s.y, color=colour, linestyle=VARIANT_LINESTYLES.get(_variant(s.method), "-"),
@@ -78,12 +81,12 @@ def line_plot(panels: Sequence[tuple[str, Sequence[Series]]], xlabel: str, ylabe
                 axis.fill_between(s.x, s.band[0], s.band[1], color=colour, alpha=0.15, linewidth=0)
             handles.setdefault(s.label, line)
         axis.set_title(title)
-        axis.set_xlabel(xlabel)
+        axis.set_xlabel(x_text)
+        axis.set_ylabel(y_text)
         if logy:
             axis.set_yscale("symlog", linthresh=1e-3)
         if ylim is not None:
             axis.set_ylim(*ylim)
-    axes[0][0].set_ylabel(ylabel)
     if handles:
         figure.legend(list(handles.values()), list(handles), loc="upper center", ncol=min(len(handles), 6),
                       frameon=False, bbox_to_anchor=(0.5, 1.12))

@@ -91,7 +91,8 @@ def run(run: StudyRun) -> list[str]:
         "worst footprint circle reaches over the lane boundaries; robot: depth inside the safety margin.")
     report.add_figure("success_vs_offset", line_plot(
         [(world, _success_vs_offset(world, grouped[world])) for world in section],
-        "start offset [m] (driving: lateral; robot: depth in the margin)", "recovery rate [%]", ylim=(-5, 105)),
+        [{"robot": "depth inside the safety margin [m]", "driving": "lateral offset [m]"}[w] for w in section],
+        "recovery rate [%]", ylim=(-5, 105)),
         "Recovery rate against how far outside the feasible set the start is.")
     write_outputs(run, result, config, report)
     return error_lines(section) + _summary(section)

@@ -128,7 +128,7 @@ def _curve_figure(curves):
             series.append(Series(label, label, epochs, values.mean(axis=0), band=(values.min(axis=0),
                                                                                   values.max(axis=0))))
         panels.append((title, series))
-    return line_plot(panels, "epoch", "value", logy=True)
+    return line_plot(panels, "epoch", ["validation loss [-]", "mean violation [m, rad, m/s]"], logy=True)
 
 
 def _summary(comparisons) -> list[str]:
