@@ -153,7 +153,8 @@ def _panels(world: str, env, method: str, result: EpisodeResult) -> list[Traject
         if plan is not None:
             paths.append(Path2D(np.asarray(plan)[:, :2], "planned", method, "--", 1.0))
         centres, radius = _footprint(env, state)
-        window = _window(trace.states[:k + 1, :2], plan, state)
+        # The robot moves about 1 m in the first seconds (0.2 m/s^2): a tighter view than the car's.
+        window = _window(trace.states[:k + 1, :2], plan, state, margin=2.5 if world == "robot" else 6.0)
         if world == "driving":
             route = env.route
             from sims.town import offset_polyline
