@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -28,6 +29,7 @@ from sims.datasets import Dataset, DatasetSpec, DatasetSplits, build_dataset
 from .profiles import TrainingSetup
 
 MODEL_FORMAT = 1
+DEFAULT_CACHE = Path(os.environ.get("DCIL_OPT_CACHE", ".dcil-cache"))  # shared by every study and studies.train
 
 
 def world_of(name: str) -> World:

@@ -14,7 +14,6 @@ import dataclasses
 import datetime
 import hashlib
 import json
-import os
 import shutil
 import sys
 import time
@@ -27,11 +26,10 @@ from reports import Report
 
 from . import episodes as episode_module
 from .executors import EXECUTORS, Executor, PersistedTask, run_persisted
-from .models import TrainedModel, TrainingJob, prepare_training_data, train_job
+from .models import DEFAULT_CACHE, TrainedModel, TrainingJob, prepare_training_data, train_job
 from .profiles import PROFILES, TrainingSetup, training_setup, with_norm
 from .results import SCHEMA_VERSION, git_commit, plain, software_versions, validate
 
-DEFAULT_CACHE = Path(os.environ.get("DCIL_OPT_CACHE", ".dcil-cache"))
 EXIT_USAGE = 2
 
 

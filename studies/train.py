@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -23,10 +22,10 @@ from dcil_opt import DrivingWorld, RobotWorld
 from dcil_opt.training import TrainingData, save_checkpoint, train
 from sims.datasets import Dataset, build_dataset
 
+from .models import DEFAULT_CACHE
 from .profiles import PROFILES, training_setup
 
 TRAINABLE = ("il", "sl", "dkm", "dcil")  # dkm-corr uses the dkm checkpoint
-DEFAULT_CACHE = Path(os.environ.get("DCIL_OPT_CACHE", ".dcil-cache"))
 
 
 def as_training_data(dataset: Dataset, label: str, progress: bool = True) -> TrainingData:
