@@ -11,7 +11,7 @@ import csv
 import io
 import math
 from dataclasses import dataclass
-from typing import Sequence, Union
+from typing import Union
 
 import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
@@ -161,15 +161,3 @@ _LATEX_SPECIAL = {"&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_", "{
 def latex_escape(text: str) -> str:
     """``text`` with LaTeX's special characters escaped (``±`` is left for the caller)."""
     return "".join(_LATEX_SPECIAL.get(c, c) for c in text)
-
-
-def mean_std_rows(methods: Sequence[str], columns: Sequence[str], summaries: dict) -> tuple[tuple[Cell, ...], ...]:
-    """Rows ``(method, MeanStd...)`` from ``summaries[method][metric] = {"mean", "std"}``."""
-    rows = []
-    for method in methods:
-        cells: list[Cell] = [method]
-        for column in columns:
-            summary = summaries[method].get(column)
-            cells.append(None if summary is None else MeanStd(summary["mean"], summary["std"]))
-        rows.append(tuple(cells))
-    return tuple(rows)

@@ -13,9 +13,8 @@ import sys
 from typing import Sequence
 
 from reports import Report, Table, bar_chart
-from reports.tables import MeanStd
 
-from .collect import DRIVING_METRICS, ROBOT_METRICS, error_lines, group, metric_bars, per_km, worlds_section
+from .collect import DRIVING_METRICS, ROBOT_METRICS, cell, error_lines, group, metric_bars, per_km, worlds_section
 from .episodes import ALL_METHODS, MODEL_OF, EpisodeTask, Scenario
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 
@@ -110,7 +109,8 @@ def table_one(section) -> Table:
         m = entry["metrics"]
         kcv = m["kcv_percent"]["mean"]
         count = sum(row.get("kcv_count", 0) for row in entry["episodes"])
-        rows.append((method, _pct(m["goal_reached"]), _pct(m["collision"]), _plain(m["time_percent_of_expert"]),
+        rows.append((method, cell(m["goal_reached"], 100.0), cell(m["collision"], 100.0),
+                     cell(m["time_percent_of_expert"]),
                      "–" if kcv is None else f"{kcv:.2f} ({count})"))
     return Table("table1_robot", "Closed loop, robot world (paper Table I): GRR ↑, CR ↓, Time (% of the expert's "
                  "time on the episodes both finished) ↓, KCV (% of checks, tolerance 1e-4; total count) ↓. Mean ± std "
@@ -121,8 +121,8 @@ def table_two(section) -> Table:
     rows = []
     for method, entry in section["methods"].items():
         m, rates = entry["metrics"], entry.get("aggregate", per_km(entry["episodes"]))
-        rows.append((method, _pct(m["success"]), _plain(m["driving_score"]), _plain(m["route_completion_percent"]),
-                     _plain(m["infraction_penalty_percent"]), rates["collision_layout_per_km"],
+        rows.append((method, cell(m["success"], 100.0), cell(m["driving_score"]), cell(m["route_completion_percent"]),
+                     cell(m["infraction_penalty_percent"]), rates["collision_layout_per_km"],
                      rates["red_light_per_km"], rates["blocked_per_km"], rates["outside_lane_per_km"],
                      rates["wrong_lane_per_km"]))
     return Table("table2_driving", "Closed loop, driving world on the unseen test town (paper Table II): success, "
@@ -130,14 +130,6 @@ def table_two(section) -> Table:
                  "infractions per km driven (↓).",
                  ("method", "success [%]", "DS [%]", "RC [%]", "IP [%]", "coll. [/km]", "red [/km]",
                   "blocked [/km]", "outside [/km]", "wrong [/km]"), tuple(rows))
-
-
-def _pct(summary) -> MeanStd | None:
-    return None if summary["mean"] is None else MeanStd(100.0 * summary["mean"], 100.0 * summary["std"])
-
-
-def _plain(summary) -> MeanStd | None:
-    return None if summary["mean"] is None else MeanStd(summary["mean"], summary["std"])
 
 
 def summary_lines(section) -> list[str]:

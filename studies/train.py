@@ -15,24 +15,16 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
 from tqdm import tqdm
 
 from dcil_opt import DrivingWorld, RobotWorld
-from dcil_opt.training import TrainingData, save_checkpoint, train
-from sims.datasets import Dataset, build_dataset
+from dcil_opt.training import save_checkpoint, train
+from sims.datasets import build_dataset
 
-from .models import DEFAULT_CACHE
+from .models import DEFAULT_CACHE, rendered_data
 from .profiles import PROFILES, training_setup
 
 TRAINABLE = ("il", "sl", "dkm", "dcil")  # dkm-corr uses the dkm checkpoint
-
-
-def as_training_data(dataset: Dataset, label: str, progress: bool = True) -> TrainingData:
-    """Arrays of a split, with its images rendered once."""
-    images = np.stack([dataset.image(i) for i in tqdm(range(len(dataset)), desc=f"render {label}",
-                                                       disable=not progress, leave=False)])
-    return TrainingData(images, dataset.measurements, dataset.parameters, dataset.targets)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -42,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--profile", choices=PROFILES, default="default")
     parser.add_argument("--out", type=Path, required=True, help="folder for METHOD.pt and its log")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="data-set cache (default .dcil-cache)")
+    parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="data-set, image and model cache (default .dcil-cache)")
     parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     return parser
@@ -66,8 +58,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     world = RobotWorld() if args.world == "robot" else DrivingWorld()
     training = replace(setup.training, progress=progress)
-    policy, log = train(world, training, as_training_data(splits.train, "train", progress),
-                        as_training_data(splits.validation, "validation", progress))
+    policy, log = train(world, training, rendered_data(splits.train, "train", args.cache, progress),
+                        rendered_data(splits.validation, "validation", args.cache, progress))
     out = Path(args.out)
     extra = {"dataset_key": splits.key, "profile": args.profile, "seed": args.seed,
              "raster": setup.dataset.raster_spec.__dict__}

@@ -10,7 +10,7 @@ from dcil_opt import DrivingWorld, RobotWorld
 from dcil_opt.training import TrainingConfig, train
 from sims.datasets import build_dataset
 from studies.profiles import training_setup
-from studies.train import as_training_data
+from studies.models import rendered_data
 
 CACHE = Path(tempfile.mkdtemp(prefix="dcil-test-cache-"))
 
@@ -20,7 +20,7 @@ def smoke_data(world: str):
     """(train, validation, test) TrainingData of the smoke profile."""
     setup = training_setup(world, "dcil", "smoke", seed=0)
     splits = build_dataset(setup.dataset, CACHE)
-    return tuple(as_training_data(split, name, progress=False)
+    return tuple(rendered_data(split, name, CACHE)
                  for split, name in ((splits.train, "train"), (splits.validation, "val"), (splits.test, "test")))
 
 

@@ -64,7 +64,7 @@ class Interrupted(Exception):
 
 def test_an_interrupted_study_resumes_with_the_same_results(smoke_runs, study_cache, tmp_path, monkeypatch):
     cache, arguments = study_cache, ["--profile", "smoke", "--quiet", "--executor", "serial"]
-    reference = smoke_runs["infeasible_start"][0]
+    reference = smoke_runs["infeasible_start"]
     original, calls = studies.episodes.run_episode_task, []
 
     def interrupted_after_five(task):
@@ -95,7 +95,7 @@ def test_an_interrupted_study_resumes_with_the_same_results(smoke_runs, study_ca
 
 @pytest.mark.parametrize("kind", ["process", "dask"])
 def test_parallel_executors_give_the_serial_results(kind, smoke_runs, study_cache, tmp_path):
-    serial = smoke_runs["infeasible_start"][0]  # run with --executor serial
+    serial = smoke_runs["infeasible_start"]  # run with --executor serial
     assert infeasible_start.main(["--profile", "smoke", "--quiet", "--executor", kind, "--workers", "2",
                                   "--out", str(tmp_path), "--cache", str(study_cache)]) == 0
     assert without_timing(json.loads((tmp_path / "results.json").read_text())) == without_timing(

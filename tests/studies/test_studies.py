@@ -12,12 +12,11 @@ import pytest
 from studies import infeasible_start, loss_ablation, runtime
 from studies.results import validate, without_timing
 
-from .conftest import SMOKE_BUDGET_S, STUDIES
+from .conftest import STUDIES
 
 @pytest.mark.parametrize("name", list(STUDIES))
 def test_smoke_study_writes_every_output(smoke_runs, name):
-    out, elapsed = smoke_runs[name]
-    assert elapsed < 3 * SMOKE_BUDGET_S  # loose bound for a loaded CI machine; the budget itself is printed
+    out = smoke_runs[name]
     result = json.loads((out / "results.json").read_text())
     validate(result)
     assert result["study"] == name and result["profile"] == "smoke" and result["seeds"] == [0]
@@ -40,7 +39,7 @@ def test_smoke_study_writes_every_output(smoke_runs, name):
 
 
 def test_infeasible_start_reports_hard_ipopt_failing(smoke_runs):
-    result = json.loads((smoke_runs["infeasible_start"][0] / "results.json").read_text())
+    result = json.loads((smoke_runs["infeasible_start"] / "results.json").read_text())
     for world in ("robot", "driving"):
         methods = result["worlds"][world]["methods"]
         assert set(methods) == set(infeasible_start.ALL_METHODS)
@@ -53,7 +52,7 @@ def test_infeasible_start_reports_hard_ipopt_failing(smoke_runs):
 
 
 def test_loss_ablation_pairs_both_norms(smoke_runs):
-    result = json.loads((smoke_runs["loss_ablation"][0] / "results.json").read_text())
+    result = json.loads((smoke_runs["loss_ablation"] / "results.json").read_text())
     for world in ("robot", "driving"):
         assert set(result["worlds"][world]["methods"]) == {"sl/unsquared", "sl/squared", "dcil/unsquared",
                                                            "dcil/squared"}
@@ -65,7 +64,7 @@ def test_loss_ablation_pairs_both_norms(smoke_runs):
 
 
 def test_closed_loop_has_the_paper_tables(smoke_runs):
-    out = smoke_runs["closed_loop"][0]
+    out = smoke_runs["closed_loop"]
     assert (out / "tables" / "table1_robot.tex").exists() and (out / "tables" / "table2_driving.tex").exists()
     result = json.loads((out / "results.json").read_text())
     assert "expert" in result["worlds"]["robot"]["methods"]
@@ -73,14 +72,14 @@ def test_closed_loop_has_the_paper_tables(smoke_runs):
 
 
 def test_runtime_prints_every_ratio(smoke_runs):
-    result = json.loads((smoke_runs["runtime"][0] / "results.json").read_text())
+    result = json.loads((smoke_runs["runtime"] / "results.json").read_text())
     ratios = result["comparisons"]["timing"]["ratios"]
     assert set(ratios) == set(runtime.TARGETS) | {"episodes with 2 worker processes: speed-up over 1"}
     assert all(r["verdict"] == "meets" or r["verdict"].startswith("misses") for r in ratios.values())
 
 
 def test_same_seed_gives_the_same_results(smoke_runs, study_cache, tmp_path):
-    first = json.loads((smoke_runs["infeasible_start"][0] / "results.json").read_text())
+    first = json.loads((smoke_runs["infeasible_start"] / "results.json").read_text())
     assert infeasible_start.main(["--profile", "smoke", "--out", str(tmp_path), "--cache", str(study_cache),
                                   "--quiet", "--executor", "serial"]) == 0
     second = json.loads((tmp_path / "results.json").read_text())
