@@ -83,8 +83,10 @@ def correct(nlp: TrajectoryNLP, controls: torch.Tensor, p: torch.Tensor, config:
 class FastCorrection:
     """The correction at test time from a generated CasADi gradient (no autograd), batched.
 
-    Built once per NLP and alpha; ``__call__`` takes NumPy controls ``(B, H, n_u)`` and p
-    ``(B, n_p)`` and returns the corrected controls and the completed y.
+    All ``n_steps`` steps and the completion are one generated function, so a plan costs one call
+    into CasADi (at batch 1 the calls, not the arithmetic, dominate). Built once per NLP and alpha;
+    ``__call__`` takes NumPy controls ``(B, H, n_u)`` and p ``(B, n_p)`` and returns the corrected
+    controls and the completed y.
     """
 
     def __init__(self, nlp: TrajectoryNLP, config: CorrectionConfig = CorrectionConfig()):
@@ -92,31 +94,33 @@ class FastCorrection:
         n_u = nlp.dynamics.n_u
         controls = ca.SX.sym("u", nlp.horizon * n_u)
         p = ca.SX.sym("p", nlp.n_p)
-        p_array = symbolic_to_array(p)
-        control_array = symbolic_to_array(controls).reshape(nlp.horizon, n_u)
-        x_init = p_array[nlp.parameters.slice("initial_state")]
-        states = nlp.unroll(x_init, control_array, CASADI)
-        y = array_to_symbolic(nlp.variables.join(states, control_array, CASADI))
-        g = nlp.casadi.inequalities(y, p)
-        alpha = ca.DM(alpha_vector(nlp, config.alpha))
-        penalty = ca.sumsqr(ca.fmax(alpha * g, 0))
-        step = ca.Function("correction_step", [controls, p], [controls - config.step_size * ca.gradient(penalty, controls)])
-        self._step = step
-        self._complete = ca.Function("complete", [controls, p], [y])
-        self._maps: dict[int, tuple[ca.Function, ca.Function]] = {}
+        x_init = symbolic_to_array(p)[nlp.parameters.slice("initial_state")]
 
-    def _mapped(self, batch: int) -> tuple[ca.Function, ca.Function]:
+        def completed(u: ca.SX) -> ca.SX:
+            control_array = symbolic_to_array(u).reshape(nlp.horizon, n_u)
+            states = nlp.unroll(x_init, control_array, CASADI)
+            return array_to_symbolic(nlp.variables.join(states, control_array, CASADI))
+
+        alpha = ca.DM(alpha_vector(nlp, config.alpha))
+        # One step's gradient as a function of u, so the unrolled steps share its graph.
+        penalty = ca.sumsqr(ca.fmax(alpha * nlp.casadi.inequalities(completed(controls), p), 0))
+        step = ca.Function("correction_step", [controls, p],
+                           [controls - config.step_size * ca.gradient(penalty, controls)])
+        corrected = controls
+        for _ in range(config.n_steps):
+            corrected = step(corrected, p)
+        self._function = ca.Function("correct_and_complete", [controls, p], [corrected, completed(corrected)])
+        self._maps: dict[int, ca.Function] = {}
+
+    def _mapped(self, batch: int) -> ca.Function:
         if batch not in self._maps:
-            self._maps[batch] = (self._step.map(batch), self._complete.map(batch))
+            self._maps[batch] = self._function if batch == 1 else self._function.map(batch)
         return self._maps[batch]
 
     def __call__(self, controls: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         controls = np.asarray(controls, float)
         batch = controls.shape[0]
-        step, completion = self._mapped(batch)
         u = controls.reshape(batch, -1).T  # CasADi maps over columns
         p_columns = np.asarray(p, float).reshape(batch, -1).T
-        for _ in range(self.config.n_steps):
-            u = np.asarray(step(u, p_columns))
-        y = np.asarray(completion(u, p_columns)).T
-        return u.T.reshape(controls.shape), y
+        corrected, y = self._mapped(batch)(u, p_columns)
+        return np.asarray(corrected).T.reshape(controls.shape), np.asarray(y).T

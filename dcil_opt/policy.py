@@ -100,20 +100,28 @@ class Policy(nn.Module):
 
     def decode(self, raw: torch.Tensor, p: torch.Tensor, correct_now: bool, create_graph: bool) -> torch.Tensor:
         """y from the network's raw output: the method's completion and, if asked, correction."""
-        nlp, dtype = self.nlp, p.dtype
-        raw = raw.to(dtype) * self.output_scale.to(dtype)
+        nlp = self.nlp
         initial_state = p[..., nlp.parameters.slice("initial_state")]
         n_x, n_u, horizon = nlp.dynamics.n_x, nlp.dynamics.n_u, nlp.horizon
         if self.method in TRAJECTORY_METHODS:
+            raw = raw.to(p.dtype) * self.output_scale.to(p.dtype)
             local = raw[..., : horizon * n_x].reshape(*raw.shape[:-1], horizon, n_x)
             controls = raw[..., horizon * n_x :].reshape(*raw.shape[:-1], horizon, n_u)
             states = torch.cat([initial_state[..., None, :], ego_to_world(local, initial_state)], dim=-2)
             return nlp.variables.join(states, controls, TORCH)
-        lower, upper = self.control_lower.to(dtype), self.control_upper.to(dtype)
-        controls = lower + (upper - lower) * torch.sigmoid(raw.reshape(*raw.shape[:-1], horizon, n_u))
+        controls = self.bounded_controls(raw, p.dtype)
         if correct_now:
             controls = correct(nlp, controls, p, self.config.correction, create_graph=create_graph)
         return complete(nlp, initial_state, controls)
+
+    def bounded_controls(self, raw: torch.Tensor, dtype: torch.dtype = torch.float64) -> torch.Tensor:
+        """Controls ``(B, H, n_u)`` inside the actuator box from the raw output of a control method
+        (DKM, DKM<=, DCIL): the sigmoid maps each into its [lower, upper]."""
+        if self.method in TRAJECTORY_METHODS:
+            raise ValueError(f"method {self.method!r} outputs the full y, not controls")
+        raw = raw.to(dtype) * self.output_scale.to(dtype)
+        lower, upper = self.control_lower.to(dtype), self.control_upper.to(dtype)
+        return lower + (upper - lower) * torch.sigmoid(raw.reshape(*raw.shape[:-1], self.nlp.horizon, self.nlp.dynamics.n_u))
 
     def corrects_in_training(self) -> bool:
         return self.method == "dcil"

@@ -82,12 +82,14 @@ class LearnedPlanner(PlannerBase):
         started = time.perf_counter()
         with torch.no_grad():
             raw = self.policy.raw_output(images, measurements)
-            y = self.policy.decode(raw, torch.as_tensor(p), correct_now=False, create_graph=False).numpy()
+            if self._fast is None:
+                y = self.policy.decode(raw, torch.as_tensor(p), correct_now=False, create_graph=False).numpy()
+            else:  # the generated function completes the corrected controls itself
+                controls = self.policy.bounded_controls(raw).numpy()
         network_time = time.perf_counter() - started
         correction_time = 0.0
         if self._fast is not None:
             started = time.perf_counter()
-            _, controls = nlp.variables.split(y)
             _, y = self._fast(controls, p)
             correction_time = time.perf_counter() - started
         g = nlp.inequalities(y, p)
