@@ -6,7 +6,10 @@ Given a plan y_hat (a learned planner's output, the warm start), solve
 
 around the linearisation point y_l = y_hat; ``sqp_iterations > 1`` re-linearises around the last
 answer (the objective stays the distance to y_hat). The cvxpy problem is built once per
-structure with parameters (DPP), so each call only refreshes numbers.
+structure with parameters (DPP), so each call only refreshes numbers. Two choices keep OSQP's
+problem small: only the Jacobians' structural non-zeros are parameters, and the objective is
+written as ||y||^2 - 2 y_hat'y (sum_squares(y - y_hat) would add n_y variables and equalities,
+which took OSQP ~10x the iterations on robot plans).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from typing import Any
 import cvxpy as cp
 import numpy as np
 import osqp
+import scipy.sparse as sp
 
 from dcil_opt import Plan, ProblemInstance, SolveStatus, TrajectoryNLP, World
 
@@ -58,26 +62,50 @@ class QpOptions:
 
 
 @dataclass
+class _SparseJacobian:
+    """A Jacobian as a cvxpy parameter holding its structural non-zeros (CasADi's pattern)."""
+
+    rows: np.ndarray
+    columns: np.ndarray
+    values: cp.Parameter
+
+    @classmethod
+    def of(cls, function) -> "_SparseJacobian":
+        rows, columns = function.sparsity_out(0).get_triplet()
+        return cls(np.asarray(rows, int), np.asarray(columns, int), cp.Parameter(len(rows)))
+
+    def times(self, y: cp.Variable, n_rows: int) -> cp.Expression:
+        """J @ y as a DPP expression: the parameter multiplies y elementwise, a constant sums rows."""
+        summation = sp.csr_matrix((np.ones(len(self.rows)), (self.rows, np.arange(len(self.rows)))),
+                                  shape=(n_rows, len(self.rows)))
+        return summation @ cp.multiply(self.values, y[self.columns])
+
+    def product(self, values: np.ndarray, point: np.ndarray, n_rows: int) -> np.ndarray:
+        """J(values) @ point in NumPy."""
+        return np.bincount(self.rows, weights=values * point[self.columns], minlength=n_rows)
+
+
+@dataclass
 class _LinearisedProblem:
     problem: cp.Problem
     y: cp.Variable
     target: cp.Parameter
-    jac_h: cp.Parameter
+    jac_h: _SparseJacobian
     offset_h: cp.Parameter
-    jac_g: cp.Parameter
+    jac_g: _SparseJacobian
     offset_g: cp.Parameter
 
 
 def _build(nlp: TrajectoryNLP) -> _LinearisedProblem:
     y = cp.Variable(nlp.n_y, name="y")
     target = cp.Parameter(nlp.n_y, name="y_hat")
-    jac_h = cp.Parameter((nlp.n_h, nlp.n_y), name="jac_h")
+    jac_h = _SparseJacobian.of(nlp.casadi.jacobian_equalities)
+    jac_g = _SparseJacobian.of(nlp.casadi.jacobian_inequalities)
     offset_h = cp.Parameter(nlp.n_h, name="offset_h")
-    jac_g = cp.Parameter((nlp.n_g, nlp.n_y), name="jac_g")
     offset_g = cp.Parameter(nlp.n_g, name="offset_g")
     problem = cp.Problem(
-        cp.Minimize(cp.sum_squares(y - target)),
-        [jac_h @ y + offset_h == 0, jac_g @ y + offset_g <= 0],
+        cp.Minimize(cp.sum_squares(y) - 2 * target @ y),  # ||y - y_hat||^2 less a constant
+        [jac_h.times(y, nlp.n_h) + offset_h == 0, jac_g.times(y, nlp.n_g) + offset_g <= 0],
     )
     return _LinearisedProblem(problem, y, target, jac_h, offset_h, jac_g, offset_g)
 
@@ -144,14 +172,14 @@ class QpSafetyLayer(PlannerBase):
         beyond ``DATA_LIMIT`` (OSQP treats |x| >= 1e30 as infinite, and on such bounds it
         rejects the problem printing to the process's stdout, which a caller's JSON must not get)."""
         functions = nlp.casadi
-        jac_h = np.asarray(functions.jacobian_equalities(point, p))
-        jac_g = np.asarray(functions.jacobian_inequalities(point, p))
-        offset_h = np.asarray(functions.equalities(point, p)).ravel() - jac_h @ point
-        offset_g = np.asarray(functions.inequalities(point, p)).ravel() - jac_g @ point
+        jac_h = np.asarray(functions.jacobian_equalities(point, p).nonzeros())
+        jac_g = np.asarray(functions.jacobian_inequalities(point, p).nonzeros())
+        offset_h = np.asarray(functions.equalities(point, p)).ravel() - qp.jac_h.product(jac_h, point, nlp.n_h)
+        offset_g = np.asarray(functions.inequalities(point, p)).ravel() - qp.jac_g.product(jac_g, point, nlp.n_g)
         if not all(np.all(np.isfinite(a)) and np.all(np.abs(a) < DATA_LIMIT) for a in (jac_h, jac_g, offset_h, offset_g)):
             return False
-        qp.jac_h.value, qp.offset_h.value = jac_h, offset_h
-        qp.jac_g.value, qp.offset_g.value = jac_g, offset_g
+        qp.jac_h.values.value, qp.offset_h.value = jac_h, offset_h
+        qp.jac_g.values.value, qp.offset_g.value = jac_g, offset_g
         return True
 
     def _solve(self, qp: _LinearisedProblem) -> tuple[SolveStatus, str]:

@@ -3,7 +3,10 @@
 Each backend plans the first step of the same unseen episodes (robot) and test-town routes
 (driving), with images for the learned ones, torch on one thread (DESIGN §8: one core). Reported:
 wall time per plan() call (p50, p95), iterations, statuses, and the ratios of §8 with their
-targets; a missed target is printed with its gap, never hidden.
+targets; a missed target is printed with its gap, never hidden. The hybrid is measured twice: on
+those first steps, where it has DCIL's primal plan only, and on the steps of closed-loop episodes,
+where the previous step's multipliers warm-start IPOPT too (DESIGN §5), each against a cold IPOPT
+solve of the same instance.
 """
 
 from __future__ import annotations
@@ -18,6 +21,8 @@ import torch
 
 from dcil_opt import Plan, ProblemInstance
 from reports import Bar, Report, Table, bar_chart
+from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, run_episode
+from sims.trackers import UnicycleFlatnessTracker
 from solvers import make_planner
 
 from .episodes import (ALL_METHODS, MODEL_OF, STUDY_IPOPT, STUDY_QP, EpisodeTask, Scenario, environment,
@@ -36,10 +41,14 @@ TARGETS = {  # DESIGN §8
     "completion + correction / network forward (robot, batch 1)": 0.3,
     "DCIL step / cold IPOPT step (robot)": 0.5,
     "per-sample time at batch 256 / batch 1 (robot DCIL)": 0.05,
-    "hybrid IPOPT iterations / cold (robot, median)": 0.35,
-    "hybrid IPOPT wall / cold (robot, median)": 0.5,
+    "hybrid IPOPT iterations / cold (robot first steps: DCIL's plan only, median)": 0.35,
+    "hybrid IPOPT wall / cold (robot first steps: DCIL's plan only, median)": 0.5,
+    "hybrid IPOPT iterations / cold (robot closed loop: plus previous multipliers, median)": 0.35,
+    "hybrid IPOPT wall / cold (robot closed loop: plus previous multipliers, median)": 0.5,
     "QP safety layer p50 (robot) [ms]": 1.0,
 }
+# Closed-loop hybrid steps measured: (episodes, steps per episode).
+CLOSED_LOOP_STEPS = {"smoke": (1, 4), "default": (4, 30), "paper": (10, 50)}
 PARALLEL_TARGET = 1.8  # DESIGN §8: 2 worker processes >= 1.8 x one
 
 
@@ -93,7 +102,7 @@ def run(run: StudyRun) -> list[str]:
                     "timing": {"p50_ms": 1e3 * float(np.median(walls)), "p95_ms": 1e3 * float(np.percentile(walls, 95)),
                                "mean_ms": 1e3 * float(np.mean(walls))},
                 }
-        ratios = _ratios(plans_of, paths, rasters["robot"], steps)
+        ratios = _ratios(plans_of, paths, rasters["robot"], run.options.profile)
         ratios["episodes with 2 worker processes: speed-up over 1"] = _parallel_speedup(run.options.profile)
     config = {"steps": steps, "methods": ALL_METHODS, "torch_threads": 1, "ipopt": STUDY_IPOPT,
               "models": {f"{w}/{m}": p for (w, m), p in paths.items()}}
@@ -108,7 +117,7 @@ def run(run: StudyRun) -> list[str]:
         "episodes). Learned methods include the network on the image; the hybrids include DCIL.")
     write_outputs(run, result, config, report)
     return [f"{name}: {r['measured']:.3f} (target {'>=' if r.get('higher_is_better') else '<='} {r['target']})"
-            f" -> {r['verdict']}" for name, r in ratios.items()]
+            f" -> {_verdict_text(r)}" for name, r in ratios.items()]
 
 
 def _planner(method: str, paths, world: str):
@@ -118,52 +127,111 @@ def _planner(method: str, paths, world: str):
     return make_planner(method, policy=load_policy(paths[(world, MODEL_OF[method])]), **extra)
 
 
-def _ratios(plans_of, paths, raster, steps: int) -> dict:
+def _ratios(plans_of, paths, raster, profile: str) -> dict:
     walls, plans = plans_of[("robot", "ipopt")]
     own = np.array([p.diagnostics.get("solver_time_s", np.nan) for p in plans])
     dcil_walls, dcil_plans = plans_of[("robot", "dcil")]
     network = np.median([p.diagnostics["network_time_s"] for p in dcil_plans])
     correction = np.median([p.diagnostics["correction_time_s"] for p in dcil_plans])
-    hybrid_walls, hybrid_plans = plans_of[("robot", "hybrid")]
-    dcil = make_planner("dcil", policy=load_policy(paths[("robot", "dcil")]))
-    batch = (instances("robot", min(steps, 16), raster) * 256)[:256]
-    dcil.plan_batch(batch)
-    started = time.perf_counter()
-    dcil.plan_batch(batch)
-    per_sample = (time.perf_counter() - started) / len(batch)
+    _, hybrid_plans = plans_of[("robot", "hybrid")]
+    per_sample, network_per_sample = _batched_dcil(load_policy(paths[("robot", "dcil")]), raster, STEPS[profile])
+    hybrid_loop = _closed_loop_hybrid(load_policy(paths[("robot", "dcil")]), raster, *CLOSED_LOOP_STEPS[profile])
     qp_walls, _ = plans_of[("robot", "qp")]
     dkm_walls, _ = plans_of[("robot", "dkm")]
+    batch_one = float(np.median(dcil_walls))
     measured = {
         "ipopt wall / IPOPT's own time (robot, median)": float(np.median(walls) / np.nanmedian(own)),
         "completion + correction / network forward (robot, batch 1)": float(correction / network),
-        "DCIL step / cold IPOPT step (robot)": float(np.median(dcil_walls) / np.median(walls)),
-        "per-sample time at batch 256 / batch 1 (robot DCIL)": float(per_sample / np.median(dcil_walls)),
-        "hybrid IPOPT iterations / cold (robot, median)": float(np.median([p.iterations for p in hybrid_plans])
-                                                                / max(np.median([p.iterations for p in plans]), 1)),
-        "hybrid IPOPT wall / cold (robot, median)": float(np.median([
-            p.solve_time_s - p.diagnostics.get("dcil_time_s", 0.0) for p in hybrid_plans]) / np.median(walls)),
+        "DCIL step / cold IPOPT step (robot)": batch_one / float(np.median(walls)),
+        "per-sample time at batch 256 / batch 1 (robot DCIL)": per_sample / batch_one,
+        "hybrid IPOPT iterations / cold (robot first steps: DCIL's plan only, median)": float(
+            np.median([p.iterations for p in hybrid_plans]) / max(np.median([p.iterations for p in plans]), 1)),
+        "hybrid IPOPT wall / cold (robot first steps: DCIL's plan only, median)": float(
+            np.median([_ipopt_time(p) for p in hybrid_plans]) / np.median(walls)),
+        "hybrid IPOPT iterations / cold (robot closed loop: plus previous multipliers, median)": hybrid_loop[0],
+        "hybrid IPOPT wall / cold (robot closed loop: plus previous multipliers, median)": hybrid_loop[1],
         # The layer's own time: the qp backend's wall minus the DKM plan it corrects.
         "QP safety layer p50 (robot) [ms]": float(1e3 * (np.median(qp_walls) - np.median(dkm_walls))),
     }
-    return {name: {"measured": value, "target": TARGETS[name],
-                   "verdict": "meets" if value <= TARGETS[name] else f"misses by {value / TARGETS[name]:.1f}x"}
-            for name, value in measured.items()}
+    batch_name = "per-sample time at batch 256 / batch 1 (robot DCIL)"
+    floor = network_per_sample / batch_one
+    notes = {batch_name: f"the network's forward alone is {floor:.2f} x the batch-1 step per sample at batch 256"
+             + (": one core is compute-bound on its convolutions, so no faster correction reaches the target"
+                if floor > TARGETS[batch_name] else "")}
+    return {name: _verdict(value, TARGETS[name], note=notes.get(name)) for name, value in measured.items()}
+
+
+def _verdict(value: float, target: float, higher_is_better: bool = False, note: str | None = None) -> dict:
+    meets = value >= target if higher_is_better else value <= target
+    gap = target / value if higher_is_better else value / target
+    entry = {"measured": value, "target": target, "verdict": "meets" if meets else f"misses by {gap:.1f}x"}
+    if higher_is_better:
+        entry["higher_is_better"] = True
+    if note:
+        entry["note"] = note
+    return entry
+
+
+def _ipopt_time(plan: Plan) -> float:
+    """The hybrid's IPOPT part of a plan's time (its DCIL proposal excluded)."""
+    return plan.solve_time_s - plan.diagnostics.get("dcil_time_s", 0.0)
+
+
+def _batched_dcil(policy, raster, steps: int) -> tuple[float, float]:
+    """Per-sample wall time of DCIL at batch 256, and of its network's forward alone."""
+    dcil = make_planner("dcil", policy=policy)
+    batch = (instances("robot", min(steps, 16), raster) * 256)[:256]
+    dcil.plan_batch(batch)
+    started = time.perf_counter()
+    plans = dcil.plan_batch(batch)
+    per_sample = (time.perf_counter() - started) / len(batch)
+    return per_sample, float(np.mean([p.diagnostics["network_time_s"] for p in plans]))
+
+
+class _RecordingPlanner:
+    """Passes plan() on and keeps every (instance, warm start, plan) of the closed loop."""
+
+    def __init__(self, planner):
+        self.planner, self.name, self.needs_image = planner, planner.name, planner.needs_image
+        self.steps: list[tuple[ProblemInstance, Plan | None, Plan]] = []
+
+    def plan(self, instance: ProblemInstance, warm_start: Plan | None = None) -> Plan:
+        plan = self.planner.plan(instance, warm_start)
+        self.steps.append((instance, warm_start, plan))
+        return plan
+
+
+def _closed_loop_hybrid(policy, raster, episodes: int, steps: int) -> tuple[float, float]:
+    """Median hybrid IPOPT iterations and wall over closed-loop robot steps that carry the previous
+    step's multipliers, each divided by those of a cold IPOPT solve of the same instance."""
+    hybrid = _RecordingPlanner(make_planner("hybrid", policy=policy, options=STUDY_IPOPT))
+    cold = make_planner("ipopt", options=STUDY_IPOPT)
+    for k in range(episodes):
+        env = environment(Scenario("robot", k), raster)
+        run_episode(env, PlannerController(hybrid, UnicycleFlatnessTracker(), FailurePolicy.BRAKE),
+                    SimulatorConfig(max_steps=steps))
+    warm = [(instance, plan) for instance, start, plan in hybrid.steps
+            if start is not None and start.dual is not None and plan.status.is_success]
+    if not warm:
+        return float("nan"), float("nan")
+    cold_plans = [cold.plan(instance) for instance, _ in warm]
+    iterations = np.median([p.iterations for _, p in warm]) / max(np.median([p.iterations for p in cold_plans]), 1)
+    wall = np.median([_ipopt_time(p) for _, p in warm]) / np.median([p.solve_time_s for p in cold_plans])
+    return float(iterations), float(wall)
 
 
 def _parallel_speedup(profile: str) -> dict:
-    """Wall time of the same robot ipopt episodes on one process and on a pool of two (the pool's
-    start-up included, as a study pays it)."""
-    # Enough work (about 40 s on one process) that the pool's start-up (~3 s) is not the measurement.
+    """Wall time of the same robot ipopt episodes on a pool of one worker process and on a pool of
+    two (each pool's start-up included, as a study pays it)."""
+    # Enough work (about 40 s on one process) that the pools' start-up (~3 s) is not the measurement.
     count, seconds = (2, 1.0) if profile == "smoke" else (16, 30.0)
     tasks = [EpisodeTask(Scenario("robot", k, time_limit_s=seconds), "ipopt") for k in range(count)]
     walls = {}
-    for kind in ("serial", "process"):
+    for workers in (1, 2):
         started = time.perf_counter()
-        Executor(kind, workers=2, progress=False).map(run_episode_task, tasks, kind)
-        walls[kind] = time.perf_counter() - started
-    speedup = walls["serial"] / walls["process"]
-    return {"measured": speedup, "target": PARALLEL_TARGET, "higher_is_better": True,
-            "verdict": "meets" if speedup >= PARALLEL_TARGET else f"misses by {PARALLEL_TARGET / speedup:.1f}x"}
+        Executor("process", workers=workers, progress=False).map(run_episode_task, tasks, "process")
+        walls[workers] = time.perf_counter() - started
+    return _verdict(walls[1] / walls[2], PARALLEL_TARGET, higher_is_better=True)
 
 
 def _latency_table(section) -> Table:
@@ -182,7 +250,11 @@ def _ratio_table(ratios) -> Table:
     return Table("ratios", "DESIGN §8 ratios measured in this run, with their targets (at most the target; the "
                  "parallel speed-up: at least).", ("ratio", "measured", "target", "verdict"),
                  tuple((name, r["measured"], ("≥ " if r.get("higher_is_better") else "≤ ") + str(r["target"]),
-                        r["verdict"]) for name, r in ratios.items()), digits=3)
+                        _verdict_text(r)) for name, r in ratios.items()), digits=3)
+
+
+def _verdict_text(ratio: dict) -> str:
+    return ratio["verdict"] + (f" ({ratio['note']})" if "note" in ratio else "")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
