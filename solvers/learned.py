@@ -94,6 +94,7 @@ class LearnedPlanner(PlannerBase):
             correction_time = time.perf_counter() - started
         g = nlp.inequalities(y, p)
         h = nlp.equalities(y, p)
+        objectives = nlp.objective(y, p)
         plans = []
         for k in range(len(instances)):
             states, controls = nlp.variables.split(y[k])
@@ -101,7 +102,7 @@ class LearnedPlanner(PlannerBase):
             status = SolveStatus.SOLVED if np.all(np.isfinite(y[k])) else SolveStatus.NUMERICAL_ERROR
             plans.append(Plan(states, controls, status,
                               iterations=self.policy.config.correction.n_steps if self.corrects else 0,
-                              objective=float(nlp.objective(y[k], p[k])),
+                              objective=float(objectives[k]),
                               violations=group_violations(nlp, g[k], h[k]),
                               diagnostics={"network_time_s": network_time / len(instances),
                                            "correction_time_s": correction_time / len(instances)}))
