@@ -19,7 +19,7 @@ import torch
 
 from dcil_opt import Plan, ProblemInstance, SolveStatus
 from dcil_opt.correction import FastCorrection
-from dcil_opt.policy import Policy
+from dcil_opt.policy import TRAJECTORY_METHODS, Policy
 from dcil_opt.training import load_checkpoint
 
 from .base import PlannerBase, group_violations, register
@@ -44,7 +44,10 @@ class LearnedPlanner(PlannerBase):
         if self.name not in allowed:
             raise ValueError(f"a {trained!r} checkpoint cannot serve as planner {self.name!r}")
         self.corrects = self.name in ("dcil", "dkm-corr")
-        self._fast = FastCorrection(policy.nlp, policy.config.correction) if self.corrects else None
+        # Control methods complete (and correct) through one generated function; n_steps = 0 is
+        # the completion alone (DKM).
+        correction = policy.config.correction if self.corrects else replace(policy.config.correction, n_steps=0)
+        self._fast = None if trained in TRAJECTORY_METHODS else FastCorrection(policy.nlp, correction)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, method: str | None = None) -> "LearnedPlanner":
@@ -84,14 +87,14 @@ class LearnedPlanner(PlannerBase):
             raw = self.policy.raw_output(images, measurements)
             if self._fast is None:
                 y = self.policy.decode(raw, torch.as_tensor(p), correct_now=False, create_graph=False).numpy()
-            else:  # the generated function completes the corrected controls itself
+            else:  # the generated function completes (and corrects) the controls itself
                 controls = self.policy.bounded_controls(raw).numpy()
         network_time = time.perf_counter() - started
-        correction_time = 0.0
+        completion_time = 0.0
         if self._fast is not None:
             started = time.perf_counter()
             _, y = self._fast(controls, p)
-            correction_time = time.perf_counter() - started
+            completion_time = time.perf_counter() - started
         g = nlp.inequalities(y, p)
         h = nlp.equalities(y, p)
         objectives = nlp.objective(y, p)
@@ -105,7 +108,7 @@ class LearnedPlanner(PlannerBase):
                               objective=float(objectives[k]),
                               violations=group_violations(nlp, g[k], h[k]),
                               diagnostics={"network_time_s": network_time / len(instances),
-                                           "correction_time_s": correction_time / len(instances)}))
+                                           "completion_time_s": completion_time / len(instances)}))
         return plans
 
 

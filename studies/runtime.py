@@ -132,7 +132,7 @@ def _ratios(plans_of, paths, raster, profile: str) -> dict:
     own = np.array([p.diagnostics.get("solver_time_s", np.nan) for p in plans])
     dcil_walls, dcil_plans = plans_of[("robot", "dcil")]
     network = np.median([p.diagnostics["network_time_s"] for p in dcil_plans])
-    correction = np.median([p.diagnostics["correction_time_s"] for p in dcil_plans])
+    completion = np.median([p.diagnostics["completion_time_s"] for p in dcil_plans])
     _, hybrid_plans = plans_of[("robot", "hybrid")]
     per_sample, network_per_sample = _batched_dcil(load_policy(paths[("robot", "dcil")]), raster, STEPS[profile])
     hybrid_loop = _closed_loop_hybrid(load_policy(paths[("robot", "dcil")]), raster, *CLOSED_LOOP_STEPS[profile])
@@ -141,7 +141,7 @@ def _ratios(plans_of, paths, raster, profile: str) -> dict:
     batch_one = float(np.median(dcil_walls))
     measured = {
         "ipopt wall / IPOPT's own time (robot, median)": float(np.median(walls) / np.nanmedian(own)),
-        "completion + correction / network forward (robot, batch 1)": float(correction / network),
+        "completion + correction / network forward (robot, batch 1)": float(completion / network),
         "DCIL step / cold IPOPT step (robot)": batch_one / float(np.median(walls)),
         "per-sample time at batch 256 / batch 1 (robot DCIL)": per_sample / batch_one,
         "hybrid IPOPT iterations / cold (robot first steps: DCIL's plan only, median)": float(
@@ -164,7 +164,8 @@ def _ratios(plans_of, paths, raster, profile: str) -> dict:
 def _verdict(value: float, target: float, higher_is_better: bool = False, note: str | None = None) -> dict:
     meets = value >= target if higher_is_better else value <= target
     gap = target / value if higher_is_better else value / target
-    entry = {"measured": value, "target": target, "verdict": "meets" if meets else f"misses by {gap:.1f}x"}
+    verdict = "not measured" if not np.isfinite(value) else ("meets" if meets else f"misses by {gap:.1f}x")
+    entry = {"measured": value, "target": target, "verdict": verdict}
     if higher_is_better:
         entry["higher_is_better"] = True
     if note:

@@ -46,8 +46,11 @@ def test_learned_planners_return_plans(method, checkpoint):
     assert plan.diagnostics["network_time_s"] > 0
 
 
-def test_planner_fast_path_matches_the_policys_autograd_correction():
-    policy, _ = trained("robot", "dcil")
+@pytest.mark.parametrize("method", ["dcil", "dkm"])
+def test_planner_generated_completion_matches_the_policys_torch_path(method):
+    """The planner completes (DKM) and corrects (DCIL) through one generated CasADi function; the
+    policy's forward does it in torch with autograd."""
+    policy, _ = trained("robot", method)
     _, instance = robot_step()
     plan = LearnedPlanner(policy).plan(instance)
     with torch.no_grad():
