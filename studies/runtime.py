@@ -157,7 +157,11 @@ def _ratios(plans_of, paths, raster, profile: str) -> dict:
     floor = network_per_sample / batch_one
     notes = {batch_name: f"the network's forward alone is {floor:.2f} x the batch-1 step per sample at batch 256"
              + (": one core is compute-bound on its convolutions, so no faster correction reaches the target"
-                if floor > TARGETS[batch_name] else "")}
+                if floor > TARGETS[batch_name] else ""),
+             "hybrid IPOPT iterations / cold (robot first steps: DCIL's plan only, median)":
+             f"{len(hybrid_plans)} first steps: median {np.median([p.iterations for p in hybrid_plans]):g} against "
+             f"{np.median([p.iterations for p in plans]):g} cold iterations",
+             "hybrid IPOPT iterations / cold (robot closed loop: plus previous multipliers, median)": hybrid_loop[2]}
     return {name: _verdict(value, TARGETS[name], note=notes.get(name)) for name, value in measured.items()}
 
 
@@ -202,9 +206,10 @@ class _RecordingPlanner:
         return plan
 
 
-def _closed_loop_hybrid(policy, raster, episodes: int, steps: int) -> tuple[float, float]:
+def _closed_loop_hybrid(policy, raster, episodes: int, steps: int) -> tuple[float, float, str]:
     """Median hybrid IPOPT iterations and wall over closed-loop robot steps that carry the previous
-    step's multipliers, each divided by those of a cold IPOPT solve of the same instance."""
+    step's multipliers, each divided by those of a cold IPOPT solve of the same instance, and a
+    line saying what was measured."""
     hybrid = _RecordingPlanner(make_planner("hybrid", policy=policy, options=STUDY_IPOPT))
     cold = make_planner("ipopt", options=STUDY_IPOPT)
     for k in range(episodes):
@@ -214,11 +219,14 @@ def _closed_loop_hybrid(policy, raster, episodes: int, steps: int) -> tuple[floa
     warm = [(instance, plan) for instance, start, plan in hybrid.steps
             if start is not None and start.dual is not None and plan.status.is_success]
     if not warm:
-        return float("nan"), float("nan")
+        return float("nan"), float("nan"), "no closed-loop step carried multipliers"
     cold_plans = [cold.plan(instance) for instance, _ in warm]
-    iterations = np.median([p.iterations for _, p in warm]) / max(np.median([p.iterations for p in cold_plans]), 1)
+    hybrid_iterations = np.median([p.iterations for _, p in warm])
+    cold_iterations = np.median([p.iterations for p in cold_plans])
     wall = np.median([_ipopt_time(p) for _, p in warm]) / np.median([p.solve_time_s for p in cold_plans])
-    return float(iterations), float(wall)
+    summary = (f"{len(warm)} steps of {episodes} episode{'s' if episodes != 1 else ''}: median {hybrid_iterations:g} against "
+               f"{cold_iterations:g} cold iterations")
+    return float(hybrid_iterations / max(cold_iterations, 1)), float(wall), summary
 
 
 def _parallel_speedup(profile: str) -> dict:
@@ -248,10 +256,11 @@ def _latency_table(section) -> Table:
 
 
 def _ratio_table(ratios) -> Table:
+    notes = " ".join(f"{name}: {r['note']}." for name, r in ratios.items() if "note" in r)
     return Table("ratios", "DESIGN §8 ratios measured in this run, with their targets (at most the target; the "
-                 "parallel speed-up: at least).", ("ratio", "measured", "target", "verdict"),
+                 f"parallel speed-up: at least). {notes}", ("ratio", "measured", "target", "verdict"),
                  tuple((name, r["measured"], ("≥ " if r.get("higher_is_better") else "≤ ") + str(r["target"]),
-                        _verdict_text(r)) for name, r in ratios.items()), digits=3)
+                        r["verdict"]) for name, r in ratios.items()), digits=3)
 
 
 def _verdict_text(ratio: dict) -> str:
