@@ -8,6 +8,7 @@ import pytest
 
 from dcil_opt import NUMPY, Plan, SolveStatus
 from solvers import QpOptions, QpSafetyLayer, make_planner
+from solvers.qp import _SparseJacobian
 
 
 def perturbed(plan: Plan, scale: float, seed: int = 0) -> Plan:
@@ -91,3 +92,21 @@ def test_a_non_finite_plan_is_a_status_not_an_exception(robot_instance):
     plan = QpSafetyLayer().plan(robot_instance, nan_plan)
     assert plan.status is SolveStatus.NUMERICAL_ERROR
     assert plan.diagnostics["qp_statuses"] == ["non-finite plan to correct"]
+
+
+@pytest.mark.parametrize("fixture", ["robot_instance", "driving_instance"])
+def test_sparse_jacobian_parameters_reproduce_the_dense_jacobian(fixture, request):
+    """The layer's parameters are CasADi's structural non-zeros; their order must be the pattern's."""
+    instance = request.getfixturevalue(fixture)
+    nlp = instance.world.nlp()
+    rng = np.random.default_rng(3)
+    point, p = rng.normal(size=nlp.n_y), instance.parameter_vector
+    for function, rows in ((nlp.casadi.jacobian_equalities, nlp.n_h), (nlp.casadi.jacobian_inequalities, nlp.n_g)):
+        sparse = _SparseJacobian.of(function)
+        values = np.asarray(function(point, p).nonzeros())
+        dense = np.asarray(function(point, p))
+        rebuilt = np.zeros_like(dense)
+        rebuilt[sparse.rows, sparse.columns] = values
+        np.testing.assert_array_equal(rebuilt, dense)
+        direction = rng.normal(size=nlp.n_y)
+        np.testing.assert_allclose(sparse.product(values, direction, rows), dense @ direction, rtol=1e-12, atol=1e-12)
