@@ -111,9 +111,19 @@ def evaluate(policy: Policy, data: TrainingData, batch_size: int = 256, device: 
 
 def train(world: World, config: TrainingConfig, train_data: TrainingData,
           validation_data: TrainingData) -> tuple[Policy, list[dict[str, float]]]:
-    """Train one policy; returns the best-validation policy and the per-epoch log."""
-    torch.manual_seed(config.seed)
+    """Train one policy; returns the best-validation policy and the per-epoch log. Deterministic
+    algorithms are on while it trains, and the caller's setting is restored afterwards."""
+    enabled, warn_only = torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled()
     torch.use_deterministic_algorithms(True, warn_only=True)
+    try:
+        return _train(world, config, train_data, validation_data)
+    finally:
+        torch.use_deterministic_algorithms(enabled, warn_only=warn_only)
+
+
+def _train(world: World, config: TrainingConfig, train_data: TrainingData,
+           validation_data: TrainingData) -> tuple[Policy, list[dict[str, float]]]:
+    torch.manual_seed(config.seed)
     nlp = world.nlp()
     normalisation = normalisation_from(nlp, config.method, train_data.images, train_data.measurements,
                                        train_data.targets, train_data.parameters)

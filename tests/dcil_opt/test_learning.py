@@ -121,6 +121,7 @@ def test_a_fixed_seed_gives_the_identical_checkpoint(tmp_path):
         states.append(policy.state_dict())
     for name in states[0]:
         assert torch.equal(states[0][name], states[1][name]), name
+    assert not torch.are_deterministic_algorithms_enabled()  # train() restores the caller's setting
 
 
 def test_checkpoints_round_trip_and_refuse_another_world(tmp_path):
