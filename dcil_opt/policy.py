@@ -37,6 +37,8 @@ class PolicyConfig:
     network: NetworkConfig
     loss: SoftLossConfig = field(default_factory=SoftLossConfig)
     correction: CorrectionConfig = field(default_factory=CorrectionConfig)
+    # Which entries of the (normalised) measurement the network sees; None: all of them.
+    measurement_inputs: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -96,7 +98,14 @@ class Policy(nn.Module):
     def raw_output(self, image: torch.Tensor, measurement: torch.Tensor) -> torch.Tensor:
         image = image.float() / self.image_scale  # 255 for uint8 rasters, so JSON floats match too
         normalised = (measurement.float() - self.measurement_mean) / self.measurement_std
+        if self.config.measurement_inputs is not None:
+            normalised = normalised[..., list(self.config.measurement_inputs)]
         return self.network(image, normalised)
+
+    @property
+    def measurement_size(self) -> int:
+        """How many numbers the observation's measurement holds (the network may see fewer)."""
+        return int(self.measurement_mean.shape[0])
 
     def decode(self, raw: torch.Tensor, p: torch.Tensor, correct_now: bool, create_graph: bool) -> torch.Tensor:
         """y from the network's raw output: the method's completion and, if asked, correction."""

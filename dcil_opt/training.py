@@ -61,6 +61,7 @@ class TrainingConfig:
     resnet_blocks: tuple[int, ...] = (2, 2, 2, 2)
     device: str = "cpu"
     progress: bool = True
+    measurement_inputs: tuple[int, ...] | None = None  # entries of the measurement the network sees; None: all
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size"):
@@ -68,15 +69,24 @@ class TrainingConfig:
                 raise ValueError(f"TrainingConfig.{name} must be >= 1, got {getattr(self, name)!r}")
         if not self.learning_rate > 0:
             raise ValueError(f"TrainingConfig.learning_rate must be > 0, got {self.learning_rate!r}")
+        if self.measurement_inputs is not None and (
+                not self.measurement_inputs or len(set(self.measurement_inputs)) != len(self.measurement_inputs)):
+            raise ValueError("TrainingConfig.measurement_inputs must be None or distinct indices, "
+                             f"got {self.measurement_inputs!r}")
 
     def policy_config(self, nlp, data: TrainingData) -> PolicyConfig:
+        size = data.measurements.shape[1]
+        inputs = self.measurement_inputs
+        if inputs is not None and not all(0 <= i < size for i in inputs):
+            raise ValueError(f"TrainingConfig.measurement_inputs {inputs!r}: the measurement has {size} entries")
         network = NetworkConfig(
             encoder=self.encoder, image_channels=data.images.shape[1], image_size=data.images.shape[-1],
-            measurement_size=data.measurements.shape[1], output_size=output_size(self.method, nlp),
+            measurement_size=size if inputs is None else len(inputs), output_size=output_size(self.method, nlp),
             measurement_hidden=self.measurement_hidden, hidden=self.hidden, dropout=self.dropout,
             resnet_width=self.resnet_width, resnet_blocks=self.resnet_blocks,
         )
-        return PolicyConfig(self.method, network, self.loss, self.correction)
+        return PolicyConfig(self.method, network, self.loss, self.correction,
+                            None if inputs is None else tuple(int(i) for i in inputs))
 
 
 def _tensors(data: TrainingData, index: np.ndarray, device: str) -> tuple[torch.Tensor, ...]:

@@ -78,8 +78,8 @@ class LearnedPlanner(PlannerBase):
                 raise ValueError("image, measurement: a learned planner needs both in the instance")
             if np.shape(observation.image) != image_shape:
                 raise ValueError(f"image: the checkpoint expects shape {image_shape}, got {np.shape(observation.image)}")
-            if np.shape(observation.measurement) != (network.measurement_size,):
-                raise ValueError(f"measurement: the checkpoint expects {network.measurement_size} numbers, "
+            if np.shape(observation.measurement) != (self.policy.measurement_size,):
+                raise ValueError(f"measurement: the checkpoint expects {self.policy.measurement_size} numbers, "
                                  f"got {np.shape(observation.measurement)}")
         images = torch.as_tensor(np.stack([i.observation.image for i in instances])).contiguous(
             memory_format=torch.channels_last)

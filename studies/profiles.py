@@ -19,6 +19,15 @@ PROFILES = ("smoke", "default", "paper")
 # diverges. 1e-5 keeps gamma * lambda_max near 1.
 CORRECTION_STEP = {"robot": 1e-3, "driving": 1e-5}
 
+# The robot networks of the smaller profiles see [d_goal, theta_goal] of the paper's MRE measurement
+# [v, omega, d_goal, theta_goal], not the previous control. With it, the policies trained on the
+# default data copy it: the planned first control equals the applied one to three digits, the robot
+# crawls (DCIL's mean command 0.13 m/s against the expert's 0.65-0.83) and DCIL reached no goal of
+# the six closed-loop episodes (3 collisions); without it, 4 of 6 and no collision. The previous
+# control still enters the plan through p (the rate bounds the correction enforces). The paper
+# profile keeps the paper's measurement.
+ROBOT_MEASUREMENT_INPUTS = {"smoke": (2, 3), "default": (2, 3), "paper": None}
+
 
 @dataclass(frozen=True)
 class TrainingSetup:
@@ -39,7 +48,7 @@ def training_setup(world: str, method: str, profile: str, seed: int = 0, device:
         raise ValueError(f"unknown profile {profile!r}; expected one of {PROFILES}")
     if world == "robot":
         loss = SoftLossConfig(lambda_g=0.5, lambda_h=0.5)  # paper MRE
-        network = dict(encoder="lenet", measurement_hidden=None)
+        network = dict(encoder="lenet", measurement_hidden=None, measurement_inputs=ROBOT_MEASUREMENT_INPUTS[profile])
         sizes = {"smoke": (6, 3, 48, 3), "default": (40, 2, 64, 15), "paper": (838, 1, 128, 100)}
     elif world == "driving":
         loss = SoftLossConfig(lambda_g=5.0, lambda_h=5.0, lambda_u=1.0)  # paper SDE

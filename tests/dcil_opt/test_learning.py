@@ -157,3 +157,27 @@ def test_driving_correction_step_is_stable():
         largest = max(largest, float(torch.linalg.eigvalsh(hessian).abs().max()))
     assert CORRECTION_STEP["driving"] * largest < 2.0
     assert 1e-3 * largest > 2.0  # the paper's gamma would be unstable here, which is why it differs
+
+
+def test_the_network_sees_only_the_chosen_measurement_entries():
+    """The robot profiles drop the previous control (v, omega) from what the network sees."""
+    policy, _ = trained("robot", "dcil")
+    assert policy.config.measurement_inputs == (2, 3) and policy.measurement_size == 4
+    train_data, _, _ = smoke_data("robot")
+    image = torch.as_tensor(train_data.images[:3])
+    measurement = torch.as_tensor(train_data.measurements[:3], dtype=torch.float32)
+    with torch.no_grad():
+        reference = policy.raw_output(image, measurement)
+        other_control = measurement.clone()
+        other_control[:, :2] += 0.5
+        assert torch.equal(policy.raw_output(image, other_control), reference)
+        other_goal = measurement.clone()
+        other_goal[:, 2] += 2.0
+        assert not torch.equal(policy.raw_output(image, other_goal), reference)
+
+
+@pytest.mark.parametrize("inputs", [(), (2, 2), (0, 9)])
+def test_bad_measurement_inputs_are_refused_naming_the_field(inputs):
+    train_data, _, _ = smoke_data("robot")
+    with pytest.raises(ValueError, match="TrainingConfig.measurement_inputs"):
+        TrainingConfig("dcil", measurement_inputs=inputs).policy_config(RobotWorld().nlp(), train_data)
