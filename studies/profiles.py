@@ -23,7 +23,7 @@ CORRECTION_STEP = {"robot": 1e-3, "driving": 1e-5}
 # [v, omega, d_goal, theta_goal], not the previous control. With it, the policies trained on the
 # default data copy it: the planned first control equals the applied one to three digits, the robot
 # crawls (DCIL's mean command 0.13 m/s against the expert's 0.65-0.83) and DCIL reached no goal of
-# the six closed-loop episodes (3 collisions); without it, 4 of 6 and no collision. The previous
+# the six closed-loop episodes (3 collisions); without it, 3 of 6 (IL and DKM: 4 of 6). The previous
 # control still enters the plan through p (the rate bounds the correction enforces). The paper
 # profile keeps the paper's measurement.
 ROBOT_MEASUREMENT_INPUTS = {"smoke": (2, 3), "default": (2, 3), "paper": None}
