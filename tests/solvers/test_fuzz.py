@@ -113,7 +113,7 @@ def test_learned_planners_on_hostile_robot_instances(data, image):
     shape = (network.image_channels, network.image_size, network.image_size)
     pixels = {"ok": np.zeros(shape, np.float32), "nan": np.full(shape, np.nan, np.float32),
               "shape": np.zeros((1, 5, 5), np.float32)}[image]
-    measurement = np.zeros(network.measurement_size)
+    measurement = np.zeros(policy.measurement_size)  # the whole measurement; the network may see fewer
     instance = ProblemInstance(instance.world, instance.parameters, Observation(pixels, measurement))
     for method in ("dcil", "hybrid", "qp"):
         try:
