@@ -38,7 +38,7 @@ class LearnedPlanner(PlannerBase):
 
     def __init__(self, policy: Policy, method: str | None = None):
         # Channels-last weights and images: the same numbers, and at batch 256 on one CPU core the
-        # LeNet forward runs 1.7-1.9x and the ResNet 1.2-1.6x faster (batch 1: within the noise).
+        # LeNet forward runs 1.7-2.1x and the ResNet 1.2-1.6x faster (batch 1: within the noise).
         self.policy = policy.to(memory_format=torch.channels_last)
         self.name = method or policy.method
         trained = policy.method
