@@ -1,10 +1,16 @@
-"""Study results: summaries (mean, std, 95 % CI), the results.json document and its schema.
+"""Study results: summaries (mean, std, 95 % interval), the results.json document and its schema.
 
 ``results.json`` holds, per world and method, each metric's summary over episodes and the raw
 per-episode rows, plus the study, profile, seeds, software versions and git commit. Fields that
 measure time on this machine live under keys named ``timing`` (and the creation date under
 ``created``); :func:`without_timing` drops them, which is what "the same seed gives the same
 results" compares.
+
+Intervals: a rate (values that are all booleans) gets the Wilson score interval, a continuous
+metric the Student-t one, a paired difference of rates Newcombe's hybrid score interval (1998,
+method 10) and a paired difference of continuous values the t interval on the differences. Each
+summary names its method under ``interval``; with fewer than 2 samples it is ``"undefined"`` and
+the bounds are None (one sample says nothing about the spread).
 """
 
 from __future__ import annotations
@@ -16,42 +22,150 @@ import platform
 import subprocess
 from importlib import metadata
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Literal, Mapping, Sequence
 
 import numpy as np
 from scipy import stats
 
 SCHEMA_PATH = Path(__file__).with_name("results.schema.json")
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 PACKAGES = ("casadi", "torch", "cvxpy", "osqp", "numpy", "scipy", "matplotlib", "gymnasium")
+Kind = Literal["auto", "rate", "continuous"]
+Summary = dict[str, float | int | str | None]
+Z95 = float(stats.norm.ppf(0.975))
+MIN_SAMPLES = 2  # below this every interval is reported as undefined
 
 
-def summarise(values: Iterable[float | bool | None]) -> dict[str, float | int | None]:
-    """Mean, sample std and the 95 % Student-t confidence interval of the finite values.
+def wilson_interval(successes: int, n: int) -> tuple[float, float]:
+    """The 95 % Wilson score interval of the proportion ``successes / n`` (``n >= 1``); always
+    inside [0, 1], and never of zero width."""
+    if n < 1 or not 0 <= successes <= n:
+        raise ValueError(f"wilson_interval needs 0 <= successes <= n and n >= 1, got {successes} of {n}")
+    p, z2 = successes / n, Z95 ** 2
+    centre = (successes + z2 / 2) / (n + z2)
+    half = Z95 / (n + z2) * math.sqrt(successes * (1 - p) + z2 / 4)
+    # At 0 and n the bound is 0 (or 1) exactly; the rounding of centre - half would move it by an ulp.
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == n else min(1.0, centre + half)
+    return low, high
 
-    NaN and None (e.g. "time to recover" of an episode that never recovered) are left out;
-    ``n`` says how many values the summary rests on.
+
+def newcombe_paired_interval(both: int, only_treatment: int, only_control: int,
+                             neither: int) -> tuple[float, float]:
+    """95 % interval of p_treatment - p_control from paired booleans: Newcombe's hybrid score
+    interval (Stat. Med. 17:2635, 1998, method 10).
+
+    The counts are the paired 2x2 table: both true, only the treatment's, only the control's,
+    neither. The Wilson intervals of the two marginals are combined with the correlation phi of
+    the pairs, which Newcombe corrects for continuity (towards 0 by n/2 when positive) so that
+    the interval does not come out too narrow.
     """
-    finite = np.array([float(v) for v in values if v is not None and math.isfinite(float(v))])
+    counts = (both, only_treatment, only_control, neither)
+    if min(counts) < 0 or sum(counts) < 1:
+        raise ValueError(f"newcombe_paired_interval needs counts >= 0 and at least one pair, got {counts}")
+    n = sum(counts)
+    treatment, control = both + only_treatment, both + only_control
+    p1, p2 = treatment / n, control / n
+    l1, u1 = wilson_interval(treatment, n)
+    l2, u2 = wilson_interval(control, n)
+    margins = treatment * (n - treatment) * control * (n - control)
+    cross = both * neither - only_treatment * only_control
+    if margins == 0 or 0 <= cross <= n / 2:
+        phi = 0.0  # a constant marginal has no correlation; a small positive one is corrected to 0
+    else:
+        phi = (cross - n / 2 if cross > 0 else cross) / math.sqrt(margins)
+    difference = p1 - p2
+    # x^2 - 2 phi x y + y^2 >= (x - y)^2 >= 0 for |phi| <= 1; max() only absorbs rounding.
+    below = math.sqrt(max(0.0, (p1 - l1) ** 2 - 2 * phi * (p1 - l1) * (u2 - p2) + (u2 - p2) ** 2))
+    above = math.sqrt(max(0.0, (u1 - p1) ** 2 - 2 * phi * (u1 - p1) * (p2 - l2) + (p2 - l2) ** 2))
+    return max(-1.0, difference - below), min(1.0, difference + above)
+
+
+def _is_boolean(value: Any) -> bool:
+    return isinstance(value, (bool, np.bool_))
+
+
+def _present(value: Any) -> bool:
+    """Not None and not NaN (e.g. "time to recover" of an episode that never recovered)."""
+    return value is not None and (_is_boolean(value) or math.isfinite(float(value)))
+
+
+def _resolve(values: Sequence[Any], kind: Kind) -> Literal["rate", "continuous"]:
+    """``kind`` decided from the values when "auto": all booleans make a rate. A mix of booleans
+    and numbers is refused, since it usually means a row stored a rate as 0/1 in some episodes."""
+    booleans = sum(_is_boolean(v) for v in values)
+    if kind == "auto":
+        if 0 < booleans < len(values):
+            raise ValueError("summarise: the values mix booleans and numbers; pass kind='rate' or 'continuous'")
+        return "rate" if values and booleans == len(values) else "continuous"
+    if kind == "rate" and any(float(v) not in (0.0, 1.0) for v in values):
+        raise ValueError("summarise: kind='rate' needs booleans (or 0/1)")
+    return kind
+
+
+def _spread(values: np.ndarray) -> float | None:
+    return float(values.std(ddof=1)) if values.size >= MIN_SAMPLES else None
+
+
+def _summary(mean: float | None, std: float | None, bounds: tuple[float, float] | None, n: int,
+             interval: str) -> Summary:
+    low, high = bounds if bounds is not None else (None, None)
+    return {"mean": mean, "std": std, "ci95_low": low, "ci95_high": high, "n": n,
+            "interval": interval if bounds is not None else "undefined"}
+
+
+def _t_bounds(values: np.ndarray) -> tuple[float, float] | None:
+    if values.size < MIN_SAMPLES:
+        return None
+    mean = float(values.mean())
+    half = float(stats.t.ppf(0.975, values.size - 1) * values.std(ddof=1) / math.sqrt(values.size))
+    return mean - half, mean + half
+
+
+def summarise(values: Iterable[float | bool | None], kind: Kind = "auto") -> Summary:
+    """Mean, sample std and 95 % interval of the present values (None and NaN are left out;
+    ``n`` says how many values the summary rests on).
+
+    A rate (``kind="rate"``, or all values booleans) gets the Wilson interval, a continuous
+    metric the Student-t one; ``interval`` names which, or ``"undefined"`` below 2 values (then
+    the bounds and the std are None).
+    """
+    present = [v for v in values if _present(v)]
+    resolved = _resolve(present, kind)
+    finite = np.array([float(v) for v in present])
     n = int(finite.size)
-    if n == 0:
-        return {"mean": None, "std": None, "ci95_low": None, "ci95_high": None, "n": 0}
-    mean = float(finite.mean())
-    std = float(finite.std(ddof=1)) if n > 1 else 0.0
-    half = float(stats.t.ppf(0.975, n - 1) * std / math.sqrt(n)) if n > 1 else 0.0
-    return {"mean": mean, "std": std, "ci95_low": mean - half, "ci95_high": mean + half, "n": n}
+    mean = float(finite.mean()) if n else None
+    if resolved == "rate":
+        bounds = wilson_interval(int(finite.sum()), n) if n >= MIN_SAMPLES else None
+        return _summary(mean, _spread(finite), bounds, n, "wilson")
+    return _summary(mean, _spread(finite), _t_bounds(finite), n, "student-t")
 
 
-def paired_difference(treatment: Sequence[float], control: Sequence[float]) -> dict[str, float | int | None]:
-    """Summary of ``treatment - control`` over paired values (same seed and episode)."""
+def paired_difference(treatment: Sequence[float | bool | None], control: Sequence[float | bool | None],
+                      kind: Kind = "auto") -> Summary:
+    """Summary of ``treatment - control`` over paired values (same seed and episode); a pair
+    with a missing side is left out.
+
+    Rates (booleans on both sides, or ``kind="rate"``) get Newcombe's paired interval, continuous
+    values the Student-t interval on the differences; ``std`` is the differences' sample std.
+    """
     if len(treatment) != len(control):
         raise ValueError("paired_difference needs the same number of values on both sides")
-    return summarise([a - b for a, b in zip(treatment, control)
-                      if a is not None and b is not None])
+    pairs = [(a, b) for a, b in zip(treatment, control) if _present(a) and _present(b)]
+    resolved = _resolve([v for pair in pairs for v in pair], kind)
+    differences = np.array([float(a) - float(b) for a, b in pairs])
+    n = int(differences.size)
+    if resolved == "continuous":
+        return summarise(differences, "continuous")
+    mean = float(differences.mean()) if n else None
+    table = [sum(1 for a, b in pairs if bool(a) is x and bool(b) is y)
+             for x, y in ((True, True), (True, False), (False, True), (False, False))]
+    bounds = newcombe_paired_interval(*table) if n >= MIN_SAMPLES else None
+    return _summary(mean, _spread(differences), bounds, n, "newcombe-paired")
 
 
-def summarise_rows(rows: Sequence[Mapping[str, Any]], metrics: Sequence[str]) -> dict[str, dict]:
-    """Each metric summarised over the per-episode rows (booleans count as 0/1, i.e. rates)."""
+def summarise_rows(rows: Sequence[Mapping[str, Any]], metrics: Sequence[str]) -> dict[str, Summary]:
+    """Each metric summarised over the per-episode rows (a column of booleans is a rate)."""
     return {name: summarise(row.get(name) for row in rows) for name in metrics}
 
 
