@@ -24,7 +24,9 @@ class Bar:
     label: str  # x tick label
     method: str  # decides the colour (a "method/variant" name decides the hatch too)
     value: float
-    error: float = 0.0  # half-length of the error bar (e.g. one std or a CI half-width)
+    # Half-length of the error bar (e.g. one std), or its (below, above) lengths for an interval
+    # that is not symmetric about the value (Wilson's); NaN: no error bar (an undefined interval).
+    error: float | tuple[float, float] = float("nan")
 
 
 @dataclass(frozen=True)
@@ -41,15 +43,26 @@ def _variant(method: str) -> str:
     return method.split("/")[1] if "/" in method else ""
 
 
+def _error_lengths(error: float | tuple[float, float]) -> tuple[float, float]:
+    below, above = error if isinstance(error, tuple) else (error, error)
+    return float(below), float(above)
+
+
 def bar_chart(panels: Sequence[tuple[str, Sequence[Bar]]], ylabel: str, ylim: tuple[float, float] | None = None) -> Figure:
-    """One bar chart per ``(title, bars)`` panel, side by side, sharing ``ylabel``."""
+    """One bar chart per ``(title, bars)`` panel, side by side, sharing ``ylabel``; a bar whose
+    error is NaN is drawn without an error bar."""
     figure, axes = plt.subplots(1, len(panels), figsize=(FIGURE_WIDTH_IN, 2.6), squeeze=False)
     for axis, (title, bars) in zip(axes[0], panels):
         x = np.arange(len(bars))
-        values = [b.value if np.isfinite(b.value) else 0.0 for b in bars]
-        errors = [b.error if np.isfinite(b.error) else 0.0 for b in bars]
-        axis.bar(x, values, yerr=errors, capsize=2, color=[method_colour(b.method) for b in bars],
-                 hatch=None, edgecolor="black", linewidth=0.4, error_kw={"linewidth": 0.8})
+        values = np.array([b.value if np.isfinite(b.value) else 0.0 for b in bars])
+        errors = np.array([_error_lengths(b.error) for b in bars]).reshape(-1, 2).T
+        axis.bar(x, values, color=[method_colour(b.method) for b in bars], hatch=None, edgecolor="black",
+                 linewidth=0.4)
+        # Only defined errors are drawn: a zero-length bar would read as an exact value.
+        shown = np.isfinite([b.value for b in bars]) & np.isfinite(errors).all(axis=0)
+        if shown.any():
+            axis.errorbar(x[shown], values[shown], yerr=errors[:, shown], fmt="none", ecolor="black",
+                          capsize=2, linewidth=0.8)
         for patch, bar in zip(axis.patches, bars):
             patch.set_hatch(VARIANT_HATCHES.get(_variant(bar.method), ""))
         axis.set_xticks(x, [b.label for b in bars], rotation=45, ha="right")

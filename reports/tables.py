@@ -1,8 +1,9 @@
 """Tables: one object rendered as a PDF page, as LaTeX (booktabs) and as CSV.
 
 A cell is a string, a number, a :class:`MeanStd` or an :class:`Interval`. LaTeX and the PDF show
-them as ``mean ± std`` and ``mean [low, high]``; the CSV keeps numbers machine-readable, with
-``COLUMN std`` (or ``COLUMN ci95_low`` and ``COLUMN ci95_high``) columns next to the mean.
+them as ``mean ± std`` and ``mean [low, high]`` (``n/a`` where the std or the interval is
+undefined, e.g. over one sample); the CSV keeps numbers machine-readable, with ``COLUMN std`` (or
+``COLUMN ci95_low`` and ``COLUMN ci95_high``) columns next to the mean, empty where undefined.
 """
 
 from __future__ import annotations
@@ -18,20 +19,25 @@ from matplotlib.figure import Figure
 
 from .style import FIGURE_WIDTH_IN
 
+UNDEFINED = "n/a"  # an interval (or std) that the samples do not define, never a zero width
+
 
 @dataclass(frozen=True)
 class MeanStd:
+    """A value with its spread, shown as ``mean ± std``; ``std`` None: undefined (one sample)."""
+
     mean: float
-    std: float
+    std: float | None
 
 
 @dataclass(frozen=True)
 class Interval:
-    """A value with its confidence interval, shown as ``mean [low, high]``."""
+    """A value with its confidence interval, shown as ``mean [low, high]``; ``low`` and ``high``
+    None: undefined (fewer than 2 samples), shown as ``mean [n/a]``."""
 
     mean: float
-    low: float
-    high: float
+    low: float | None
+    high: float | None
 
 
 Cell = Union[str, int, float, MeanStd, Interval, None]
@@ -119,9 +125,11 @@ def format_cell(cell: Cell, digits: int = 2) -> str:
     if cell is None:
         return "–"
     if isinstance(cell, Interval):
+        if cell.low is None or cell.high is None:
+            return f"{_signed(cell.mean, digits)} [{UNDEFINED}]"
         return f"{_signed(cell.mean, digits)} [{_signed(cell.low, digits)}, {_signed(cell.high, digits)}]"
     if isinstance(cell, MeanStd):
-        return f"{_fixed(cell.mean, digits)} ± {_fixed(cell.std, digits)}"
+        return f"{_fixed(cell.mean, digits)} ± {UNDEFINED if cell.std is None else _fixed(cell.std, digits)}"
     if isinstance(cell, bool):
         return "yes" if cell else "no"
     if isinstance(cell, int):

@@ -92,3 +92,21 @@ def test_intervals_render_signed_and_split_in_csv():
     rows = list(csv.reader(io.StringIO(table.to_csv())))
     assert rows[0] == ["method", "DS [%]", "DS [%] ci95_low", "DS [%] ci95_high"]
     assert rows[1] == ["sl", "-7.27", "-13.5", "-1.03"] and rows[2] == ["dcil", "", "", ""]
+
+
+def test_undefined_intervals_and_stds_render_as_not_available():
+    table = Table("undefined", "One pair.", ("method", "DS [%]", "GRR [%]"),
+                  (("sl", Interval(4.0, None, None), MeanStd(100.0, None)),))
+    assert "+4.00 [n/a]" in table.to_latex() and "100.00 $\\pm$ n/a" in table.to_latex()
+    rows = list(csv.reader(io.StringIO(table.to_csv())))
+    assert rows[1] == ["sl", "4.0", "", "", "100.0", ""]  # undefined, not a zero width
+
+
+def test_bar_chart_draws_asymmetric_error_bars_and_omits_undefined_ones():
+    bars = [Bar("dcil", "dcil", 90.0, (20.0, 5.0)), Bar("sl", "sl", 50.0), Bar("il", "il", 30.0, 4.0),
+            Bar("dkm", "dkm", float("nan"), 3.0)]
+    axis = bar_chart([("robot", bars)], "rate [%]").axes[0]
+    segments = [np.asarray(s) for c in axis.collections for s in c.get_segments()]
+    assert len(segments) == 2  # sl (NaN error) and dkm (no value) have none
+    spans = sorted((float(s[:, 1].min()), float(s[:, 1].max())) for s in segments)
+    assert spans == [pytest.approx((26.0, 34.0)), pytest.approx((70.0, 95.0))]
