@@ -13,6 +13,7 @@ is rebuilt.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import zipfile
@@ -29,9 +30,10 @@ from .driver import DriverConfig, RuleBasedDriver
 from .driving import DrivingEnvironment, DrivingEpisode
 from .dwa import DwaExpert
 from .environment import Environment, Outcome
+from .perturbation import ControlPerturbation, LabelSource, PerturbedExpert, expert_future
 from .raster import DRIVING_RASTER, RasterSpec, bev_raster, occupancy_raster
 from .robot import RobotEnvironment, RobotEpisodeConfig, generate_robot_episode
-from .simulator import Decision, run_episode
+from .simulator import Decision, SimulatorConfig, run_episode
 
 FORMAT_VERSION = 1
 SPLIT_FRACTIONS = (10 / 12, 1 / 12, 1 / 12)  # paper: 83.3 / 8.3 / 8.3 %, by episode
@@ -51,10 +53,17 @@ class DatasetSpec:
     route_length_m: float = 200.0
     driver: DriverConfig = field(default_factory=lambda: DriverConfig(acceleration_noise=0.8, steering_noise=0.04))
     raster: RasterSpec | None = None  # None: the world's default raster
+    # Noise on the executed control while collecting, and which future is the label (DART).
+    perturbation: ControlPerturbation = field(default_factory=ControlPerturbation)
 
     def __post_init__(self) -> None:
         if self.world not in ("robot", "driving"):
             raise ValueError(f"DatasetSpec.world must be 'robot' or 'driving', got {self.world!r}")
+        noisy_driver = self.driver.acceleration_noise > 0 or self.driver.steering_noise > 0
+        if self.world == "driving" and self.perturbation.active and noisy_driver:
+            # The clean expert of the labels would carry the driver's own noise.
+            raise ValueError("DatasetSpec.perturbation: with a perturbation the driver's own noise must be 0 "
+                             "(the perturbation replaces it)")
         for name, minimum in (("n_episodes", 1), ("sample_every", 1), ("n_towns", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
@@ -70,13 +79,15 @@ class DatasetSpec:
 
 
 class _Recorder:
-    """Wraps an expert: stores the NLP parameters and measurement it acted on at every step."""
+    """Wraps an expert: stores the NLP parameters and measurement it acted on at every step, and a
+    copy of the environment there (to continue the clean expert from any recorded state)."""
 
-    def __init__(self, expert):
+    def __init__(self, expert: PerturbedExpert):
         self.expert = expert
         self.parameters: list[np.ndarray] = []
         self.measurements: list[np.ndarray] = []
         self.scene: list[float] = []  # driving: arclength at each step
+        self.environments: list[Environment] = []
 
     def reset(self, env: Environment) -> None:
         self.expert.reset(env)
@@ -86,22 +97,27 @@ class _Recorder:
         self.parameters.append(instance.parameter_vector)
         self.measurements.append(instance.observation.measurement)
         self.scene.append(getattr(env, "arclength", 0.0))
+        self.environments.append(copy.copy(env))
         return self.expert.act(env, state, previous_control, time_s)
 
 
-def _episode(spec: DatasetSpec, i: int) -> tuple[Environment, Any]:
-    """(environment, expert) of episode ``i``, seeded from the spec."""
+def _episode(spec: DatasetSpec, i: int) -> tuple[Environment, PerturbedExpert]:
+    """(environment, perturbed expert) of episode ``i``, seeded from the spec."""
+    seed = spec.seed * 100_003 + i
     if spec.world == "robot":
-        return RobotEnvironment(generate_robot_episode(spec.seed * 100_003 + i, spec.robot_episodes)), DwaExpert()
-    episode = DrivingEpisode(spec.town_family, spec.seed + i % spec.n_towns, spec.seed * 100_003 + i,
-                             spec.route_length_m)
-    driver = RuleBasedDriver(DriverConfig(**{**asdict(spec.driver), "seed": spec.seed * 7919 + i}))
-    return DrivingEnvironment(episode), driver
+        env, expert = RobotEnvironment(generate_robot_episode(seed, spec.robot_episodes)), DwaExpert()
+    else:
+        episode = DrivingEpisode(spec.town_family, spec.seed + i % spec.n_towns, seed, spec.route_length_m)
+        env = DrivingEnvironment(episode)
+        expert = RuleBasedDriver(DriverConfig(**{**asdict(spec.driver), "seed": spec.seed * 7919 + i}))
+    return env, PerturbedExpert(expert, spec.perturbation, seed=spec.seed * 15_485_863 + i)
 
 
-def _rollout_samples(env: Environment, expert) -> dict[str, np.ndarray] | None:
+def _rollout_samples(env: Environment, expert: PerturbedExpert, keep_every: int = 1) -> dict[str, np.ndarray] | None:
+    """The samples of one expert episode (every ``keep_every``-th step), or None if it failed."""
     recorder = _Recorder(expert)
-    record = run_episode(env, recorder)
+    config = SimulatorConfig()
+    record = run_episode(env, recorder, config)
     if record.outcome is not Outcome.GOAL:
         return None  # only successful demonstrations are imitated
     world = env.world
@@ -113,16 +129,26 @@ def _rollout_samples(env: Environment, expert) -> dict[str, np.ndarray] | None:
     n = len(record.steps) + 1 - world.horizon * stride  # len(steps) + 1 recorded states
     if n <= 0:
         return None
-    index = np.arange(n)[:, None] + stride * np.arange(world.horizon + 1)[None]
-    future_states = states[index]  # (n, H + 1, n_x)
-    future_controls = controls[index[:, :-1]]  # (n, H, n_u)
+    kept = np.arange(0, n, keep_every)
+    index = kept[:, None] + stride * np.arange(world.horizon + 1)[None]
+    if expert.perturbation.active and expert.perturbation.labels is LabelSource.EXPERT:
+        # DART: the label is what the unperturbed expert does from the state actually reached.
+        futures = [expert_future(recorder.environments[i], expert.snapshots[i], states[i],
+                                 controls[i - 1] if i else env.initial_control(), i * env.sim_dt,
+                                 world.horizon * stride, config.integration_dt) for i in kept]
+        offsets = stride * np.arange(world.horizon + 1)
+        future_states = np.array([f[0][offsets] for f in futures])  # (n, H + 1, n_x)
+        future_controls = np.array([f[1][offsets[:-1]] for f in futures])  # (n, H, n_u)
+    else:
+        future_states = states[index]  # (n, H + 1, n_x)
+        future_controls = controls[index[:, :-1]]  # (n, H, n_u)
     nlp = world.nlp()
     return {
-        "parameters": np.array(recorder.parameters[:n]),
-        "measurements": np.array(recorder.measurements[:n]),
+        "parameters": np.array(recorder.parameters)[kept],
+        "measurements": np.array(recorder.measurements)[kept],
         "targets": nlp.variables.join(future_states, future_controls, NUMPY),
-        "arclength": np.array(recorder.scene[:n]),
-        "time_s": np.arange(n) * env.sim_dt,
+        "arclength": np.array(recorder.scene)[kept],
+        "time_s": kept * env.sim_dt,
     }
 
 
@@ -218,14 +244,12 @@ def _build_arrays(spec: DatasetSpec, progress) -> dict[str, np.ndarray]:
     chunks, obstacles, offsets = [], [], [0]
     for i in range(spec.n_episodes):
         env, expert = _episode(spec, i)
-        samples = _rollout_samples(env, expert)
+        chunk = _rollout_samples(env, expert, spec.sample_every)
         if spec.world == "robot":
             obstacles.append(env.episode.obstacles)
             offsets.append(offsets[-1] + len(env.episode.obstacles))
-        if samples is not None:
-            keep = np.arange(len(samples["parameters"])) % spec.sample_every == 0
-            chunk = {name: value[keep] for name, value in samples.items()}
-            chunk["episode"] = np.full(int(keep.sum()), i)
+        if chunk is not None:
+            chunk["episode"] = np.full(len(chunk["parameters"]), i)
             chunks.append(chunk)
         if progress is not None:
             progress(i + 1, spec.n_episodes)

@@ -1,0 +1,79 @@
+"""DART-style collection: perturbed execution, and labels from the clean expert's roll-out."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sims import RobotEnvironment, generate_robot_episode
+from sims.datasets import DatasetSpec, build_dataset
+from sims.driver import NOISY_DRIVER
+from sims.dwa import DwaExpert
+from sims.perturbation import ControlPerturbation, LabelSource, PerturbedExpert, expert_future
+from sims.simulator import SimulatorConfig, run_episode
+
+
+def _robot(seed: int = 3) -> RobotEnvironment:
+    return RobotEnvironment(generate_robot_episode(seed))
+
+
+def test_clean_future_replays_the_recorded_expert():
+    """Without noise the clean expert's roll-out from a recorded state is the recorded future."""
+    env = _robot()
+    expert = PerturbedExpert(DwaExpert(), ControlPerturbation(), seed=0)
+    record = run_episode(env, expert)
+    states = np.array([s.state for s in record.steps])
+    controls = np.array([s.control for s in record.steps])
+    for i in (0, 7, 40):
+        future_states, future_controls = expert_future(env, expert.snapshots[i], states[i],
+                                                       controls[i - 1] if i else env.initial_control(),
+                                                       i * env.sim_dt, 30, SimulatorConfig().integration_dt)
+        np.testing.assert_allclose(future_states, states[i:i + 31], atol=1e-12)
+        np.testing.assert_allclose(future_controls, controls[i:i + 30], atol=1e-12)
+
+
+def test_expert_future_leaves_environment_and_expert_alone():
+    env, dwa = _robot(), DwaExpert()
+    before = dict(vars(dwa))
+    expert_future(env, dwa, env.initial_state(), env.initial_control(), 0.0, 25, 0.025)
+    assert vars(dwa) == before
+
+
+def test_perturbation_moves_the_executed_control_and_is_seeded():
+    perturbation = ControlPerturbation((0.05, 0.05), time_constant_s=0.5)
+    runs = []
+    for seed in (0, 0, 1):
+        env = _robot()
+        expert = PerturbedExpert(DwaExpert(), perturbation, seed=seed)
+        runs.append(np.array([s.state for s in run_episode(env, expert).steps[:60]]))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert not np.allclose(runs[0], runs[2])
+    clean = np.array([s.state for s in run_episode(_robot(), DwaExpert()).steps[:60]])
+    assert np.max(np.abs(runs[0] - clean)) > 1e-3
+
+
+def test_dart_labels_differ_from_the_executed_future(tmp_path):
+    data = {labels: build_dataset(DatasetSpec("robot", n_episodes=3, seed=1, sample_every=5,
+                                              perturbation=ControlPerturbation((0.05, 0.05), labels=labels)),
+                                  tmp_path)
+            for labels in LabelSource}
+    executed, expert = data[LabelSource.EXECUTED].train, data[LabelSource.EXPERT].train
+    # The same perturbed roll-outs (same states and parameters), other futures as labels.
+    np.testing.assert_array_equal(executed.parameters, expert.parameters)
+    np.testing.assert_array_equal(executed.targets[:, :3], expert.targets[:, :3])  # x_0 is the reached state
+    assert not np.allclose(executed.targets, expert.targets)
+
+
+def test_bad_perturbations_are_refused():
+    with pytest.raises(ValueError, match="control_std"):
+        ControlPerturbation((-0.1, 0.0))
+    with pytest.raises(ValueError, match="time_constant_s"):
+        ControlPerturbation((0.1, 0.1), time_constant_s=0.0)
+    with pytest.raises(ValueError, match="labels|LabelSource|valid"):
+        ControlPerturbation((0.1, 0.1), labels="sometimes")
+    with pytest.raises(ValueError, match="perturbation"):
+        DatasetSpec("driving", n_episodes=1, driver=NOISY_DRIVER, perturbation=ControlPerturbation((0.5, 0.02)))
+    env = _robot()
+    expert = PerturbedExpert(DwaExpert(), ControlPerturbation((0.1, 0.1, 0.1)), seed=0)
+    with pytest.raises(ValueError, match="control_std"):
+        expert.act(env, env.initial_state(), env.initial_control(), 0.0)
