@@ -12,16 +12,17 @@ turned into a plan (DESIGN §5, paper §V "Baselines").
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
 from torch import nn
 
 from .constraints import ControlBounds
-from .correction import CorrectionConfig, alpha_vector, complete, correct
+from .correction import CorrectionConfig, alpha_vector, complete, correct, generated_completion, generated_correction
 from .losses import SoftLossConfig, soft_loss
 from .networks import NetworkConfig, PlanningNetwork
+from .observation import ObservationSpec
 from .ops import TORCH
 from .transcription import TrajectoryNLP
 from .worlds.base import World
@@ -39,6 +40,9 @@ class PolicyConfig:
     correction: CorrectionConfig = field(default_factory=CorrectionConfig)
     # Which entries of the (normalised) measurement the network sees; None: all of them.
     measurement_inputs: tuple[int, ...] | None = None
+    # The raster and measurement the model was trained on (stored in its checkpoint); None until
+    # the trainer attaches it with Policy.attach_observation.
+    observation: ObservationSpec | None = None
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -95,6 +99,25 @@ class Policy(nn.Module):
     def method(self) -> str:
         return self.config.method
 
+    @property
+    def observation_spec(self) -> ObservationSpec | None:
+        """What the network observes (None for a policy whose trainer did not say)."""
+        return self.config.observation
+
+    def attach_observation(self, spec: ObservationSpec) -> None:
+        """Record the raster and measurement the network was trained on, checked against its shape."""
+        network = self.config.network
+        if spec.world != self.world.name:
+            raise ValueError(f"observation spec: world {spec.world!r}, the policy's is {self.world.name!r}")
+        if spec.image_shape != (network.image_channels, network.image_size, network.image_size):
+            raise ValueError(f"observation spec: images {spec.image_shape}, the network takes "
+                             f"{(network.image_channels, network.image_size, network.image_size)}")
+        if len(spec.measurement) != self.measurement_size or spec.measurement_inputs != self.config.measurement_inputs:
+            raise ValueError(f"observation spec: measurement {spec.measurement} (inputs {spec.measurement_inputs}), the "
+                             f"network was trained on {self.measurement_size} entries (inputs "
+                             f"{self.config.measurement_inputs})")
+        self.config = replace(self.config, observation=spec)
+
     def raw_output(self, image: torch.Tensor, measurement: torch.Tensor) -> torch.Tensor:
         image = image.float() / self.image_scale  # 255 for uint8 rasters, so JSON floats match too
         normalised = (measurement.float() - self.measurement_mean) / self.measurement_std
@@ -119,8 +142,12 @@ class Policy(nn.Module):
             states = torch.cat([initial_state[..., None, :], ego_to_world(local, initial_state)], dim=-2)
             return nlp.variables.join(states, controls, TORCH)
         controls = self.bounded_controls(raw, p.dtype)
-        if correct_now:
-            controls = correct(nlp, controls, p, self.config.correction, create_graph=create_graph)
+        if not correct_now:
+            return complete(nlp, initial_state, controls)
+        fast = generated_correction(nlp, self.config.correction, p.device)
+        if fast is not None:  # the same numbers from generated CasADi functions, no torch graph of the steps
+            return generated_completion(fast, controls if create_graph else controls.detach(), p)
+        controls = correct(nlp, controls, p, self.config.correction, create_graph=create_graph)
         return complete(nlp, initial_state, controls)
 
     def bounded_controls(self, raw: torch.Tensor, dtype: torch.dtype = torch.float64) -> torch.Tensor:

@@ -22,10 +22,12 @@ from .atomic import write_atomic
 from .correction import CorrectionConfig
 from .losses import SoftLossConfig
 from .networks import NetworkConfig
+from .observation import ObservationSpec
 from .policy import Policy, PolicyConfig, normalisation_from, output_size
 from .worlds import WORLDS, World
 
-CHECKPOINT_FORMAT = 1
+# 2: the observation spec (raster, measurement) is stored beside the policy config.
+CHECKPOINT_FORMAT = 2
 
 
 @dataclass(frozen=True)
@@ -172,14 +174,24 @@ def _train(world: World, config: TrainingConfig, train_data: TrainingData,
 
 
 def save_checkpoint(path: str | Path, policy: Policy, world: World, log: list[dict[str, float]],
-                    extra: dict[str, Any] | None = None) -> None:
-    """Write the checkpoint atomically (temporary file, then rename)."""
+                    extra: dict[str, Any] | None = None, observation: ObservationSpec | None = None) -> None:
+    """Write the checkpoint atomically (temporary file, then rename). ``observation`` (or the one
+    attached to the policy) is the raster and measurement the network was trained on: a planner
+    loaded from the checkpoint renders and checks its observations with it."""
+    if observation is not None:
+        policy.attach_observation(observation)
+    spec = policy.observation_spec
+    if spec is None:
+        raise ValueError("save_checkpoint: the policy has no observation spec; pass observation= "
+                         "(World.observation_spec of the training images)")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "format": CHECKPOINT_FORMAT,
         "world": {"name": world.name, "structure": _plain(dataclasses.asdict(world))},
-        "policy_config": policy.config,
+        # The spec travels as plain values, so reading it needs no class of this package.
+        "policy_config": dataclasses.replace(policy.config, observation=None),
+        "observation": spec.to_dict(),
         "normalisation": {k: getattr(policy, k).cpu().numpy()
                           for k in ("measurement_mean", "measurement_std", "output_scale", "image_scale")},
         "state_dict": policy.state_dict(),
@@ -192,13 +204,15 @@ def save_checkpoint(path: str | Path, policy: Policy, world: World, log: list[di
 
 
 def load_checkpoint(path: str | Path, world: World | None = None) -> tuple[Policy, World, list[dict[str, float]]]:
-    """Rebuild the policy; with ``world`` given, a checkpoint of another structure is an error."""
+    """Rebuild the policy (with its observation spec); with ``world`` given, a checkpoint of another
+    structure is an error."""
     try:
         payload = torch.load(Path(path), map_location="cpu", weights_only=False)
     except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as error:
         raise ValueError(f"cannot read checkpoint {str(path)!r}: {error}") from None
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{str(path)!r} is not a dcil-opt checkpoint (format {CHECKPOINT_FORMAT})")
+        raise ValueError(f"{str(path)!r} is not a dcil-opt checkpoint (format {CHECKPOINT_FORMAT}); "
+                         "retrain it with python -m studies.train")
     try:
         stored = payload["world"]
         world_cls = WORLDS.get(stored["name"])
@@ -207,6 +221,7 @@ def load_checkpoint(path: str | Path, world: World | None = None) -> tuple[Polic
         checkpoint_world = _rebuild_world(world_cls, stored["structure"])
         policy = Policy(checkpoint_world, payload["policy_config"], payload["normalisation"])
         policy.load_state_dict(payload["state_dict"])
+        policy.attach_observation(ObservationSpec.from_dict(payload["observation"]))
     except (KeyError, TypeError, ValueError, RuntimeError) as error:
         raise ValueError(f"checkpoint {str(path)!r} is damaged or from another version: {error}") from None
     if world is not None and world != checkpoint_world:

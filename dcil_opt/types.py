@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any, Mapping, Protocol, Sequence, runtime_chec
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
+    from .observation import ObservationSpec
     from .worlds.base import World
 
 
@@ -31,10 +32,17 @@ class SolveStatus(str, enum.Enum):
 
 @dataclass(frozen=True)
 class Observation:
-    """What the learned planners see: an image (C, H, W) and a measurement vector."""
+    """What the learned planners see: an image (C, H, W) and a measurement vector.
+
+    ``px_per_m`` and ``ego_row`` say which raster the image was drawn at (see
+    :class:`~dcil_opt.observation.ObservationSpec`); a learned planner refuses an image drawn at
+    another one.
+    """
 
     image: np.ndarray | None = None
     measurement: np.ndarray | None = None
+    px_per_m: float | None = None
+    ego_row: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,9 +161,15 @@ def _json_value(value: Any) -> Any:
 
 @runtime_checkable
 class Planner(Protocol):
-    """Anything that plans one step. The simulator depends on this protocol only."""
+    """Anything that plans one step. The simulator depends on this protocol only.
+
+    ``observation_spec`` declares what the planner observes: ``None`` for a planner that needs the
+    NLP's parameters only (the direct solvers), or the raster and measurement of a learned model,
+    which the simulator then renders for it.
+    """
 
     name: str
+    observation_spec: "ObservationSpec | None"
 
     def plan(self, instance: ProblemInstance, warm_start: Plan | None = None) -> Plan:
         """Plan one step; never raises on a failed solve (the status says it)."""

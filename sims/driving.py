@@ -9,7 +9,7 @@ import numpy as np
 
 from dcil_opt import DrivingWorld, Observation
 
-from .environment import Environment, Outcome, StepRecord
+from .environment import Environment, Outcome, StepRecord, raster_of
 from .geometry import polyline_arclength, project_on_polyline, resample_polyline
 from .raster import DRIVING_RASTER, RasterSpec, bev_raster
 from .town import Route, Town, generate_town, make_route, offset_polyline
@@ -149,25 +149,26 @@ class DrivingEnvironment(Environment):
                 return s_line, line.points, self.town.light_state(line.junction, line.axis, time_s)
         return None
 
-    def instance(self, state, previous_control, time_s, with_image=False):
+    def instance(self, state, previous_control, time_s, observe=None):
         left, right = self.corridor(float(state[3]))
-        image = bev_raster(self, state, time_s, self.config.raster) if with_image else None
-        observation = Observation(image=image, measurement=self.measurement(state, previous_control))
+        measurement = self.measurement(state, previous_control)
+        if observe is None:
+            observation = Observation(measurement=measurement)
+        else:
+            raster = raster_of(observe, self.world)
+            observation = Observation(bev_raster(self, state, time_s, raster), measurement, raster.px_per_m,
+                                      raster.ego_pixel[0])
         return self.world.instance(state, left, right, self.active_stop_line(state, time_s),
                                    self.world.speed_limit, previous_control=previous_control,
                                    observation=observation)
 
+    def default_observation(self):
+        raster = self.config.raster
+        return self.world.observation_spec(raster.size_px, raster.px_per_m, raster.ego_pixel[0])
+
     def measurement(self, state: np.ndarray, previous_control: np.ndarray) -> np.ndarray:
-        """Paper SDE measurement: velocity in the body frame [v_x, v_y] (m/s, from the slip angle of
-        the previous steering), acceleration [a_x, a_y] (m/s^2: the previous longitudinal command,
-        along the velocity, and the centripetal v * yaw rate) and the speed limit (m/s)."""
-        vehicle = self.world.vehicle
-        ratio = vehicle.rear_axle_to_centre / (vehicle.front_axle_to_centre + vehicle.rear_axle_to_centre)
-        beta = np.arctan(ratio * np.tan(previous_control[1]))
-        v = state[3]
-        yaw_rate = v / vehicle.rear_axle_to_centre * np.sin(beta)
-        return np.array([v * np.cos(beta), v * np.sin(beta), previous_control[0], v * yaw_rate,
-                         self.world.speed_limit])
+        """The world's SDE measurement (see :meth:`DrivingWorld.measurement_of`)."""
+        return self.world.measurement_of(state, previous_control, self.world.speed_limit)
 
     # --- the closed loop -------------------------------------------------------------------
     def saturate(self, control, previous_control):

@@ -16,6 +16,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from dcil_opt import ProblemInstance, SolveStatus, World
+from dcil_opt.observation import ObservationSpec
+
+from .raster import RasterSpec
 
 
 class Outcome(str, enum.Enum):
@@ -79,8 +82,14 @@ class Environment(ABC):
 
     @abstractmethod
     def instance(self, state: np.ndarray, previous_control: np.ndarray, time_s: float,
-                 with_image: bool = False) -> ProblemInstance:
-        """The planning step at ``state`` (the image only when a learned planner needs it)."""
+                 observe: ObservationSpec | None = None) -> ProblemInstance:
+        """The planning step at ``state``. With ``observe`` (what a learned planner declares) the
+        observation's image is rendered at that spec; without it the instance carries the
+        measurement only."""
+
+    @abstractmethod
+    def default_observation(self) -> ObservationSpec:
+        """The spec of this environment's configured raster (gymnasium observations, data sets)."""
 
     @abstractmethod
     def saturate(self, control: np.ndarray, previous_control: np.ndarray) -> np.ndarray:
@@ -110,3 +119,10 @@ class Environment(ABC):
 
     def info(self) -> dict[str, Any]:
         return {}
+
+
+def raster_of(spec: ObservationSpec, world: World) -> RasterSpec:
+    """The simulator's raster for an observation spec of ``world`` (refusing another world's)."""
+    if spec.world != world.name:
+        raise ValueError(f"observation spec: world {spec.world!r}, this environment is {world.name!r}")
+    return RasterSpec(size_px=spec.size_px, px_per_m=spec.px_per_m, ego_row=spec.ego_row)

@@ -70,7 +70,7 @@ class _WorldEnv(gym.Env):
         return self._observation(), float(reward), terminated, truncated, info
 
     def _observation(self) -> dict[str, np.ndarray]:
-        instance = self._env.instance(self._state, self._control, self._time, with_image=True)
+        instance = self._env.instance(self._state, self._control, self._time, observe=self._env.default_observation())
         image = instance.observation.image.astype(self.observation_space["image"].dtype)
         return {"image": image, "measurement": instance.observation.measurement.astype(np.float32)}
 

@@ -8,8 +8,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dcil_opt import Observation, ProblemInstance, RobotWorld
+from dcil_opt.worlds.robot import measurement_of
 
-from .environment import Environment, Outcome
+from .environment import Environment, Outcome, raster_of
 from .geometry import to_local, wrap_angle
 from .raster import RasterSpec, occupancy_raster
 
@@ -113,18 +114,18 @@ def closest_front_obstacles(obstacles: np.ndarray, pose: np.ndarray, count: int)
 
 def robot_measurement(state: np.ndarray, control: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """Paper MRE measurement [v (m/s), omega (rad/s), d_goal (m), theta_goal (rad, in the robot frame)]."""
-    local_goal = to_local(goal, state)
-    return np.array([control[0], control[1], float(np.hypot(*local_goal)),
-                     float(np.arctan2(local_goal[1], local_goal[0]))])
+    return measurement_of(np.asarray(state, float), np.asarray(control, float), np.asarray(goal, float))
 
 
 def robot_instance(episode: RobotEpisode, state: np.ndarray, previous_control: np.ndarray,
-                   reference_states: np.ndarray | None = None,
-                   image: np.ndarray | None = None) -> ProblemInstance:
-    """The planning step at ``state``: closest front obstacles, goal, measurement."""
+                   reference_states: np.ndarray | None = None, image: np.ndarray | None = None,
+                   raster: RasterSpec | None = None) -> ProblemInstance:
+    """The planning step at ``state``: closest front obstacles, goal, measurement (and ``image``,
+    drawn at ``raster``)."""
     world = episode.world
     obstacles = closest_front_obstacles(episode.obstacles, state, world.n_obstacles)
-    observation = Observation(image=image, measurement=robot_measurement(state, previous_control, episode.goal))
+    observation = Observation(image, robot_measurement(state, previous_control, episode.goal),
+                              None if raster is None else raster.px_per_m, None if raster is None else raster.ego_pixel[0])
     return world.instance(state, episode.goal, obstacles, previous_control, reference_states, observation)
 
 
@@ -155,9 +156,16 @@ class RobotEnvironment(Environment):
     def initial_control(self) -> np.ndarray:
         return np.zeros(2)
 
-    def instance(self, state, previous_control, time_s, with_image=False):
-        image = occupancy_raster(self.episode.obstacles, state, self.config.raster) if with_image else None
-        return robot_instance(self.episode, state, previous_control, image=image)
+    def instance(self, state, previous_control, time_s, observe=None):
+        if observe is None:
+            return robot_instance(self.episode, state, previous_control)
+        raster = raster_of(observe, self.world)
+        image = occupancy_raster(self.episode.obstacles, state, raster)  # every obstacle, not only the NLP's
+        return robot_instance(self.episode, state, previous_control, image=image, raster=raster)
+
+    def default_observation(self):
+        raster = self.config.raster
+        return self.world.observation_spec(raster.size_px, raster.px_per_m, raster.ego_pixel[0])
 
     def saturate(self, control, previous_control):
         # Actuators honour the bounds and the rate limits over one simulator step; the NLP's k = 0

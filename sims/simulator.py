@@ -65,7 +65,6 @@ class PlannerController:
         self.tracker = tracker
         self.failure_policy = FailurePolicy(failure_policy)
         self.control_mode = ControlMode(control_mode)
-        self.needs_image = bool(getattr(planner, "needs_image", False))
         self._last: tuple[Plan, float] | None = None
 
     def reset(self, env: Environment) -> None:
@@ -73,7 +72,8 @@ class PlannerController:
         self._last = None
 
     def act(self, env, state, previous_control, time_s):
-        instance = env.instance(state, previous_control, time_s, with_image=self.needs_image)
+        # The planner declares what it observes; the environment renders exactly that.
+        instance = env.instance(state, previous_control, time_s, observe=self.planner.observation_spec)
         nlp = instance.world.nlp()
         warm_start = shifted_plan(self._last[0], time_s - self._last[1], state, nlp) if self._last else None
         plan = self.planner.plan(instance, warm_start)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import time
 from dataclasses import replace
 from abc import ABC, abstractmethod
@@ -10,12 +11,14 @@ from typing import Callable, Sequence
 import numpy as np
 
 from dcil_opt import NUMPY, Plan, Planner, ProblemInstance, TrajectoryNLP
+from dcil_opt.observation import ObservationSpec
 
 
 class PlannerBase(ABC):
     """A backend: implements :meth:`_plan`; timing and the batched form come for free."""
 
     name: str = "planner"
+    observation_spec: ObservationSpec | None = None  # the direct solvers observe the parameters only
 
     def plan(self, instance: ProblemInstance, warm_start: Plan | None = None) -> Plan:
         """Plan one step; ``solve_time_s`` is the wall time of this whole call."""
@@ -68,6 +71,14 @@ def group_violations(nlp: TrajectoryNLP, g: np.ndarray, h: np.ndarray) -> dict[s
 
 PlannerFactory = Callable[..., Planner]
 _REGISTRY: dict[str, PlannerFactory] = {}
+# The built-in backends by the module that registers them on import: a name is imported only when
+# asked for, so that ``python -m solvers ipopt`` loads neither torch (learned planners) nor cvxpy (qp).
+_BUILTIN_MODULES = {
+    "ipopt": "solvers.ipopt", "ipopt-soft": "solvers.ipopt",
+    **{name: "solvers.learned" for name in ("qp", "il", "sl", "dkm", "dkm-corr", "dcil", "hybrid", "hybrid-soft")},
+}
+MODEL_METHODS = ("il", "sl", "dkm", "dkm-corr", "dcil", "hybrid", "hybrid-soft")  # a model is required
+OPTIONAL_MODEL_METHODS = ("qp",)  # a model is optional (the safety layer on that model's plan)
 
 
 def register(name: str) -> Callable[[PlannerFactory], PlannerFactory]:
@@ -83,11 +94,14 @@ def register(name: str) -> Callable[[PlannerFactory], PlannerFactory]:
 
 
 def available_planners() -> list[str]:
-    return sorted(_REGISTRY)
+    """Every registered name, the built-ins included whether or not their module is loaded yet."""
+    return sorted(set(_REGISTRY) | set(_BUILTIN_MODULES))
 
 
 def make_planner(name: str, **options) -> Planner:
     """A planner by registered name; unknown names raise ``KeyError`` listing the known ones."""
+    if name not in _REGISTRY and name in _BUILTIN_MODULES:
+        importlib.import_module(_BUILTIN_MODULES[name])
     if name not in _REGISTRY:
         raise KeyError(f"unknown method {name!r}; available: {', '.join(available_planners())}")
     return _REGISTRY[name](**options)

@@ -1,7 +1,10 @@
-"""``python -m solvers METHOD --instance FILE.json [--out PLAN.json]`` (DESIGN §10).
+"""``python -m solvers METHOD --instance FILE.json [--model M] [--out PLAN.json]``.
 
-User errors (unknown method, malformed or invalid instance) print one line naming the field and
-exit 2; a solve that fails is a plan with its status (exit 0).
+Every method plans from the same instance file (formats: README "Solving one instance", and
+``docs/design.md`` "Instance and plan formats"); a learned method renders its observation from the
+instance when the file carries none. User errors (unknown method, malformed or invalid instance, an
+observation that does not match the model) print one line naming the field and exit 2; a solve that
+fails is a plan with its status (exit 0). Only the chosen backend's modules are imported.
 """
 
 from __future__ import annotations
@@ -17,8 +20,7 @@ import numpy as np
 from dcil_opt import InstanceError, Plan, SolveStatus, load_instance
 from dcil_opt.atomic import write_atomic
 
-from .base import available_planners, make_planner
-from .learned import MODEL_METHODS, OPTIONAL_MODEL_METHODS
+from .base import MODEL_METHODS, OPTIONAL_MODEL_METHODS, available_planners, make_planner
 
 EXIT_USAGE = 2
 
@@ -35,12 +37,14 @@ class _ArgumentParser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     parser = _ArgumentParser(
         prog="python -m solvers",
-        description="Solve one planning step and print the plan as JSON (format: README, 'Plans').",
+        description="Solve one planning step and print the plan as JSON (formats: README, 'Solving one "
+                    "instance'; docs/design.md, 'Instance and plan formats').",
     )
     parser.add_argument("method", help=f"backend: {', '.join(available_planners())}")
-    parser.add_argument("--instance", required=True, type=Path, help="instance JSON file (DESIGN §10)")
+    parser.add_argument("--instance", required=True, type=Path, help="instance JSON file (README, 'Solving one instance')")
     parser.add_argument("--out", type=Path, help="write the plan JSON here instead of stdout")
-    parser.add_argument("--model", type=Path, help="checkpoint of python -m studies.train (learned methods, hybrid)")
+    parser.add_argument("--model", type=Path, help="checkpoint of python -m studies.train: required by il, sl, dkm, dkm-corr, dcil, hybrid, "
+             "hybrid-soft; optional for qp (the safety layer on that model's plan)")
     parser.add_argument(
         "--warm-start", type=Path, dest="warm_start",
         help="plan JSON (as this command writes) to start from; the plan 'qp' corrects",

@@ -1,5 +1,10 @@
 """Learned planners (il, sl, dkm, dkm-corr, dcil) from a checkpoint, and the hybrid.
 
+A learned planner observes what its checkpoint's :class:`~dcil_opt.observation.ObservationSpec`
+says. An instance without an observation gets one rendered from the instance itself
+(:meth:`~dcil_opt.worlds.base.World.observe`); an explicit one is checked against the spec, and a
+mismatch is an :class:`~dcil_opt.observation.ObservationError` naming the field.
+
 At test time the correction runs on the generated CasADi gradient (:class:`FastCorrection`), not on
 autograd; a test proves both give the same steps. A learned planner always returns its plan
 (status ``solved``) with the violations measured on it. The hybrid hands DCIL's plan to IPOPT as
@@ -17,8 +22,9 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from dcil_opt import Plan, ProblemInstance, SolveStatus
+from dcil_opt import Observation, Plan, ProblemInstance, SolveStatus
 from dcil_opt.correction import FastCorrection
+from dcil_opt.observation import ObservationSpec
 from dcil_opt.policy import TRAJECTORY_METHODS, Policy
 from dcil_opt.training import load_checkpoint
 
@@ -34,9 +40,11 @@ HYBRID_IPOPT = IpoptOptions(warm_start_init_point=True, mu_init=1e-4, warm_start
 class LearnedPlanner(PlannerBase):
     """A trained policy as a planner; ``method`` may turn a DKM checkpoint into DKM<= ("dkm-corr")."""
 
-    needs_image = True
-
     def __init__(self, policy: Policy, method: str | None = None):
+        if policy.observation_spec is None:
+            raise ValueError("the policy has no observation spec (load it with load_checkpoint, or call "
+                             "Policy.attach_observation with the raster it was trained on)")
+        self.observation_spec: ObservationSpec = policy.observation_spec
         # Channels-last weights and images: the same numbers, and at batch 256 on one CPU core the
         # LeNet forward runs 1.7-2.1x and the ResNet 1.2-1.6x faster (batch 1: within the noise).
         self.policy = policy.to(memory_format=torch.channels_last)
@@ -65,25 +73,30 @@ class LearnedPlanner(PlannerBase):
         elapsed = (time.perf_counter() - started) / max(len(plans), 1)
         return [replace(plan, solve_time_s=elapsed) for plan in plans]
 
+    def observe(self, instance: ProblemInstance) -> Observation:
+        """The observation the network gets for ``instance``: the parts the instance lacks rendered
+        from it, the parts it carries checked against the spec."""
+        if instance.world != self.policy.world:
+            raise ValueError(f"planner {self.name!r}: the instance's world {instance.world} is not the "
+                             "structure its checkpoint was trained for")
+        given = instance.observation or Observation()
+        if given.image is not None and given.measurement is not None:
+            observation = given
+        else:
+            rendered = instance.world.observe(instance, self.observation_spec)
+            observation = Observation(rendered.image if given.image is None else given.image,
+                                      rendered.measurement if given.measurement is None else given.measurement,
+                                      rendered.px_per_m if given.image is None else given.px_per_m,
+                                      rendered.ego_row if given.image is None else given.ego_row)
+        self.observation_spec.check(observation)
+        return observation
+
     def _plan_many(self, instances: list[ProblemInstance]) -> list[Plan]:
         nlp = self.policy.nlp
-        network = self.policy.config.network
-        image_shape = (network.image_channels, network.image_size, network.image_size)
-        for instance in instances:
-            if instance.world != self.policy.world:
-                raise ValueError(f"planner {self.name!r}: the instance's world {instance.world} is not the "
-                                 "structure its checkpoint was trained for")
-            observation = instance.observation
-            if observation is None or observation.image is None or observation.measurement is None:
-                raise ValueError("image, measurement: a learned planner needs both in the instance")
-            if np.shape(observation.image) != image_shape:
-                raise ValueError(f"image: the checkpoint expects shape {image_shape}, got {np.shape(observation.image)}")
-            if np.shape(observation.measurement) != (self.policy.measurement_size,):
-                raise ValueError(f"measurement: the checkpoint expects {self.policy.measurement_size} numbers, "
-                                 f"got {np.shape(observation.measurement)}")
-        images = torch.as_tensor(np.stack([i.observation.image for i in instances])).contiguous(
+        observations = [self.observe(instance) for instance in instances]
+        images = torch.as_tensor(np.stack([o.image for o in observations])).contiguous(
             memory_format=torch.channels_last)
-        measurements = torch.as_tensor(np.stack([i.observation.measurement for i in instances]), dtype=torch.float32)
+        measurements = torch.as_tensor(np.stack([o.measurement for o in observations]), dtype=torch.float32)
         p = np.stack([i.parameter_vector for i in instances])
         started = time.perf_counter()
         with torch.no_grad():
@@ -130,7 +143,7 @@ class HybridPlanner(PlannerBase):
         self.learned, self.ipopt, self.task_weight = learned, ipopt, float(task_weight)
         self.ipopt_with_duals = ipopt_with_duals or ipopt
         self.name = "hybrid-soft" if ipopt.soft is not None else "hybrid"
-        self.needs_image = True
+        self.observation_spec = learned.observation_spec
 
     def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
         proposal = self.learned.plan(instance)
@@ -139,7 +152,7 @@ class HybridPlanner(PlannerBase):
         parameters = dict(instance.parameters)
         parameters["reference_states"] = proposal.states
         parameters["objective_weights"] = np.array([1.0, self.task_weight])
-        reference_instance = ProblemInstance(instance.world, parameters, instance.observation)
+        reference_instance = ProblemInstance(instance.world, parameters)  # IPOPT reads p only
         dual = warm_start.dual if warm_start is not None else None
         start = Plan(proposal.states, proposal.controls, proposal.status, dual=dual)
         solver = self.ipopt if dual is None else self.ipopt_with_duals
@@ -161,10 +174,10 @@ class SafetyLayeredPlanner(PlannerBase):
     """
 
     name = "qp"
-    needs_image = True
 
     def __init__(self, learned: LearnedPlanner, layer: QpSafetyLayer):
         self.learned, self.layer = learned, layer
+        self.observation_spec = learned.observation_spec
 
     def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
         proposal = self.learned.plan(instance)
@@ -232,6 +245,3 @@ def _make_qp(options: QpOptions | None = None, model: str | Path | None = None,
         policy, _, _ = load_checkpoint(model)
     return SafetyLayeredPlanner(LearnedPlanner(policy), layer)
 
-
-MODEL_METHODS = ("il", "sl", "dkm", "dkm-corr", "dcil", "hybrid", "hybrid-soft")  # a model is required
-OPTIONAL_MODEL_METHODS = ("qp",)  # a model is optional

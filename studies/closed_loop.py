@@ -47,17 +47,15 @@ def episode_tasks(run: StudyRun, starts: Sequence[Scenario], methods: Sequence[s
               for method in trained]
     models = run.train(setups)
     paths = {(s.dataset.world, s.training.seed, m.method): str(m.path) for s, m in zip(setups, models)}
-    rasters = {s.dataset.world: s.dataset.raster_spec for s in setups}
     tasks = []
     for scenario in starts:
         if with_expert:
-            tasks.append(EpisodeTask(scenario, "expert", {}, None, run.options.seeds[0]))
+            tasks.append(EpisodeTask(scenario, "expert", {}, run.options.seeds[0]))
         for method in methods:
             learned = method in MODEL_OF
             for seed in (run.options.seeds if learned else run.options.seeds[:1]):
                 chosen = {m: paths[(scenario.world, seed, m)] for m in trained} if learned else {}
-                tasks.append(EpisodeTask(scenario, method, chosen, rasters.get(scenario.world), seed,
-                                         norm if learned else ""))
+                tasks.append(EpisodeTask(scenario, method, chosen, seed, norm if learned else ""))
     return tasks, list(zip(setups, models))
 
 

@@ -17,12 +17,11 @@ import numpy as np
 from dcil_opt import SolveStatus
 from sims import RobotEnvironment, generate_robot_episode
 from sims.driver import DriverConfig, RuleBasedDriver
-from sims.driving import DrivingEnvironment, DrivingEnvironmentConfig, DrivingEpisode
+from sims.driving import DrivingEnvironment, DrivingEpisode
 from sims.dwa import DwaExpert
 from sims.environment import EpisodeRecord, Outcome
 from sims.metrics import driving_episode_metrics, kinematic_violations, recovery
-from sims.raster import RasterSpec
-from sims.robot import RobotEnvironmentConfig, RobotEpisodeConfig
+from sims.robot import RobotEpisodeConfig
 from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, run_episode
 from sims.trackers import UnicycleFlatnessTracker, VehiclePidTracker
 from solvers import IpoptOptions, QpOptions, make_planner
@@ -87,7 +86,6 @@ class EpisodeTask:
     scenario: Scenario
     method: str  # a backend name, or "expert"
     models: Mapping[str, str] = field(default_factory=dict)  # trained method -> checkpoint path
-    raster: RasterSpec | None = None  # the learned planners' image spec
     seed: int = 0  # the training seed of the models
     variant: str = ""  # e.g. the loss ablation's norm; reported as "METHOD/VARIANT"
 
@@ -119,20 +117,19 @@ class EpisodeResult:
     trace: EpisodeTrace
 
 
-def environment(scenario: Scenario, raster: RasterSpec | None = None):
-    """The closed-loop environment of a scenario (the robot's added obstacle included)."""
+def environment(scenario: Scenario):
+    """The closed-loop environment of a scenario (the robot's added obstacle included). What a
+    learned planner observes comes from its checkpoint, not from the environment's config."""
     if scenario.world == "robot":
         config = RobotEpisodeConfig(time_limit_s=scenario.time_limit_s or RobotEpisodeConfig().time_limit_s)
         episode = generate_robot_episode(TEST_SEED_OFFSET + scenario.seed, config)
         if scenario.margin_depth_m > 0:
             episode = _with_margin_obstacle(episode, scenario.margin_depth_m)
-        env_config = RobotEnvironmentConfig(raster=raster) if raster is not None else RobotEnvironmentConfig()
-        return RobotEnvironment(episode, env_config)
+        return RobotEnvironment(episode)
     if scenario.world == "driving":
         episode = DrivingEpisode("test", scenario.town_seed, scenario.seed, scenario.route_length_m,
                                  scenario.lateral_offset_m, scenario.heading_offset_rad, scenario.start_speed)
-        config = DrivingEnvironmentConfig(raster=raster) if raster is not None else DrivingEnvironmentConfig()
-        return DrivingEnvironment(episode, config)
+        return DrivingEnvironment(episode)
     raise ValueError(f"Scenario.world must be 'robot' or 'driving', got {scenario.world!r}")
 
 
@@ -172,7 +169,7 @@ def controller(task: EpisodeTask):
 def run_episode_task(task: EpisodeTask) -> EpisodeResult:
     """Run one closed-loop episode and measure it. A planner that raises is a failed episode
     (outcome ``planner_error`` with the message), never a crashed study."""
-    env = environment(task.scenario, task.raster)
+    env = environment(task.scenario)
     max_steps = None if task.scenario.time_limit_s is None else int(round(task.scenario.time_limit_s / env.sim_dt))
     started = time.perf_counter()
     try:

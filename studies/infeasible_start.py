@@ -55,14 +55,13 @@ def run(run: StudyRun) -> list[str]:
     setups = [run.setup(world, method, seed) for world in worlds for seed in options.seeds for method in TRAINED]
     models = run.train(setups)
     paths = {(s.dataset.world, s.training.seed, m.method): str(m.path) for s, m in zip(setups, models)}
-    rasters = {s.dataset.world: s.dataset.raster_spec for s in setups}
     tasks = []
     for scenario in starts:
         for method in ALL_METHODS:
             learned = method in MODEL_OF
             for seed in (options.seeds if learned else options.seeds[:1]):
                 chosen = {m: paths[(scenario.world, seed, m)] for m in TRAINED} if learned else {}
-                tasks.append(EpisodeTask(scenario, method, chosen, rasters[scenario.world], seed))
+                tasks.append(EpisodeTask(scenario, method, chosen, seed))
     results = run.episodes(tasks)
     grouped = group(results)
     metrics = {"robot": START_METRICS + ROBOT_METRICS, "driving": START_METRICS + DRIVING_METRICS}

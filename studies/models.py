@@ -26,7 +26,7 @@ from dcil_opt.policy import Policy
 from dcil_opt.training import CHECKPOINT_FORMAT, TrainingConfig, TrainingData, load_checkpoint, save_checkpoint, train
 from sims.datasets import Dataset, DatasetSpec, DatasetSplits, build_dataset
 
-from .profiles import TrainingSetup
+from .profiles import TrainingSetup, observation_spec
 
 MODEL_FORMAT = 1
 DEFAULT_CACHE = Path(os.environ.get("DCIL_OPT_CACHE", ".dcil-cache"))  # shared by every study and studies.train
@@ -126,7 +126,8 @@ def trained_model(setup: TrainingSetup, cache: Path, progress: bool = False) -> 
                             rendered_data(splits.validation, "validation", cache))
     finally:
         torch.set_num_threads(threads)
-    save_checkpoint(path, policy, world, log, {"dataset_key": splits.key, "model_key": key})
+    save_checkpoint(path, policy, world, log, {"dataset_key": splits.key, "model_key": key},
+                    observation=observation_spec(setup))
     return TrainedModel(path, key, setup.training.method, tuple(log), False)
 
 

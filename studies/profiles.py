@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+from dcil_opt import WORLDS
 from dcil_opt.correction import CorrectionConfig
 from dcil_opt.losses import SoftLossConfig
+from dcil_opt.observation import ObservationSpec
 from dcil_opt.training import TrainingConfig
 from sims.datasets import DatasetSpec
 from sims.raster import RasterSpec
@@ -67,6 +69,15 @@ def training_setup(world: str, method: str, profile: str, seed: int = 0, device:
                               correction=CorrectionConfig(step_size=CORRECTION_STEP[world], n_steps=5), device=device,
                               **network)
     return TrainingSetup(dataset, training)
+
+
+def observation_spec(setup: TrainingSetup) -> ObservationSpec:
+    """What a model trained on ``setup`` observes: its data set's raster and the measurement entries
+    its network sees. Stored in the checkpoint; planners and the simulator take it from there."""
+    raster = setup.dataset.raster_spec
+    world = WORLDS[setup.dataset.world]()
+    return world.observation_spec(raster.size_px, raster.px_per_m, raster.ego_pixel[0],
+                                  setup.training.measurement_inputs)
 
 
 def with_norm(setup: TrainingSetup, norm: str) -> TrainingSetup:

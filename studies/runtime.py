@@ -52,15 +52,16 @@ CLOSED_LOOP_STEPS = {"smoke": (1, 4), "default": (4, 30), "paper": (10, 50)}
 PARALLEL_TARGET = 1.8  # DESIGN §8: 2 worker processes >= 1.8 x one
 
 
-def instances(world: str, count: int, raster) -> list[ProblemInstance]:
-    """First planning steps (with images) of ``count`` unseen episodes or test-town routes."""
+def instances(world: str, count: int, observe) -> list[ProblemInstance]:
+    """First planning steps of ``count`` unseen episodes or test-town routes, with the image a model
+    of spec ``observe`` sees."""
     result = []
     for k in range(count):
         scenario = Scenario("robot", k) if world == "robot" else Scenario("driving", k, town_seed=k % 2,
                                                                            route_length_m=100.0)
-        env = environment(scenario, raster)
+        env = environment(scenario)
         state = env.initial_state()
-        result.append(env.instance(state, env.initial_control(), 0.0, with_image=True))
+        result.append(env.instance(state, env.initial_control(), 0.0, observe=observe))
     return result
 
 
@@ -81,12 +82,13 @@ def run(run: StudyRun) -> list[str]:
     setups = [run.setup(world, method, seed) for world in ("robot", "driving") for method in TRAINED]
     models = run.train(setups)
     paths = {(s.dataset.world, m.method): str(m.path) for s, m in zip(setups, models)}
-    rasters = {s.dataset.world: s.dataset.raster_spec for s in setups}
+    # Every model of a world and profile observes the same raster; the checkpoints say which.
+    observes = {world: load_policy(paths[(world, "dcil")]).observation_spec for world in ("robot", "driving")}
     section: dict = {}
     plans_of: dict = {}
     with run.phase("benchmark"):
         for world in ("robot", "driving"):
-            batch = instances(world, steps, rasters[world])
+            batch = instances(world, steps, observes[world])
             section[world] = {"methods": {}}
             for method in ALL_METHODS:
                 planner = _planner(method, paths, world)
@@ -102,7 +104,7 @@ def run(run: StudyRun) -> list[str]:
                     "timing": {"p50_ms": 1e3 * float(np.median(walls)), "p95_ms": 1e3 * float(np.percentile(walls, 95)),
                                "mean_ms": 1e3 * float(np.mean(walls))},
                 }
-        ratios = _ratios(plans_of, paths, rasters["robot"], run.options.profile)
+        ratios = _ratios(plans_of, paths, observes["robot"], run.options.profile)
         ratios["episodes with 2 worker processes: speed-up over 1"] = _parallel_speedup(run.options.profile)
     config = {"steps": steps, "methods": ALL_METHODS, "torch_threads": 1, "ipopt": STUDY_IPOPT,
               "models": {f"{w}/{m}": p for (w, m), p in paths.items()}}
@@ -127,15 +129,15 @@ def _planner(method: str, paths, world: str):
     return make_planner(method, policy=load_policy(paths[(world, MODEL_OF[method])]), **extra)
 
 
-def _ratios(plans_of, paths, raster, profile: str) -> dict:
+def _ratios(plans_of, paths, observe, profile: str) -> dict:
     walls, plans = plans_of[("robot", "ipopt")]
     own = np.array([p.diagnostics.get("solver_time_s", np.nan) for p in plans])
     dcil_walls, dcil_plans = plans_of[("robot", "dcil")]
     network = np.median([p.diagnostics["network_time_s"] for p in dcil_plans])
     completion = np.median([p.diagnostics["completion_time_s"] for p in dcil_plans])
     _, hybrid_plans = plans_of[("robot", "hybrid")]
-    per_sample, network_per_sample = _batched_dcil(load_policy(paths[("robot", "dcil")]), raster, STEPS[profile])
-    hybrid_loop = _closed_loop_hybrid(load_policy(paths[("robot", "dcil")]), raster, *CLOSED_LOOP_STEPS[profile])
+    per_sample, network_per_sample = _batched_dcil(load_policy(paths[("robot", "dcil")]), observe, STEPS[profile])
+    hybrid_loop = _closed_loop_hybrid(load_policy(paths[("robot", "dcil")]), *CLOSED_LOOP_STEPS[profile])
     qp_walls, _ = plans_of[("robot", "qp")]
     dkm_walls, _ = plans_of[("robot", "dkm")]
     batch_one = float(np.median(dcil_walls))
@@ -182,10 +184,10 @@ def _ipopt_time(plan: Plan) -> float:
     return plan.solve_time_s - plan.diagnostics.get("dcil_time_s", 0.0)
 
 
-def _batched_dcil(policy, raster, steps: int) -> tuple[float, float]:
+def _batched_dcil(policy, observe, steps: int) -> tuple[float, float]:
     """Per-sample wall time of DCIL at batch 256, and of its network's forward alone."""
     dcil = make_planner("dcil", policy=policy)
-    batch = (instances("robot", min(steps, 16), raster) * 256)[:256]
+    batch = (instances("robot", min(steps, 16), observe) * 256)[:256]
     dcil.plan_batch(batch)
     started = time.perf_counter()
     plans = dcil.plan_batch(batch)
@@ -197,7 +199,7 @@ class _RecordingPlanner:
     """Passes plan() on and keeps every (instance, warm start, plan) of the closed loop."""
 
     def __init__(self, planner):
-        self.planner, self.name, self.needs_image = planner, planner.name, planner.needs_image
+        self.planner, self.name, self.observation_spec = planner, planner.name, planner.observation_spec
         self.steps: list[tuple[ProblemInstance, Plan | None, Plan]] = []
 
     def plan(self, instance: ProblemInstance, warm_start: Plan | None = None) -> Plan:
@@ -206,14 +208,14 @@ class _RecordingPlanner:
         return plan
 
 
-def _closed_loop_hybrid(policy, raster, episodes: int, steps: int) -> tuple[float, float, str]:
+def _closed_loop_hybrid(policy, episodes: int, steps: int) -> tuple[float, float, str]:
     """Median hybrid IPOPT iterations and wall over closed-loop robot steps that carry the previous
     step's multipliers, each divided by those of a cold IPOPT solve of the same instance, and a
     line saying what was measured."""
     hybrid = _RecordingPlanner(make_planner("hybrid", policy=policy, options=STUDY_IPOPT))
     cold = make_planner("ipopt", options=STUDY_IPOPT)
     for k in range(episodes):
-        env = environment(Scenario("robot", k), raster)
+        env = environment(Scenario("robot", k))
         run_episode(env, PlannerController(hybrid, UnicycleFlatnessTracker(), FailurePolicy.BRAKE),
                     SimulatorConfig(max_steps=steps))
     warm = [(instance, plan) for instance, start, plan in hybrid.steps

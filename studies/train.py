@@ -22,7 +22,7 @@ from dcil_opt.training import save_checkpoint, train
 from sims.datasets import build_dataset
 
 from .models import DEFAULT_CACHE, rendered_data
-from .profiles import PROFILES, training_setup
+from .profiles import PROFILES, observation_spec, training_setup
 
 TRAINABLE = ("il", "sl", "dkm", "dcil")  # dkm-corr uses the dkm checkpoint
 
@@ -63,7 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     extra = {"dataset_key": splits.key, "profile": args.profile, "seed": args.seed,
              "raster": setup.dataset.raster_spec.__dict__}
-    save_checkpoint(out / f"{args.method}.pt", policy, world, log, extra)
+    save_checkpoint(out / f"{args.method}.pt", policy, world, log, extra, observation=observation_spec(setup))
     (out / f"{args.method}.log.json").write_text(json.dumps({"log": log, **extra}, indent=1))
     best = min(entry["val_loss"] for entry in log)
     print(f"{args.method} ({args.world}, {args.profile}): {len(splits.train)} training samples, "

@@ -9,7 +9,7 @@ import tempfile
 from dcil_opt import DrivingWorld, RobotWorld
 from dcil_opt.training import TrainingConfig, train
 from sims.datasets import build_dataset
-from studies.profiles import training_setup
+from studies.profiles import observation_spec, training_setup
 from studies.models import rendered_data
 
 CACHE = Path(tempfile.mkdtemp(prefix="dcil-test-cache-"))
@@ -30,4 +30,6 @@ def trained(world: str, method: str, epochs: int = 4, seed: int = 0):
     setup = training_setup(world, method, "smoke", seed=seed)
     config = TrainingConfig(**{**setup.training.__dict__, "epochs": epochs, "progress": False})
     train_data, validation, _ = smoke_data(world)
-    return train(RobotWorld() if world == "robot" else DrivingWorld(), config, train_data, validation)
+    policy, log = train(RobotWorld() if world == "robot" else DrivingWorld(), config, train_data, validation)
+    policy.attach_observation(observation_spec(setup))
+    return policy, log

@@ -11,12 +11,14 @@ from typing import Any, ClassVar, Mapping
 import numpy as np
 
 from ..dynamics import Dynamics
+from ..observation import ObservationSpec, pixel_centres
 from ..transcription import TrajectoryNLP
 from ..types import Observation, ProblemInstance
 from ..validation import InstanceError, read_image, read_integer, read_number, read_rows, read_vector
 
 # Fields every world's instance JSON accepts (DESIGN §10).
-COMMON_FIELDS = {"world", "horizon", "dt", "state", "previous_control", "reference", "measurement", "image"}
+COMMON_FIELDS = {"world", "horizon", "dt", "state", "previous_control", "reference", "measurement", "image",
+                 "image_px_per_m", "image_ego_row"}
 
 
 class World(ABC):
@@ -25,6 +27,10 @@ class World(ABC):
     name: ClassVar[str]
     horizon: int
     dt: float
+    # What the learned planners of this world observe (see dcil_opt.observation).
+    measurement_names: ClassVar[tuple[str, ...]]
+    image_channels: ClassVar[int]
+    image_value_range: ClassVar[tuple[float, float]]
 
     @property
     @abstractmethod
@@ -46,6 +52,30 @@ class World(ABC):
     @abstractmethod
     def instance_fields(self, instance: ProblemInstance) -> dict[str, Any]:
         """The JSON fields of an instance of this world (inverse of :meth:`instance_from_fields`)."""
+
+    def observation_spec(self, size_px: int, px_per_m: float, ego_row: float | None = None,
+                         measurement_inputs: tuple[int, ...] | None = None) -> ObservationSpec:
+        """The spec of this world's images at ``size_px`` and ``px_per_m`` (ego row: px from the top)."""
+        return ObservationSpec(self.name, size_px, float(px_per_m), self.image_channels, self.image_value_range,
+                               self.measurement_names, None if ego_row is None else float(ego_row),
+                               measurement_inputs)
+
+    def observe(self, instance: ProblemInstance, spec: ObservationSpec) -> Observation:
+        """The observation a learned planner sees of ``instance`` alone, rendered at ``spec``: what the
+        instance describes is drawn (the simulator's own view may show more)."""
+        if spec.world != self.name:
+            raise ValueError(f"observation spec of world {spec.world!r} for a {self.name!r} instance")
+        points = pixel_centres(spec, instance.initial_state[:3])
+        return Observation(self.render_image(instance, points), self.measurement(instance),
+                           spec.px_per_m, spec.ego_pixel[0])
+
+    @abstractmethod
+    def render_image(self, instance: ProblemInstance, points: np.ndarray) -> np.ndarray:
+        """The image ``(C, S, S)`` of ``instance`` at the pixel centres ``points`` ``(S, S, 2)`` (world, m)."""
+
+    @abstractmethod
+    def measurement(self, instance: ProblemInstance) -> np.ndarray:
+        """The measurement vector (entries :attr:`measurement_names`) of ``instance``."""
 
     def _check_structure(self) -> None:
         if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) or self.horizon < 1:
@@ -107,8 +137,11 @@ class World(ABC):
                 raise InstanceError("measurement", f"must be a list of numbers, got {measurement!r}")
             observation = Observation(measurement=read_vector(measurement, "measurement", len(measurement)))
         if data.get("image") is not None:
-            image = read_image(data["image"], "image")
-            observation = Observation(image=image, measurement=None if observation is None else observation.measurement)
+            # The raster the image was drawn at; a learned planner checks it against its model's.
+            px_per_m = read_number(data, "image_px_per_m", positive=True) if "image_px_per_m" in data else None
+            ego_row = read_number(data, "image_ego_row", nonnegative=True) if "image_ego_row" in data else None
+            observation = Observation(read_image(data["image"], "image"),
+                                      None if observation is None else observation.measurement, px_per_m, ego_row)
         return {
             "state": read_vector(data["state"], "state", n_x),
             "previous_control": (
@@ -133,8 +166,13 @@ class World(ABC):
             fields["reference"] = {"states": params["reference_states"].tolist()}
         if instance.observation is not None and instance.observation.measurement is not None:
             fields["measurement"] = np.asarray(instance.observation.measurement, float).tolist()
-        if instance.observation is not None and instance.observation.image is not None:
-            fields["image"] = np.asarray(instance.observation.image, float).tolist()
+        observation = instance.observation
+        if observation is not None and observation.image is not None:
+            fields["image"] = np.asarray(observation.image, float).tolist()
+            if observation.px_per_m is not None:
+                fields["image_px_per_m"] = float(observation.px_per_m)
+            if observation.ego_row is not None:
+                fields["image_ego_row"] = float(observation.ego_row)
         return fields
 
 

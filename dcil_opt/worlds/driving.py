@@ -20,6 +20,7 @@ from ..constraints import (
 from ..dynamics import KinematicBicycle
 from ..geometry import Footprint, signed_distance_to_polyline
 from ..ops import ArrayOps
+from ..rendering import corridor_bev
 from ..transcription import TrajectoryNLP
 from ..types import Observation, ProblemInstance
 from ..validation import (
@@ -40,6 +41,9 @@ class DrivingWorld(World):
     """Structure of the driving NLP; defaults are the paper's numbers (Lincoln MKZ, H = 20)."""
 
     name: ClassVar[str] = "driving"
+    measurement_names: ClassVar[tuple[str, ...]] = ("v_x", "v_y", "a_x", "a_y", "v_limit")
+    image_channels: ClassVar[int] = 3  # RGB bird's-eye view
+    image_value_range: ClassVar[tuple[float, float]] = (0.0, 255.0)
 
     horizon: int = 20
     dt: float = 0.2  # s
@@ -201,6 +205,29 @@ class DrivingWorld(World):
             common["reference_states"],
             common["observation"],
         )
+
+    def render_image(self, instance: ProblemInstance, points: np.ndarray) -> np.ndarray:
+        """RGB BEV (3, S, S) uint8 of the corridor the instance describes: its lane, the lane marking
+        on the left boundary, the oncoming lane beyond it, the stop line and the ego. A town's other
+        roads and the light colours are not in an instance; the simulator's BEV draws them."""
+        params = instance.parameters
+        return corridor_bev(points, params["initial_state"], params["lane_left"], params["lane_right"],
+                            params["stop_line"], (self.vehicle.length, self.vehicle.width))
+
+    def measurement(self, instance: ProblemInstance) -> np.ndarray:
+        params = instance.parameters
+        return self.measurement_of(params["initial_state"], params["previous_control"], float(params["v_max"][0]))
+
+    def measurement_of(self, state: np.ndarray, control: np.ndarray, v_limit: float) -> np.ndarray:
+        """The paper's SDE measurement: body-frame velocity [v_x, v_y] (m/s, from the slip angle of the
+        previous steering), acceleration [a_x, a_y] (m/s^2: the previous longitudinal command and the
+        centripetal v * yaw rate) and the speed limit (m/s)."""
+        vehicle = self.vehicle
+        ratio = vehicle.rear_axle_to_centre / (vehicle.front_axle_to_centre + vehicle.rear_axle_to_centre)
+        beta = np.arctan(ratio * np.tan(control[1]))
+        v = state[3]
+        yaw_rate = v / vehicle.rear_axle_to_centre * np.sin(beta)
+        return np.array([v * np.cos(beta), v * np.sin(beta), control[0], v * yaw_rate, v_limit])
 
     def instance_fields(self, instance: ProblemInstance) -> dict[str, Any]:
         params = instance.parameters

@@ -12,6 +12,7 @@ from ..dynamics import Unicycle
 from ..geometry import Footprint
 from ..ops import ArrayOps
 from ..parameters import ParameterBlock
+from ..rendering import inside_discs
 from ..transcription import TrajectoryNLP
 from ..types import Observation, ProblemInstance
 from ..validation import InstanceError, check_known_fields, read_obstacles, read_vector
@@ -22,6 +23,9 @@ class RobotWorld(World):
     """Structure of the robot NLP; defaults are the paper's numbers."""
 
     name: ClassVar[str] = "robot"
+    measurement_names: ClassVar[tuple[str, ...]] = ("v", "omega", "d_goal", "theta_goal")
+    image_channels: ClassVar[int] = 1  # binary occupancy
+    image_value_range: ClassVar[tuple[float, float]] = (0.0, 1.0)
 
     horizon: int = 10
     dt: float = 0.3  # s
@@ -103,6 +107,16 @@ class RobotWorld(World):
             parameters["obstacles"] = padded_obstacles(obstacles, state, self.n_obstacles)
         return ProblemInstance(self, parameters, observation)
 
+    def render_image(self, instance: ProblemInstance, points: np.ndarray) -> np.ndarray:
+        """Occupancy (1, S, S) float32: 1 where a pixel centre lies inside one of the instance's
+        obstacles (padding dummies have radius 0 and paint nothing)."""
+        obstacles = instance.parameters["obstacles"] if self.n_obstacles else np.zeros((0, 3))
+        return inside_discs(points, obstacles)[None].astype(np.float32)
+
+    def measurement(self, instance: ProblemInstance) -> np.ndarray:
+        params = instance.parameters
+        return measurement_of(params["initial_state"], params["previous_control"], params["goal"])
+
     @classmethod
     def instance_from_fields(cls, data: Mapping[str, Any]) -> ProblemInstance:
         check_known_fields(data, COMMON_FIELDS | {"obstacles", "goal"})
@@ -130,3 +144,12 @@ class RobotWorld(World):
         if self.n_obstacles:  # padded dummies included, so the round trip keeps the structure
             fields["obstacles"] = instance.parameters["obstacles"].tolist()
         return fields
+
+
+def measurement_of(state: np.ndarray, control: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """The paper's MRE measurement [v (m/s), omega (rad/s), d_goal (m), theta_goal (rad, robot frame)]
+    of a robot at ``state`` that applied ``control``."""
+    dx, dy = goal[0] - state[0], goal[1] - state[1]
+    cos, sin = np.cos(state[2]), np.sin(state[2])
+    forward, left = cos * dx + sin * dy, -sin * dx + cos * dy
+    return np.array([control[0], control[1], float(np.hypot(forward, left)), float(np.arctan2(left, forward))])

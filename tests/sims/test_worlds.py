@@ -50,7 +50,7 @@ def test_robot_instance_and_measurement():
     episode = generate_robot_episode(4)
     env = RobotEnvironment(episode)
     state = env.initial_state()
-    instance = env.instance(state, np.array([0.5, 0.1]), 0.0, with_image=True)
+    instance = env.instance(state, np.array([0.5, 0.1]), 0.0, observe=env.default_observation())
     assert instance.observation.image.shape == (1, 128, 128)
     m = instance.observation.measurement
     local = to_local(episode.goal, state)

@@ -14,21 +14,18 @@ import torch
 from dcil_opt import RobotWorld, SolveStatus, instance_to_json
 from dcil_opt.training import save_checkpoint
 from sims import RobotEnvironment, generate_robot_episode
-from sims.raster import RasterSpec
-from sims.robot import RobotEnvironmentConfig
 from solvers import LearnedPlanner, make_planner
 from solvers.cli import main
 
 from ..learned_fixtures import trained
 
 ROOT = Path(__file__).resolve().parents[2]
-SMOKE_RASTER = RasterSpec(size_px=48, px_per_m=48 / 12.8)  # the smoke profile's raster
 
 
 def robot_step(seed: int = 11, start=None):
-    env = RobotEnvironment(generate_robot_episode(seed), RobotEnvironmentConfig(raster=SMOKE_RASTER))
+    env = RobotEnvironment(generate_robot_episode(seed))
     state = env.initial_state() if start is None else start(env)
-    return env, env.instance(state, np.zeros(2), 0.0, with_image=True)
+    return env, env.instance(state, np.zeros(2), 0.0, observe=trained("robot", "dcil")[0].observation_spec)
 
 
 @pytest.mark.parametrize("method, checkpoint", [("il", "il"), ("sl", "sl"), ("dkm", "dkm"),

@@ -104,7 +104,7 @@ def test_parallel_executors_give_the_serial_results(kind, smoke_runs, study_cach
 
 def test_a_planner_that_raises_is_a_counted_failure_not_a_crash(monkeypatch):
     class Exploding:
-        name, needs_image = "ipopt", False
+        name, observation_spec = "ipopt", None
 
         def plan(self, instance, warm_start=None):
             raise RuntimeError("solver blew up")
