@@ -85,7 +85,8 @@ def run(run: StudyRun) -> list[str]:
         panels.append(("driving: driving score", metric_bars(section["driving"], "driving_score")))
     report.add_figure("closed_loop_scores", bar_chart(panels, "[%]", ylim=(0, 105)),
                       "Closed-loop scores per method: robot goal reaching rate and driving score (mean over "
-                      "episodes and seeds; error bars: 95 % CI).")
+                      "episodes and seeds; error bars: 95 % CI, Wilson for the rate, Student t for the score; "
+                      "none where fewer than 2 episodes leave it undefined).")
     write_outputs(run, result, config, report)
     return error_lines(section) + summary_lines(section)
 

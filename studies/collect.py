@@ -49,9 +49,11 @@ def per_km(rows: Sequence[Mapping[str, Any]]) -> dict[str, float]:
 
 
 def cell(summary: Mapping[str, Any] | None, scale: float = 1.0) -> MeanStd | None:
+    """``mean ± std`` of a summary, scaled; the std stays undefined (None) over one sample."""
     if summary is None or summary.get("mean") is None:
         return None
-    return MeanStd(summary["mean"] * scale, (summary["std"] or 0.0) * scale)
+    std = summary.get("std")
+    return MeanStd(summary["mean"] * scale, None if std is None else std * scale)
 
 
 def metric_table(name: str, caption: str, section: Mapping[str, Any],
@@ -66,7 +68,9 @@ def metric_table(name: str, caption: str, section: Mapping[str, Any],
 
 def metric_bars(section: Mapping[str, Any], metric: str, scale: float = 1.0,
                 error: str = "ci95") -> list[Bar]:
-    """One bar per method: the mean, with the 95 % CI half-width (or the std) as error bar."""
+    """One bar per method: the mean, with its 95 % interval (or the std) as error bar; none
+    where that is undefined. A rate's Wilson interval is not symmetric about the mean, so the
+    bar keeps both of its ends."""
     bars = []
     for method, entry in section["methods"].items():
         summary = entry["metrics"].get(metric) or {}
@@ -74,11 +78,12 @@ def metric_bars(section: Mapping[str, Any], metric: str, scale: float = 1.0,
         if mean is None:
             bars.append(Bar(method, method, float("nan")))
             continue
+        low, high, std = summary.get("ci95_low"), summary.get("ci95_high"), summary.get("std")
         if error == "ci95":
-            half = (summary["ci95_high"] - summary["ci95_low"]) / 2
+            lengths = (float("nan"),) * 2 if low is None or high is None else (mean - low, high - mean)
         else:
-            half = summary["std"] or 0.0
-        bars.append(Bar(method, method, mean * scale, half * scale))
+            lengths = (float("nan") if std is None else std,) * 2
+        bars.append(Bar(method, method, mean * scale, (lengths[0] * scale, lengths[1] * scale)))
     return bars
 
 

@@ -80,7 +80,8 @@ def run(run: StudyRun) -> list[str]:
     report.add_figure("recovery_rate", bar_chart(
         [(world, metric_bars(section[world], "recovered", 100.0)) for world in section], "recovery rate [%]",
         ylim=(0, 105)),
-        "Recovery rate per method (mean over starts and seeds; error bars: 95 % CI). A start has recovered "
+        "Recovery rate per method (mean over starts and seeds; error bars: 95 % Wilson interval, none "
+        "where fewer than 2 starts leave it undefined). A start has recovered "
         "when every footprint circle is back inside the corridor (driving) or outside every safety margin "
         "(robot) and stays there for at least 1 s, or until the goal.")
     report.add_figure("violation_over_time", line_plot(

@@ -3,7 +3,8 @@
 SL and DCIL are trained with the unsquared soft loss (the default, as DC3's code and the paper)
 and with the squared one, for several seeds, and driven closed loop in both worlds. Reported:
 mean ± std per method and norm, the paired difference squared - unsquared (same seed, same
-episode) with its 95 % confidence interval, and the training curves (loss, violation).
+episode) with its 95 % confidence interval (Newcombe's paired interval for rates, Student t on
+the differences otherwise), and the training curves (loss, violation).
 """
 
 from __future__ import annotations
@@ -69,7 +70,8 @@ def _headers(world: str) -> tuple[str, ...]:
 
 
 def paired_comparisons(section) -> dict:
-    """squared - unsquared per method and metric, paired by (seed, episode)."""
+    """squared - unsquared per method and metric, paired by (seed, episode). The rows' values go
+    in as they are, so a rate's booleans get the paired interval for proportions."""
     comparisons: dict = {}
     for world, entry in section.items():
         comparisons[world] = {}
@@ -79,14 +81,14 @@ def paired_comparisons(section) -> dict:
                     for norm in NORMS}
             keys = sorted(set(rows["squared"]) & set(rows["unsquared"]))
             comparisons[world][method] = {
-                metric: paired_difference([_value(rows["squared"][k].get(metric)) for k in keys],
-                                          [_value(rows["unsquared"][k].get(metric)) for k in keys])
+                metric: paired_difference([rows["squared"][k].get(metric) for k in keys],
+                                          [rows["unsquared"][k].get(metric) for k in keys])
                 for metric in KEY_METRICS[world]}
     return comparisons
 
 
-def _value(value):
-    return None if value is None else float(value)
+def _scaled(value: float | None, scale: float) -> float | None:
+    return None if value is None else value * scale
 
 
 def difference_table(world: str, comparison) -> Table:
@@ -97,13 +99,15 @@ def difference_table(world: str, comparison) -> Table:
             d = metrics[metric]
             scale = 100.0 if metric in ("goal_reached", "collision", "success") else 1.0
             cells.append(None if d["mean"] is None else
-                         Interval(d["mean"] * scale, d["ci95_low"] * scale, d["ci95_high"] * scale))
+                         Interval(d["mean"] * scale, _scaled(d["ci95_low"], scale), _scaled(d["ci95_high"], scale)))
         cells.append(metrics[KEY_METRICS[world][0]]["n"])
         rows.append(tuple(cells))
     return Table(f"loss_ablation_{world}_difference",
                  f"Paired difference squared - unsquared, {world} world (same seed and episode): mean and 95 % "
-                 "confidence interval (Student t); n pairs. An interval that contains 0 is no evidence of a "
-                 "difference.", ("method", *_headers(world), "pairs"), tuple(rows))
+                 "confidence interval (rates, in percentage points: Newcombe's hybrid score interval for paired "
+                 "proportions; other metrics: Student t on the differences; n/a: fewer than 2 pairs); n pairs. "
+                 "An interval that contains 0 is no evidence of a difference.",
+                 ("method", *_headers(world), "pairs"), tuple(rows))
 
 
 def training_curves(trained) -> dict:
@@ -137,7 +141,12 @@ def _summary(comparisons) -> list[str]:
         metric = KEY_METRICS[world][0]
         for method, metrics in methods.items():
             d = metrics[metric]
-            text = "n/a" if d["mean"] is None else f"{d['mean']:+.3f} [{d['ci95_low']:+.3f}, {d['ci95_high']:+.3f}]"
+            if d["mean"] is None:
+                text = "n/a"
+            elif d["ci95_low"] is None:
+                text = f"{d['mean']:+.3f} [CI undefined]"
+            else:
+                text = f"{d['mean']:+.3f} [{d['ci95_low']:+.3f}, {d['ci95_high']:+.3f}] ({d['interval']})"
             lines.append(f"  {world:<8} {method:<5} {metric}: {text} over {d['n']} pairs")
     return lines
 

@@ -1,15 +1,24 @@
-"""Summaries, paired differences, recovery and the results document's helpers."""
+"""Summaries (Wilson, Student t, Newcombe's paired interval), recovery and the results document's helpers."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
 import pytest
-from scipy import stats
+from hypothesis import given
+from hypothesis import strategies as st
+from scipy import optimize, stats
 
 from sims.metrics import recovery
-from studies.results import paired_difference, plain, summarise, without_timing
+from studies.results import (newcombe_paired_interval, paired_difference, plain, summarise, wilson_interval,
+                             without_timing)
+
+from .conftest import STUDIES
+
+RATES = {"goal_reached", "collision", "success", "recovered", "first_step_failed", "first_step_infeasible",
+         "planner_error"}
 
 
 def test_summary_of_known_values():
@@ -17,9 +26,92 @@ def test_summary_of_known_values():
     half = stats.t.ppf(0.975, 2) * 1.0 / math.sqrt(3)
     assert summary["n"] == 3 and summary["mean"] == pytest.approx(2.0) and summary["std"] == pytest.approx(1.0)
     assert summary["ci95_low"] == pytest.approx(2.0 - half) and summary["ci95_high"] == pytest.approx(2.0 + half)
-    assert summarise([True, False, True, True])["mean"] == pytest.approx(0.75)  # a rate
-    assert summarise([])["mean"] is None and summarise([])["n"] == 0
-    assert summarise([5.0]) == {"mean": 5.0, "std": 0.0, "ci95_low": 5.0, "ci95_high": 5.0, "n": 1}
+    assert summary["interval"] == "student-t"
+    rate = summarise([True, False, True, True])
+    assert rate["mean"] == pytest.approx(0.75) and rate["interval"] == "wilson"
+    assert summarise([])["mean"] is None and summarise([])["n"] == 0 and summarise([])["interval"] == "undefined"
+
+
+@pytest.mark.parametrize("values", [[5.0], [True], [np.bool_(False), None], [float("nan"), 2.0]])
+def test_fewer_than_two_samples_leave_the_interval_undefined(values):
+    summary = summarise(values)
+    assert summary["n"] == 1 and summary["interval"] == "undefined"
+    assert summary["ci95_low"] is None and summary["ci95_high"] is None and summary["std"] is None
+    assert paired_difference(values, values)["interval"] == "undefined"
+
+
+@pytest.mark.parametrize("successes, n, low, high", [
+    (5, 6, 0.4365, 0.9699), (0, 10, 0.0, 0.2775), (10, 10, 0.7225, 1.0), (1, 1, 0.2065, 1.0), (21, 44, 0.3375, 0.6206),
+])
+def test_wilson_known_values(successes, n, low, high):
+    assert wilson_interval(successes, n) == pytest.approx((low, high), abs=1e-4)
+    summary = summarise([True] * successes + [False] * (n - successes)) if n > 1 else None
+    if summary is not None:
+        assert (summary["ci95_low"], summary["ci95_high"]) == pytest.approx((low, high), abs=1e-4)
+
+
+@pytest.mark.parametrize("successes, n", [(1, 7), (3, 7), (6, 7), (13, 50), (49, 50)])
+def test_wilson_inverts_the_score_test(successes, n):
+    """The bounds are the proportions q where |p - q| = z sqrt(q (1 - q) / n), found by root finding."""
+    p, z = successes / n, stats.norm.ppf(0.975)
+
+    def score(q: float) -> float:
+        return (p - q) ** 2 - z ** 2 * q * (1 - q) / n
+
+    roots = optimize.brentq(score, 1e-12, p), optimize.brentq(score, p, 1 - 1e-12)
+    assert wilson_interval(successes, n) == pytest.approx(roots, abs=1e-9)
+
+
+@pytest.mark.parametrize("table, low, high", [
+    # Worked out by hand from Newcombe (1998), method 10: Wilson limits of both marginals, phi
+    # corrected for continuity. They cover all three branches of phi: AD - BC < 0, in [0, n/2], > n/2.
+    ((36, 12, 2, 0), 0.0569, 0.3404),  # Newcombe's first example: difference 0.2
+    ((1, 1, 7, 12), -0.5069, -0.0256),
+    ((59, 6, 16, 80), -0.1186, -0.0046),
+    ((12, 9, 2, 21), 0.0112, 0.2954),  # difference 7/44 = 0.1591
+])
+def test_newcombe_paired_worked_examples(table, low, high):
+    assert newcombe_paired_interval(*table) == pytest.approx((low, high), abs=1e-4)
+    both, only_treatment, only_control, neither = table
+    treatment = [True] * (both + only_treatment) + [False] * (only_control + neither)
+    control = [True] * both + [False] * only_treatment + [True] * only_control + [False] * neither
+    difference = paired_difference(treatment, control)
+    assert difference["interval"] == "newcombe-paired" and difference["n"] == sum(table)
+    assert difference["mean"] == pytest.approx((only_treatment - only_control) / sum(table))
+    assert (difference["ci95_low"], difference["ci95_high"]) == pytest.approx((low, high), abs=1e-4)
+
+
+@given(st.integers(1, 400).flatmap(lambda n: st.tuples(st.integers(0, n), st.just(n))))
+def test_wilson_stays_inside_zero_one(case):
+    successes, n = case
+    low, high = wilson_interval(successes, n)
+    assert 0.0 <= low <= successes / n <= high <= 1.0 and high > low
+
+
+@given(st.lists(st.booleans(), min_size=2, max_size=60))
+def test_rate_summaries_stay_inside_zero_one(values):
+    summary = summarise(values)
+    assert summary["interval"] == "wilson"
+    assert 0.0 <= summary["ci95_low"] <= summary["mean"] <= summary["ci95_high"] <= 1.0
+
+
+@given(st.tuples(*[st.integers(0, 30)] * 4).filter(lambda t: sum(t) >= 1))
+def test_newcombe_paired_stays_inside_minus_one_one(table):
+    low, high = newcombe_paired_interval(*table)
+    difference = (table[1] - table[2]) / sum(table)
+    assert -1.0 <= low <= difference + 1e-12 and difference - 1e-12 <= high <= 1.0
+
+
+def test_kind_comes_from_the_values_or_the_caller():
+    assert summarise([1.0, 0.0, 1.0])["interval"] == "student-t"  # 0/1 numbers are not booleans
+    assert summarise([1.0, 0.0, 1.0], kind="rate")["interval"] == "wilson"
+    assert summarise([1, 2, 3])["interval"] == "student-t"  # counts (e.g. iterations)
+    with pytest.raises(ValueError, match="mix"):
+        summarise([True, 0.5])
+    with pytest.raises(ValueError, match="rate"):
+        summarise([0.5, 1.0], kind="rate")
+    assert paired_difference([1.0, 0.0], [0.0, 0.0])["interval"] == "student-t"
+    assert paired_difference([1.0, 0.0], [0.0, 0.0], kind="rate")["interval"] == "newcombe-paired"
 
 
 def test_paired_difference_uses_pairs_not_groups():
@@ -27,6 +119,8 @@ def test_paired_difference_uses_pairs_not_groups():
     difference = paired_difference(treatment, control)
     assert difference["mean"] == pytest.approx(np.mean([1.0, 1.0, 0.5]))
     assert difference["ci95_low"] > 0  # consistent small gain, although the groups overlap widely
+    assert difference["interval"] == "student-t"
+    assert paired_difference([1.0, None, 3.0], [0.5, 2.0, None])["n"] == 1  # pairs with a missing side drop out
     with pytest.raises(ValueError):
         paired_difference([1.0], [1.0, 2.0])
 
@@ -48,3 +142,28 @@ def test_plain_and_without_timing():
                 "created": "now", "rows": [{"timing": 3, "keep": True}]}
     cleaned = without_timing(plain(document))
     assert cleaned == {"a": 1.5, "b": [1, 2], "c": None, "rows": [{"keep": True}]}
+
+
+def test_every_study_summarises_rates_as_booleans(smoke_runs):
+    """The rows carry rates as booleans, so every stored summary is what :func:`summarise` gives on
+    the rows (Wilson for the rates), and the loss ablation's rate differences are paired as rates."""
+    for name in STUDIES:
+        result = json.loads((smoke_runs[name] / "results.json").read_text())
+        for world in result["worlds"].values():
+            for entry in world["methods"].values():
+                for metric, summary in entry["metrics"].items():
+                    values = [row.get(metric) for row in entry["episodes"]]
+                    if metric in RATES:
+                        assert all(isinstance(v, bool) for v in values), (name, metric)
+                    assert summary == pytest.approx(summarise(values)), (name, metric)
+    ablation = json.loads((smoke_runs["loss_ablation"] / "results.json").read_text())
+    for world, methods in ablation["comparisons"]["squared_minus_unsquared"].items():
+        for method, differences in methods.items():
+            runs = {norm: {(r["seed"], r["episode_id"]): r
+                           for r in ablation["worlds"][world]["methods"][f"{method}/{norm}"]["episodes"]}
+                    for norm in ("squared", "unsquared")}
+            keys = sorted(set(runs["squared"]) & set(runs["unsquared"]))
+            for metric, difference in differences.items():
+                expected = paired_difference([runs["squared"][k].get(metric) for k in keys],
+                                             [runs["unsquared"][k].get(metric) for k in keys])
+                assert difference == pytest.approx(expected), (world, method, metric)
