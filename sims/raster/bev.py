@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Callable, Hashable, Sequence
 import numpy as np
 
 from ..geometry import to_world
-from .paint import clamp, fill_disc, fill_polygons
+from .paint import fill_disc, fill_polygons
 from .scene import Band, BevScene, Disc, Polygon, Shape, StaticLayers, town_scene
 from .spec import BEV_COLOURS, DRIVING_RASTER, RasterSpec
 
@@ -47,15 +47,16 @@ class _WorldRaster:
         centres = spec.pixel_centres()
         forward, left = centres[:, 0, 0], centres[0, :, 1]  # per row, per column
         c, s = np.cos(pose[2]) * self.px_per_m, np.sin(pose[2]) * self.px_per_m
-        # The pixel centres' grid coordinates, as sums of a per-row and a per-column term.
         x0, y0 = (pose[:2] - self.origin) * self.px_per_m
-        cols = (x0 + c * forward)[:, None] - (s * left)[None, :]
-        rows = (y0 + s * forward)[:, None] + (c * left)[None, :]
-        # Truncation is the floor for the coordinates >= 0; the others, like those past the far
-        # edges, land on the empty border by the clipping.
+        # The pixel centres' grid coordinates, each the sum of a per-row and a per-column term;
+        # float32 (sub-millicell at a town's size) halves the memory traffic.
+        rows = np.add.outer((y0 + s * forward).astype(np.float32), (c * left).astype(np.float32))
+        cols = np.add.outer((x0 + c * forward).astype(np.float32), (-s * left).astype(np.float32))
+        # Points outside the grid land on its empty border; the truncation is then the floor.
         height, width = self.labels.shape
-        cells = clamp(rows.astype(np.intp), 0, height - 1) * width + clamp(cols.astype(np.intp), 0, width - 1)
-        return self.labels.ravel().take(cells)
+        np.clip(rows, 0, height - 1, out=rows)
+        np.clip(cols, 0, width - 1, out=cols)
+        return self.labels.ravel().take(rows.astype(np.int32) * np.int32(width) + cols.astype(np.int32))
 
 
 _WORLD_RASTERS: dict[Hashable, _WorldRaster] = {}

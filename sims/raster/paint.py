@@ -24,51 +24,55 @@ def _box(labels: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[tupl
     return None if last[0] < first[0] or last[1] < first[1] else (first, last)
 
 
-def clamp(values: np.ndarray, lower: int, upper: int) -> np.ndarray:
-    """``np.clip`` without its per-call overhead (several calls a frame)."""
-    return np.minimum(np.maximum(values, lower), upper)
-
-
 def fill_polygons(labels: np.ndarray, polygons: Sequence[np.ndarray], values: Sequence[int]) -> None:
     """Raise to ``values[k]`` the pixels whose centre lies inside polygon k (vertices ``(n, 2)``,
     closed implicitly; nonzero winding, so a self-overlapping outline still fills), in place.
 
-    Scanline fill of all polygons at once (a frame's few shapes cost one pass): every edge
-    crossing a pixel row's centre line adds its direction (+1 or -1) at the first pixel right of
-    the crossing; a running sum along the row is the winding number of each pixel centre."""
+    Scanline fill, each polygon over its own bounding box, the edges of all polygons at once (a
+    frame's few shapes cost one pass): every edge crossing a pixel row's centre line adds its
+    direction (+1 or -1) at the first pixel right of the crossing; a running sum along the row is
+    then the winding number of each pixel centre."""
     if not len(polygons):
         return
     sizes = np.array([len(polygon) for polygon in polygons])
     a = np.concatenate(polygons).astype(float)
-    box = _box(labels, a.min(axis=0), a.max(axis=0))
-    if box is None:
-        return
-    (row0, col0), (row1, col1) = box
-    n_polygons, n_rows, n_cols = len(polygons), row1 - row0 + 1, col1 - col0 + 1
     ends = np.cumsum(sizes)
+    starts = ends - sizes
+    # Per polygon: the first and last pixel (row, col) whose centre lies within its bounds.
+    shape = np.array(labels.shape)
+    first = np.maximum(np.ceil(np.minimum.reduceat(a, starts) - 0.5).astype(np.intp), 0)
+    last = np.minimum(np.floor(np.maximum.reduceat(a, starts) - 0.5).astype(np.intp), shape - 1)
+    extent = np.maximum(last - first + 1, 0)  # (rows, cols) of each box; 0: off the image
+    area = extent[:, 0] * (extent[:, 1] + 1)  # a spare column takes the crossings right of the box
+    offset = np.cumsum(area) - area
     following = np.arange(1, len(a) + 1)
-    following[ends - 1] = ends - sizes  # the last vertex closes on the first
+    following[ends - 1] = starts  # the last vertex closes on the first
     b = a[following]
-    owner = np.repeat(np.arange(n_polygons), sizes)
+    owner = np.repeat(np.arange(len(polygons)), sizes)
+    row0, rows, cols = first[owner, 0], extent[owner, 0], extent[owner, 1]
     # Edge e crosses the centre lines k + 0.5 in [min, max) of its end rows (half-open: a vertex on
-    # a line counts once; a horizontal edge crosses none).
-    first_row = clamp(np.ceil(np.minimum(a[:, 0], b[:, 0]) - 0.5).astype(np.intp), row0, row1 + 1)
-    stop_row = clamp(np.ceil(np.maximum(a[:, 0], b[:, 0]) - 0.5).astype(np.intp), row0, row1 + 1)
-    counts = stop_row - first_row
+    # a line counts once; a horizontal edge crosses none), within its polygon's box.
+    first_row = np.ceil(np.minimum(a[:, 0], b[:, 0]) - 0.5).astype(np.intp)
+    stop_row = np.ceil(np.maximum(a[:, 0], b[:, 0]) - 0.5).astype(np.intp)
+    first_row = np.minimum(np.maximum(first_row, row0), row0 + rows)
+    counts = np.maximum(np.minimum(stop_row, row0 + rows) - first_row, 0) * (cols > 0)
     edge = np.repeat(np.arange(len(a)), counts)
     if edge.size == 0:
         return
     row = first_row[edge] + np.arange(edge.size) - np.repeat(np.cumsum(counts) - counts, counts)
-    a, b = a[edge], b[edge]
+    a, b, owner = a[edge], b[edge], owner[edge]
     crossing = a[:, 1] + (row + 0.5 - a[:, 0]) * (b[:, 1] - a[:, 1]) / (b[:, 0] - a[:, 0])
     # Pixel c's centre lies right of the crossing when c + 0.5 > crossing.
-    first_right = clamp(np.floor(crossing - 0.5).astype(np.intp) + 1 - col0, 0, n_cols)
-    flat = (owner[edge] * n_rows + row - row0) * (n_cols + 1) + first_right
-    steps = np.bincount(flat, weights=np.sign(b[:, 0] - a[:, 0]), minlength=n_polygons * n_rows * (n_cols + 1))
-    winding = np.cumsum(steps.reshape(n_polygons, n_rows, n_cols + 1)[..., :n_cols], axis=2)
-    painted = np.max((np.abs(winding) > 0.5) * np.asarray(values, np.uint8)[:, None, None], axis=0)
-    block = labels[row0:row1 + 1, col0:col1 + 1]
-    np.maximum(block, painted.astype(labels.dtype), out=block)
+    width = extent[owner, 1]
+    right = np.minimum(np.maximum(np.floor(crossing - 0.5).astype(np.intp) + 1 - first[owner, 1], 0), width)
+    flat = offset[owner] + (row - first[owner, 0]) * (width + 1) + right
+    steps = np.bincount(flat, weights=np.sign(b[:, 0] - a[:, 0]), minlength=int(area.sum()))
+    for k in np.flatnonzero(extent[:, 0] * extent[:, 1]).tolist():
+        (r0, c0), (n_rows, n_cols) = first[k].tolist(), extent[k].tolist()
+        region = steps[offset[k]:offset[k] + area[k]].reshape(n_rows, n_cols + 1)[:, :n_cols]
+        inside = np.abs(np.cumsum(region, axis=1)) > 0.5
+        block = labels[r0:r0 + n_rows, c0:c0 + n_cols]
+        np.maximum(block, inside * np.uint8(values[k]), out=block)
 
 
 def fill_disc(labels: np.ndarray, centre: np.ndarray, radius: float, label: int) -> None:

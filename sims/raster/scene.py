@@ -10,12 +10,12 @@ is built from a driving environment (:func:`town_scene`) or from a lane corridor
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Hashable, Union
+from typing import TYPE_CHECKING, Callable, Hashable, Union
 
 import numpy as np
 
 from ..geometry import polyline_arclength
-from ..town import Town, offset_polyline
+from ..town import Route, Town, offset_polyline
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..driving import DrivingEnvironment
@@ -84,21 +84,24 @@ class BevScene:
                 raise ValueError(f"BevScene: a stop line's light must be one of {LIGHT_COLOURS}, got {light!r}")
 
 
+def _remembered(cache: dict, key: Hashable, build: Callable[[], object], kept: int = 16):
+    """``cache[key]``, built now if missing; the oldest entry goes when ``kept`` are held."""
+    if key not in cache:
+        if len(cache) >= kept:
+            del cache[next(iter(cache))]
+        cache[key] = build()
+    return cache[key]
+
+
 def town_layers(town: Town) -> StaticLayers:
     """The road surface (both lanes of every road and the junction discs) and the lane markings
     (road centrelines outside the junctions) of a town, built once per town."""
     # A town is determined by its family, seed and config (generate_town); the town object itself
     # is unhashable (dict and array fields).
     key = ("town", town.family, town.seed, town.config)
-    layers = _TOWN_LAYERS.get(key)
-    if layers is None:
-        if len(_TOWN_LAYERS) >= _TOWNS_KEPT:
-            del _TOWN_LAYERS[next(iter(_TOWN_LAYERS))]  # the oldest
-        layers = _TOWN_LAYERS[key] = _build_town_layers(town, key)
-    return layers
+    return _remembered(_TOWN_LAYERS, key, lambda: _build_town_layers(town, key))
 
 
-_TOWNS_KEPT = 16
 _TOWN_LAYERS: dict[Hashable, StaticLayers] = {}
 
 
@@ -116,17 +119,46 @@ def _build_town_layers(town: Town, key: Hashable) -> StaticLayers:
     return StaticLayers(tuple(surface), tuple(markings), cache_key=key)
 
 
+@dataclass(frozen=True)
+class _RouteLane:
+    """A route's lane boundaries (with the arclength at each vertex) and its stop-line rectangles:
+    computed once per route, cut to the stretch in view each frame."""
+
+    route: Route  # held, so that the id keying the cache is not reused while the entry lives
+    along: np.ndarray
+    left: np.ndarray
+    right: np.ndarray
+    stop_lines: tuple[Polygon, ...]
+
+
+_ROUTE_LANES: dict[int, _RouteLane] = {}
+
+
+def _route_lane(route: Route) -> _RouteLane:
+    return _remembered(_ROUTE_LANES, id(route), lambda: _build_route_lane(route))
+
+
+def _build_route_lane(route: Route) -> _RouteLane:
+    outline = Band(route.centreline, route.town.config.lane_width_m / 2).outline()
+    left, reversed_right = np.split(outline, 2)
+    lines = tuple(Polygon(Band(line.points, STOP_LINE_HALF_WIDTH_M).outline()) for _, line in route.stop_lines)
+    return _RouteLane(route, polyline_arclength(route.centreline), left, reversed_right[::-1], lines)
+
+
 def town_scene(env: "DrivingEnvironment", state: np.ndarray, time_s: float, reach_m: float) -> BevScene:
     """The scene of a driving environment at ``state`` and ``time_s``: the town's layers, the
     route's lane within ``reach_m`` of the car's arclength (routes may pass a place twice: only the
     stretch being driven shows) and the stop lines within that stretch, coloured by their light."""
     town, route, s = env.town, env.route, env.arclength
-    along = polyline_arclength(route.centreline)
-    window = (along > s - reach_m) & (along < s + reach_m)
-    lane = town.config.lane_width_m / 2
-    stretch = (Band(route.centreline[window], lane),) if np.count_nonzero(window) >= 2 else ()
-    stop_lines = tuple((Band(line.points, STOP_LINE_HALF_WIDTH_M), town.light_state(line.junction, line.axis, time_s))
-                       for s_line, line in route.stop_lines if abs(s_line - s) < reach_m)
+    lane = _route_lane(route)
+    # The vertices with s - reach < arclength < s + reach.
+    first = int(np.searchsorted(lane.along, s - reach_m, side="right"))
+    stop = int(np.searchsorted(lane.along, s + reach_m, side="left"))
+    stretch = ((Polygon(np.vstack([lane.left[first:stop], lane.right[first:stop][::-1]])),)
+               if stop - first >= 2 else ())
+    stop_lines = tuple((outline, town.light_state(line.junction, line.axis, time_s))
+                       for outline, (s_line, line) in zip(lane.stop_lines, route.stop_lines)
+                       if abs(s_line - s) < reach_m)
     vehicle = env.world.vehicle
     return BevScene(town_layers(town), stretch, stop_lines, np.asarray(state[:3], float),
                     (vehicle.length, vehicle.width))
