@@ -1,4 +1,4 @@
-"""DCIL's completion and inequality correction (paper §IV-B, IV-C; DESIGN §5), batched in torch.
+"""DCIL's completion and inequality correction (paper §IV-B, IV-C; docs/design.md §5), batched in torch.
 
 Completion unrolls the NLP's dynamics from x_init, so h(y) = 0 by construction. Correction takes
 ``n_steps`` gradient steps on the controls,

@@ -1,7 +1,7 @@
 """Robot dynamics, each written once against an :class:`~dcil_opt.ops.ArrayOps` namespace.
 
 A model gives the continuous-time derivative ``xdot = f_c(x, u)``; the planner's discrete model
-is the explicit Euler step ``x_{k+1} = x_k + dt * f_c(x_k, u_k)`` (DESIGN §3). States and
+is the explicit Euler step ``x_{k+1} = x_k + dt * f_c(x_k, u_k)`` (docs/design.md §3). States and
 controls are arrays whose last axis holds the components; leading axes are batch axes.
 """
 

@@ -38,7 +38,7 @@ class Footprint:
 
     @classmethod
     def vehicle(cls, length: float, width: float, n_circles: int = 4) -> "Footprint":
-        """``n_circles`` equal circles along a ``length`` x ``width`` rectangle (DESIGN §3).
+        """``n_circles`` equal circles along a ``length`` x ``width`` rectangle (docs/design.md §3).
 
         Centres at ``-L/2 + (2i - 1) L / (2n)``, radius ``sqrt((L / 2n)^2 + (W / 2)^2)``.
         """

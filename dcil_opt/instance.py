@@ -1,4 +1,4 @@
-"""Instance JSON (DESIGN §10) to :class:`~dcil_opt.types.ProblemInstance` and back."""
+"""Instance JSON (docs/design.md §10) to :class:`~dcil_opt.types.ProblemInstance` and back."""
 
 from __future__ import annotations
 

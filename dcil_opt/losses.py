@@ -1,4 +1,4 @@
-"""DCIL's soft loss (paper Eq. 'sotloss', DESIGN §5.4) and its terms, batched in torch."""
+"""DCIL's soft loss (paper Eq. 'sotloss', docs/design.md §5.4) and its terms, batched in torch."""
 
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ class SoftLossConfig:
 
 
 def imitation_distance(nlp: TrajectoryNLP, y_hat: torch.Tensor, y_true: torch.Tensor) -> torch.Tensor:
-    """d(y_GT, y_hat) of DESIGN §5 per sample, ``(B,)``."""
+    """d(y_GT, y_hat) of docs/design.md §5 per sample, ``(B,)``."""
     states_true, _ = nlp.variables.split(y_true)
     return imitation_distance_terms(nlp.trajectory(y_hat), states_true, TORCH)[..., 0]
 

@@ -1,5 +1,5 @@
 """The five learned planners of the paper as one module: what the network outputs and how it is
-turned into a plan (DESIGN §5, paper §V "Baselines").
+turned into a plan (docs/design.md §5, paper §V "Baselines").
 
 | method     | network output                       | training loss | correction        |
 |------------|--------------------------------------|---------------|-------------------|

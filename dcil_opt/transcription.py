@@ -1,4 +1,4 @@
-"""Direct transcription of a planning step into one parametric NLP (paper §IV-A, DESIGN §1).
+"""Direct transcription of a planning step into one parametric NLP (paper §IV-A, docs/design.md §1).
 
     min_y   w_imitation * d(y_ref, y) + w_task * J(y, p)
     s.t.    h(y, p) = 0     x_0 = x_init,  x_{k+1} = x_k + dt f_c(x_k, u_k)
@@ -148,7 +148,7 @@ class TrajectoryNLP:
         return ops_for(y).concatenate(list(self.group_values(y, p).values()), axis=-1)
 
     def imitation_distance(self, y: Array, p: Array) -> Array:
-        """d(y_ref, y) of DESIGN §5 against the ``reference_states`` block, shape ``(...,)``."""
+        """d(y_ref, y) of docs/design.md §5 against the ``reference_states`` block, shape ``(...,)``."""
         ops = ops_for(y)
         reference = self.parameters.unpack(p)["reference_states"]
         return imitation_distance_terms(self.trajectory(y), reference, ops)[..., 0]

@@ -1,4 +1,4 @@
-"""The contract between layers (DESIGN §4): problem instances, plans, statuses and planners."""
+"""The contract between layers (docs/design.md §4): problem instances, plans, statuses and planners."""
 
 from __future__ import annotations
 
@@ -123,7 +123,7 @@ class Plan:
         return max(values, default=0.0)
 
     def to_dict(self) -> dict[str, Any]:
-        """The JSON form of DESIGN §10."""
+        """The JSON form of docs/design.md §10."""
         return {
             "status": self.status.value,
             "objective": _json_float(self.objective),

@@ -1,4 +1,4 @@
-"""Closed-loop metrics: pure functions of recorded episodes (paper Tables I and II, DESIGN §6)."""
+"""Closed-loop metrics: pure functions of recorded episodes (paper Tables I and II, docs/design.md §6)."""
 
 from __future__ import annotations
 
@@ -91,7 +91,7 @@ def robot_summary(records: Sequence[EpisodeRecord], expert_records: Sequence[Epi
     }
 
 
-# CARLA leaderboard / Roach infraction coefficients (DESIGN §6).
+# CARLA leaderboard / Roach infraction coefficients (docs/design.md §6).
 PENALTY_COEFFICIENTS = {
     "collision_layout": 0.65,
     "collision_vehicle": 0.60,

@@ -1,4 +1,4 @@
-"""Trackers: turn a planned state sequence into the control applied now (DESIGN §3).
+"""Trackers: turn a planned state sequence into the control applied now (docs/design.md §3).
 
 Every method is tracked from its planned *states* (the IL baseline predicts no consistent
 controls), so the comparison between planners is fair.

@@ -47,7 +47,7 @@ class IpoptOptions:
     # Adaptive barrier updates: on the driving NLP's kinks (closest-segment switches) the
     # monotone default was seen to cycle to max_iter where adaptive converged in ~20 iterations.
     mu_strategy: str = "adaptive"
-    # Warm start (DESIGN §5): compiled into the solver, so it applies to every solve; give these
+    # Warm start (docs/design.md §5): compiled into the solver, so it applies to every solve; give these
     # options to a planner that is handed warm starts with multipliers.
     warm_start_init_point: bool = False
     mu_init: float | None = None

@@ -32,7 +32,7 @@ from .base import PlannerBase, group_violations, register
 from .ipopt import IpoptOptions, IpoptPlanner, SoftConstraints
 from .qp import QpOptions, QpSafetyLayer
 
-# Warm-start settings for IPOPT handed primal and dual values of a near-solution (DESIGN §5, "Hybrid").
+# Warm-start settings for IPOPT handed primal and dual values of a near-solution (docs/design.md §5, "Hybrid").
 HYBRID_IPOPT = IpoptOptions(warm_start_init_point=True, mu_init=1e-4, warm_start_bound_push=1e-6,
                             warm_start_mult_bound_push=1e-6)
 

@@ -1,4 +1,4 @@
-"""Closed-loop performance of every method in both worlds (paper Tables I and II; DESIGN §6):
+"""Closed-loop performance of every method in both worlds (paper Tables I and II; docs/design.md §6):
 ``python -m studies.closed_loop``.
 
 Robot: goal reaching rate (GRR), collision rate (CR), time as % of the expert's (DWA) on the same

@@ -1,4 +1,4 @@
-"""Profiles (DESIGN §7): how big the data, images, networks and training runs are."""
+"""Profiles (docs/design.md §7): how big the data, images, networks and training runs are."""
 
 from __future__ import annotations
 

@@ -1,11 +1,11 @@
-"""Per-step latency of every backend and the ratios of DESIGN §8: ``python -m studies.runtime``.
+"""Per-step latency of every backend and the ratios of docs/design.md §8: ``python -m studies.runtime``.
 
 Each backend plans the first step of the same unseen episodes (robot) and test-town routes
-(driving), with images for the learned ones, torch on one thread (DESIGN §8: one core). Reported:
+(driving), with images for the learned ones, torch on one thread (docs/design.md §8: one core). Reported:
 wall time per plan() call (p50, p95), iterations, statuses, and the ratios of §8 with their
 targets; a missed target is printed with its gap, never hidden. The hybrid is measured twice: on
 those first steps, where it has DCIL's primal plan only, and on the steps of closed-loop episodes,
-where the previous step's multipliers warm-start IPOPT too (DESIGN §5), each against a cold IPOPT
+where the previous step's multipliers warm-start IPOPT too (docs/design.md §5), each against a cold IPOPT
 solve of the same instance.
 """
 
@@ -36,7 +36,7 @@ STUDY = "runtime"
 DEFAULT_SEEDS = {"smoke": 1, "default": 1, "paper": 1}
 STEPS = {"smoke": 4, "default": 40, "paper": 200}
 TRAINED = ("il", "sl", "dkm", "dcil")
-TARGETS = {  # DESIGN §8
+TARGETS = {  # docs/design.md §8
     "ipopt wall / IPOPT's own time (robot, median)": 1.2,
     "completion + correction / network forward (robot, batch 1)": 0.3,
     "DCIL step / cold IPOPT step (robot)": 0.5,
@@ -49,7 +49,7 @@ TARGETS = {  # DESIGN §8
 }
 # Closed-loop hybrid steps measured: (episodes, steps per episode).
 CLOSED_LOOP_STEPS = {"smoke": (1, 4), "default": (4, 30), "paper": (10, 50)}
-PARALLEL_TARGET = 1.8  # DESIGN §8: 2 worker processes >= 1.8 x one
+PARALLEL_TARGET = 1.8  # docs/design.md §8: 2 worker processes >= 1.8 x one
 
 
 def instances(world: str, count: int, observe) -> list[ProblemInstance]:
@@ -259,7 +259,7 @@ def _latency_table(section) -> Table:
 
 def _ratio_table(ratios) -> Table:
     notes = " ".join(f"{name}: {r['note']}." for name, r in ratios.items() if "note" in r)
-    return Table("ratios", "DESIGN §8 ratios measured in this run, with their targets (at most the target; the "
+    return Table("ratios", "docs/design.md §8 ratios measured in this run, with their targets (at most the target; the "
                  f"parallel speed-up: at least). {notes}", ("ratio", "measured", "target", "verdict"),
                  tuple((name, r["measured"], ("≥ " if r.get("higher_is_better") else "≤ ") + str(r["target"]),
                         r["verdict"]) for name, r in ratios.items()), digits=3)

@@ -16,7 +16,7 @@ from ..transcription import TrajectoryNLP
 from ..types import Observation, ProblemInstance
 from ..validation import InstanceError, read_image, read_integer, read_number, read_rows, read_vector
 
-# Fields every world's instance JSON accepts (DESIGN §10).
+# Fields every world's instance JSON accepts (docs/design.md §10).
 COMMON_FIELDS = {"world", "horizon", "dt", "state", "previous_control", "reference", "measurement", "image",
                  "image_px_per_m", "image_ego_row"}
 
@@ -47,7 +47,7 @@ class World(ABC):
     @classmethod
     @abstractmethod
     def instance_from_fields(cls, data: Mapping[str, Any]) -> ProblemInstance:
-        """Parse and validate instance JSON (DESIGN §10); raises :class:`InstanceError`."""
+        """Parse and validate instance JSON (docs/design.md §10); raises :class:`InstanceError`."""
 
     @abstractmethod
     def instance_fields(self, instance: ProblemInstance) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""Driving world (paper SDE, DESIGN §3): kinematic bicycle in a lane corridor with stop lines."""
+"""Driving world (paper SDE, docs/design.md §3): kinematic bicycle in a lane corridor with stop lines."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Mobile-robot world (paper MRE, DESIGN §3): unicycle among circular obstacles."""
+"""Mobile-robot world (paper MRE, docs/design.md §3): unicycle among circular obstacles."""
 
 from __future__ import annotations
 
