@@ -17,13 +17,32 @@ reductions here, which always return arrays.
 
 from __future__ import annotations
 
+import importlib
 import operator
+import sys
 from abc import ABC, abstractmethod
 from typing import Any, Sequence
 
 import casadi as ca
 import numpy as np
-import torch
+
+
+class _LazyTorch:
+    """torch, imported on first use: a direct solve (NumPy and CasADi only) never pays its
+    ~2 s import. Each attribute is looked up once and then kept."""
+
+    def __getattr__(self, name: str) -> Any:
+        value = getattr(importlib.import_module("torch"), name)
+        setattr(self, name, value)
+        return value
+
+
+torch = _LazyTorch()
+
+
+def _is_tensor(x: Any) -> bool:
+    """Whether ``x`` is a torch tensor, without importing torch (none exists before it is imported)."""
+    return "torch" in sys.modules and sys.modules["torch"].is_tensor(x)
 
 Array = Any
 """An ``np.ndarray`` (float or CasADi object dtype) or a ``torch.Tensor``."""
@@ -155,10 +174,10 @@ class TorchOps(ArrayOps):
         return torch.sqrt(x)
 
     def maximum(self, a, b):
-        return torch.clamp(a, min=b) if not torch.is_tensor(b) else torch.maximum(a, b)
+        return torch.clamp(a, min=b) if not _is_tensor(b) else torch.maximum(a, b)
 
     def minimum(self, a, b):
-        return torch.clamp(a, max=b) if not torch.is_tensor(b) else torch.minimum(a, b)
+        return torch.clamp(a, max=b) if not _is_tensor(b) else torch.minimum(a, b)
 
     def where_nonnegative(self, condition, a, b):
         return torch.where(condition >= 0, a, b)
@@ -264,14 +283,14 @@ def array_to_symbolic(array: np.ndarray, kind: type = ca.SX) -> ca.SX | ca.MX:
 
 def take_last(array: Array, index: np.ndarray) -> Array:
     """``array[..., index]`` for an integer index array of any shape, for every backend."""
-    if torch.is_tensor(array):
+    if _is_tensor(array):
         return array[..., torch.from_numpy(index).to(array.device)]
     return array[..., index]
 
 
 def ops_for(x: Array) -> ArrayOps:
     """The namespace that evaluates ``x``."""
-    if torch.is_tensor(x):
+    if _is_tensor(x):
         return TORCH
     if isinstance(x, np.ndarray) and x.dtype == object:
         return CASADI

@@ -253,6 +253,17 @@ class DrivingEnvironment(Environment):
             return Outcome.BLOCKED
         return None
 
+    def draw_top_down(self, ax) -> None:
+        """The route's lane: its boundaries (black) and centreline (dashed), and its stop lines."""
+        half = self.town.config.lane_width_m / 2
+        centre = self.route.centreline
+        for side in (half, -half):
+            boundary = offset_polyline(centre, side)
+            ax.plot(boundary[:, 0], boundary[:, 1], color="black", lw=1.0)
+        ax.plot(centre[:, 0], centre[:, 1], color="0.6", ls="--", lw=0.6)
+        for _, line in self.route.stop_lines:
+            ax.plot(line.points[:, 0], line.points[:, 1], color="tab:red", lw=2.0)
+
     def info(self):
         # The length the metrics complete: from the spawn point to the end.
         return {"route_length_m": self.route.length_m - self.start_arclength_m, "planner_dt_s": self.world.dt,

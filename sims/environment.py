@@ -120,6 +120,10 @@ class Environment(ABC):
     def info(self) -> dict[str, Any]:
         return {}
 
+    def draw_top_down(self, ax) -> None:
+        """Draw the world around the vehicle (obstacles, lanes) into a Matplotlib axes, in metres
+        (see :mod:`sims.render`). Default: nothing beyond the vehicle."""
+
 
 def raster_of(spec: ObservationSpec, world: World) -> RasterSpec:
     """The simulator's raster for an observation spec of ``world`` (refusing another world's)."""

@@ -218,3 +218,12 @@ class RobotEnvironment(Environment):
 
     def info(self):
         return {"goal_distance_m": self._start_distance, "planner_dt_s": self.world.dt}
+
+    def draw_top_down(self, ax) -> None:
+        """Obstacles (grey) with their safety margin (dashed) and the goal disc (green)."""
+        from matplotlib.patches import Circle
+
+        for (x, y, radius), safety in zip(self.episode.obstacles, self.episode.safety_distance()):
+            ax.add_patch(Circle((x, y), radius, color="0.55"))
+            ax.add_patch(Circle((x, y), safety - self.world.robot_radius, fill=False, ls="--", color="0.55", lw=0.6))
+        ax.add_patch(Circle(self.episode.goal, self.episode.goal_radius, color="tab:green", alpha=0.4))

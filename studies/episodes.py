@@ -21,6 +21,7 @@ from sims.driving import DrivingEnvironment, DrivingEpisode
 from sims.dwa import DwaExpert
 from sims.environment import EpisodeRecord, Outcome
 from sims.metrics import driving_episode_metrics, kinematic_violations, recovery
+from sims.render import write_animation
 from sims.robot import RobotEpisodeConfig
 from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, run_episode
 from sims.trackers import UnicycleFlatnessTracker, VehiclePidTracker
@@ -88,6 +89,7 @@ class EpisodeTask:
     models: Mapping[str, str] = field(default_factory=dict)  # trained method -> checkpoint path
     seed: int = 0  # the training seed of the models
     variant: str = ""  # e.g. the loss ablation's norm; reported as "METHOD/VARIANT"
+    animation: str | None = None  # also write the episode as a top-down animation (.gif / .mp4) here
 
     def __post_init__(self) -> None:
         if self.method != "expert" and self.method not in DIRECT_METHODS and self.method not in MODEL_OF:
@@ -176,7 +178,15 @@ def run_episode_task(task: EpisodeTask) -> EpisodeResult:
         record = run_episode(env, controller(task), SimulatorConfig(max_steps=max_steps))
     except Exception as error:  # noqa: BLE001 - a backend's bug must end this episode, not the study
         return _error_result(task, env, f"{type(error).__name__}: {error}")
-    return measure(task, env, record, time.perf_counter() - started)
+    wall_s = time.perf_counter() - started
+    if task.animation is not None:
+        write_animation(env, record, task.animation, view_m=30.0 if task.scenario.world == "robot" else 50.0)
+    return measure(task, env, record, wall_s)
+
+
+def task_name(task: EpisodeTask) -> str:
+    """A file name for a task: method (and variant), seed and scenario."""
+    return f"{task.label.replace('/', '-')}-seed{task.seed}-{task.scenario.label}"
 
 
 def measure(task: EpisodeTask, env, record: EpisodeRecord, wall_s: float) -> EpisodeResult:

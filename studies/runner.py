@@ -1,4 +1,4 @@
-"""The common runner of the studies: CLI flags (DESIGN §6), output layout, training through the
+"""The common runner of the studies: CLI flags (docs/design.md §6), output layout, training through the
 cache, the results document, the report and the one-screen summary.
 
 Every study is ``python -m studies.NAME [--profile smoke|default|paper] [--out DIR] [--seeds N]
@@ -54,6 +54,7 @@ class StudyOptions:
     device: str
     cache: Path
     progress: bool
+    animate: int = 0  # the first N episodes are also written as GIFs under OUT/animations/
 
 
 def build_parser(study: str, description: str, default_seeds: Mapping[str, int]) -> argparse.ArgumentParser:
@@ -83,6 +84,8 @@ def build_parser(study: str, description: str, default_seeds: Mapping[str, int])
                         help="cache of data sets, rendered images and trained models, shared by all studies "
                              "(default .dcil-cache, or $DCIL_OPT_CACHE)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument("--animate", type=int, default=0, metavar="N",
+                        help="also write the first N episodes as top-down GIF animations to OUT/animations/")
     return parser
 
 
@@ -94,6 +97,8 @@ def parse_options(study: str, description: str, argv: Sequence[str] | None,
         raise UsageError(f"--seeds: must be >= 1, got {seeds}")
     if args.scheduler is not None and args.executor != "dask":
         raise UsageError("--scheduler: only with --executor dask")
+    if args.animate < 0:
+        raise UsageError(f"--animate: must be >= 0, got {args.animate}")
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
     if args.device == "cuda":
@@ -107,7 +112,7 @@ def parse_options(study: str, description: str, argv: Sequence[str] | None,
     if args.cache.exists() and not args.cache.is_dir():
         raise UsageError(f"--cache: {str(args.cache)!r} exists and is not a folder")
     return StudyOptions(study, args.profile, out, tuple(range(seeds)), args.executor, args.scheduler, args.workers,
-                        args.device, args.cache, not args.quiet)
+                        args.device, args.cache, not args.quiet, args.animate)
 
 
 @dataclass
@@ -151,6 +156,10 @@ class StudyRun:
     def episodes(self, tasks: Sequence[Any]) -> list[Any]:
         """Run episode tasks on the executor; each finished one is stored, so a rerun of an
         interrupted study only runs what is missing."""
+        chosen = self.options.animate
+        folder = self.options.out / "animations"
+        tasks = [dataclasses.replace(task, animation=str(folder / f"{k:03d}-{episode_module.task_name(task)}.gif"))
+                 for k, task in enumerate(tasks[:chosen])] + list(tasks[chosen:])
         with self.phase("episodes"):
             jobs = [PersistedTask(episode_module.run_episode_task, task,
                                   str(self.work_folder / "episodes" / f"{task_key(task)}.pkl")) for task in tasks]
