@@ -5,37 +5,64 @@ Completion unrolls the NLP's dynamics from x_init, so h(y) = 0 by construction. 
 
     u <- u - gamma * grad_u || ReLU(alpha * g(u, f_compl(u))) ||_2^2,
 
-with the states following the unroll. At training time the steps are part of the graph
-(``create_graph=True``), so the loss sees through them; at test time :class:`FastCorrection`
-evaluates the same gradient from a generated CasADi function, with no autograd graph.
+with the states following the unroll. Two implementations give the same numbers:
+
+* :func:`correct`, in torch: at training time the steps are part of the autograd graph
+  (``create_graph=True``), so the loss sees through them. The reference, and the path on devices
+  other than the CPU.
+* :class:`FastCorrection`, one generated CasADi function for completion and correction (test
+  time), and its generated vector-Jacobian product; :func:`generated_completion` makes the pair a
+  torch function, so training on the CPU backpropagates through the steps without building a
+  torch graph of them.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property, lru_cache
 from typing import Mapping
 
 import casadi as ca
 import numpy as np
 import torch
+from torch.autograd.function import once_differentiable
 
 from .ops import CASADI, TORCH, array_to_symbolic, symbolic_to_array
 from .transcription import TrajectoryNLP
 
 
+BACKENDS = ("auto", "generated", "autograd")
+
+# "auto" takes the generated path on the CPU when one sample's correction is at most this many
+# CasADi instructions. The CasADi VM costs ~3 ns per instruction and sample, torch's batched graph
+# mostly per operation, so the generated path wins on small NLPs and loses on large ones. Batch 64,
+# one core: the robot's (9.0e3 instructions) forward + backward 5.4 ms generated, 26 ms autograd;
+# the driving one's (1.05e6, 10 segments x 2 boundaries x 80 circle positions in the lane corridor)
+# 490 ms generated, 300 ms autograd. Interpolated, the two break even near 3e5.
+GENERATED_INSTRUCTION_LIMIT = 100_000
+
+
 @dataclass(frozen=True)
 class CorrectionConfig:
-    """gamma (step size), n_steps (n_grad) and per-group alpha overrides (else the groups' own)."""
+    """gamma (step size), n_steps (n_grad), per-group alpha overrides (else the groups' own) and
+    the backend that evaluates the correction for a policy (``Policy.decode``): ``"autograd"``
+    (:func:`correct`, a torch graph of the steps; the reference), ``"generated"``
+    (:class:`FastCorrection` and its vector-Jacobian product; CPU only, elsewhere autograd) or
+    ``"auto"`` (generated on the CPU for NLPs up to :data:`GENERATED_INSTRUCTION_LIMIT`). The two
+    agree to rounding (~1e-15 relative), not bit for bit, so trained weights depend on it."""
 
     step_size: float = 1e-3
     n_steps: int = 5
     alpha: Mapping[str, float] = field(default_factory=dict)
+    backend: str = "auto"
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.step_size) and self.step_size > 0):
             raise ValueError(f"CorrectionConfig.step_size must be > 0, got {self.step_size!r}")
         if isinstance(self.n_steps, bool) or not isinstance(self.n_steps, int) or self.n_steps < 0:
             raise ValueError(f"CorrectionConfig.n_steps must be an integer >= 0, got {self.n_steps!r}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"CorrectionConfig.backend must be one of {BACKENDS}, got {self.backend!r}")
 
 
 def alpha_vector(nlp: TrajectoryNLP, overrides: Mapping[str, float] = {}) -> np.ndarray:
@@ -81,12 +108,13 @@ def correct(nlp: TrajectoryNLP, controls: torch.Tensor, p: torch.Tensor, config:
 
 
 class FastCorrection:
-    """The correction at test time from a generated CasADi gradient (no autograd), batched.
+    """The correction from a generated CasADi gradient (no autograd), batched.
 
     All ``n_steps`` steps and the completion are one generated function, so a plan costs one call
     into CasADi (at batch 1 the calls, not the arithmetic, dominate). Built once per NLP and alpha;
     ``__call__`` takes NumPy controls ``(B, H, n_u)`` and p ``(B, n_p)`` and returns the corrected
-    controls and the completed y.
+    controls and the completed y; :meth:`vjp` is the reverse derivative of that y in the controls,
+    for training (built on first use: a planner never needs it).
     """
 
     def __init__(self, nlp: TrajectoryNLP, config: CorrectionConfig = CorrectionConfig()):
@@ -109,18 +137,95 @@ class FastCorrection:
         corrected = controls
         for _ in range(config.n_steps):
             corrected = step(corrected, p)
-        self._function = ca.Function("correct_and_complete", [controls, p], [corrected, completed(corrected)])
-        self._maps: dict[int, ca.Function] = {}
+        y = completed(corrected)
+        self._function = ca.Function("correct_and_complete", [controls, p], [corrected, y])
+        self._symbols = (controls, p, y)
+        self._maps: dict[tuple[str, int, int], ca.Function] = {}
 
-    def _mapped(self, batch: int) -> ca.Function:
-        if batch not in self._maps:
-            self._maps[batch] = self._function if batch == 1 else self._function.map(batch)
-        return self._maps[batch]
+    @property
+    def instructions(self) -> int:
+        """Scalar instructions of one sample's correction and completion (what a call costs)."""
+        return int(self._function.n_instructions())
 
-    def __call__(self, controls: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    @cached_property
+    def _vjp(self) -> ca.Function:
+        controls, p, y = self._symbols
+        adjoint = ca.SX.sym("adjoint_y", self.nlp.n_y)
+        # Reverse mode through the steps: second derivatives of the penalty, no p adjoint (data).
+        return ca.Function("correct_and_complete_vjp", [controls, p, adjoint],
+                           [ca.jtimes(y, controls, adjoint, True)])
+
+    def _mapped(self, function: ca.Function, batch: int, threads: int) -> ca.Function:
+        """``function`` over ``batch`` columns, in ``threads`` threads (each column alone, so the
+        numbers do not depend on the thread count)."""
+        key = (function.name(), batch, threads)
+        if key not in self._maps:
+            if batch == 1:
+                self._maps[key] = function
+            else:
+                self._maps[key] = function.map(batch, "thread", threads) if threads > 1 else function.map(batch)
+        return self._maps[key]
+
+    def __call__(self, controls: np.ndarray, p: np.ndarray, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
         controls = np.asarray(controls, float)
         batch = controls.shape[0]
         u = controls.reshape(batch, -1).T  # CasADi maps over columns
         p_columns = np.asarray(p, float).reshape(batch, -1).T
-        corrected, y = self._mapped(batch)(u, p_columns)
+        corrected, y = self._mapped(self._function, batch, threads)(u, p_columns)
         return np.asarray(corrected).T.reshape(controls.shape), np.asarray(y).T
+
+    def vjp(self, controls: np.ndarray, p: np.ndarray, adjoint_y: np.ndarray, threads: int = 1) -> np.ndarray:
+        """``(dy/du)^T adjoint_y`` per sample, ``(B, H, n_u)``, for y of :meth:`__call__`."""
+        controls = np.asarray(controls, float)
+        batch = controls.shape[0]
+        columns = [np.asarray(a, float).reshape(batch, -1).T for a in (controls, p, adjoint_y)]
+        return np.asarray(self._mapped(self._vjp, batch, threads)(*columns)).T.reshape(controls.shape)
+
+
+class _GeneratedCompletion(torch.autograd.Function):
+    """y from controls and p through :class:`FastCorrection`; backward through its :meth:`vjp`."""
+
+    @staticmethod
+    def forward(ctx, controls: torch.Tensor, p: torch.Tensor, fast: FastCorrection) -> torch.Tensor:
+        ctx.save_for_backward(controls, p)
+        ctx.fast = fast
+        _, y = fast(_float64(controls), _float64(p), torch.get_num_threads())
+        return torch.as_tensor(np.ascontiguousarray(y), dtype=controls.dtype)
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, adjoint_y: torch.Tensor) -> tuple[torch.Tensor | None, None, None]:
+        if not ctx.needs_input_grad[0]:
+            return None, None, None
+        controls, p = ctx.saved_tensors
+        adjoint = ctx.fast.vjp(_float64(controls), _float64(p), _float64(adjoint_y), torch.get_num_threads())
+        return torch.as_tensor(adjoint, dtype=controls.dtype), None, None  # p is data: no gradient
+
+
+def _float64(tensor: torch.Tensor) -> np.ndarray:
+    return tensor.detach().to(torch.float64).numpy()
+
+
+def generated_completion(fast: FastCorrection, controls: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
+    """The corrected, completed y ``(B, n_y)`` of CPU controls ``(B, H, n_u)`` and p ``(B, n_p)``,
+    differentiable in the controls: the numbers of ``complete(correct(...))`` (to rounding), with a
+    generated CasADi forward and vector-Jacobian product in float64 instead of a torch graph of the
+    steps. The gradient in p is not computed (p is data)."""
+    return _GeneratedCompletion.apply(controls, p, fast)
+
+
+def generated_correction(nlp: TrajectoryNLP, config: CorrectionConfig, device: torch.device) -> FastCorrection | None:
+    """The generated correction ``config.backend`` asks for on ``device``, or None for the
+    autograd path; built once per NLP and correction (the same object for every call)."""
+    if config.backend == "autograd" or device.type != "cpu":
+        return None  # on an accelerator the steps stay there, in torch
+    fast = _fast_correction(nlp, config.step_size, config.n_steps, tuple(sorted(config.alpha.items())))
+    if config.backend == "auto" and fast.instructions > GENERATED_INSTRUCTION_LIMIT:
+        return None
+    return fast
+
+
+@lru_cache(maxsize=16)
+def _fast_correction(nlp: TrajectoryNLP, step_size: float, n_steps: int,
+                     alpha: tuple[tuple[str, float], ...]) -> FastCorrection:
+    return FastCorrection(nlp, CorrectionConfig(step_size, n_steps, dict(alpha)))
