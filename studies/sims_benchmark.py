@@ -1,4 +1,4 @@
-"""Benchmark of the simulator parts (issue 3): ``python -m studies.sims_benchmark``.
+"""Benchmark of the simulator parts: ``python -m studies.sims_benchmark``.
 
 Prints measured p50/p95 per call, never asserts them: the simulator's own cost per step
 (integration, judging, bookkeeping; the controller excluded), a DWA expert step, a driving
