@@ -114,7 +114,8 @@ def test_learned_planners_on_hostile_robot_instances(data, image):
     pixels = {"ok": np.zeros(shape, np.float32), "nan": np.full(shape, np.nan, np.float32),
               "shape": np.zeros((1, 5, 5), np.float32)}[image]
     measurement = np.zeros(policy.measurement_size)  # the whole measurement; the network may see fewer
-    instance = ProblemInstance(instance.world, instance.parameters, Observation(pixels, measurement))
+    observation = Observation(pixels, measurement, policy.observation_spec.px_per_m)  # drawn at the model's raster
+    instance = ProblemInstance(instance.world, instance.parameters, observation)
     for method in ("dcil", "hybrid", "qp"):
         try:
             plan = make_planner(method, policy=policy).plan(instance)
