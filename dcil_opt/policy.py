@@ -173,9 +173,15 @@ def normalisation_from(nlp: TrajectoryNLP, method: str, images: np.ndarray, meas
                        targets: np.ndarray, parameters: np.ndarray) -> dict[str, np.ndarray]:
     """Image scale, measurement mean / std and the output scale (ego-frame spread of the targets
     for IL/SL)."""
+    # The image scale: 255 for uint8 images in 0-255 (RGB rasters); 1 for float images and for uint8
+    # ones holding only 0 and 1 (occupancy stored compactly), so that training shows the network the
+    # values of the float rasters a planner passes. Read chunk by chunk: the images may be a memory
+    # map larger than RAM, and an RGB raster shows values above 1 in its first chunk.
+    chunks = (images[start:start + 1024] for start in range(0, len(images), 1024))
+    rgb = images.dtype == np.uint8 and any(chunk.max(initial=0) > 1 for chunk in chunks)
     std = measurements.std(axis=0)
     normalisation = {"measurement_mean": measurements.mean(axis=0), "measurement_std": np.where(std > 1e-6, std, 1.0),
-                     "image_scale": np.array(255.0 if images.dtype == np.uint8 else 1.0)}
+                     "image_scale": np.array(255.0 if rgb else 1.0)}
     if method in TRAJECTORY_METHODS:
         states, controls = nlp.variables.split(targets)
         initial = parameters[:, nlp.parameters.slice("initial_state")]

@@ -92,7 +92,10 @@ class TrainingConfig:
 
 
 def _tensors(data: TrainingData, index: np.ndarray, device: str) -> tuple[torch.Tensor, ...]:
-    image = torch.as_tensor(data.images[index], device=device)
+    # Images may be stored compactly (uint8, memory-mapped): only this batch is read, moved to the
+    # device as stored (a quarter of the bytes) and made float32 there; the policy then divides by
+    # its image scale, so the network sees what it would of float images.
+    image = torch.as_tensor(data.images[index], device=device).to(torch.float32)
     return (image, torch.as_tensor(data.measurements[index], dtype=torch.float32, device=device),
             torch.as_tensor(data.parameters[index], dtype=torch.float64, device=device),
             torch.as_tensor(data.targets[index], dtype=torch.float64, device=device))

@@ -35,7 +35,7 @@ from .raster import DRIVING_RASTER, RasterSpec, bev_raster, occupancy_raster
 from .robot import RobotEnvironment, RobotEpisodeConfig, generate_robot_episode
 from .simulator import Decision, SimulatorConfig, run_episode
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: training images stored as uint8 (no data set or image file of format 1 is reused)
 SPLIT_FRACTIONS = (10 / 12, 1 / 12, 1 / 12)  # paper: 83.3 / 8.3 / 8.3 %, by episode
 
 
@@ -182,15 +182,23 @@ class Dataset:
     def episodes(self) -> np.ndarray:
         return self._arrays["episode"]
 
+    @property
+    def image_shape(self) -> tuple[int, int, int]:
+        """``(channels, size, size)`` of :meth:`image`: occupancy 1 channel, BEV 3 (RGB)."""
+        size = self.spec.raster_spec.size_px
+        return (1 if self.spec.world == "robot" else 3), size, size
+
     def image(self, index: int) -> np.ndarray:
-        """The sample's raster, rendered from the stored scene."""
+        """The sample's raster ``(C, S, S)`` uint8, rendered from the stored scene: occupancy 0/1
+        (robot) or RGB 0-255 (driving). uint8 is the training images' storage (a quarter of the
+        robot's float32 raster, exactly); they become float32 batch by batch for the network."""
         spec, world = self.spec, self._world()
         p = self.parameters[index]
         state = p[world.nlp().parameters.slice("initial_state")]
         episode = int(self.episodes[index])
         if spec.world == "robot":
             start, stop = self._obstacle_offsets[episode], self._obstacle_offsets[episode + 1]
-            return occupancy_raster(self._obstacles[start:stop], state, spec.raster_spec)
+            return occupancy_raster(self._obstacles[start:stop], state, spec.raster_spec).astype(np.uint8)
         env = self._environment(episode)
         env.place_at(float(self._arrays["arclength"][index]))
         return bev_raster(env, state, float(self._arrays["time_s"][index]), spec.raster_spec)

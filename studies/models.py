@@ -28,7 +28,10 @@ from sims.datasets import Dataset, DatasetSpec, DatasetSplits, build_dataset
 
 from .profiles import TrainingSetup, observation_spec
 
-MODEL_FORMAT = 1
+# 2: trained on uint8 images (memory-mapped); no model trained on the float32 image files is reused.
+MODEL_FORMAT = 2
+IMAGE_FORMAT = 2  # in the image files' names: 2 is uint8 (1 was float32 for the robot)
+RENDER_CHUNK_BYTES = 32 * 2**20  # images rendered per chunk: at most this many bytes of them in RAM
 DEFAULT_CACHE = Path(os.environ.get("DCIL_OPT_CACHE", ".dcil-cache"))  # shared by every study and studies.train
 
 
@@ -79,22 +82,45 @@ def prepare_training_data(spec: DatasetSpec, cache: Path, progress: bool = False
 
 
 def rendered_data(dataset: Dataset, split: str, cache: Path, progress: bool = False) -> TrainingData:
-    """A split as training arrays; its images are rendered once and kept in the cache."""
-    path = Path(cache) / "images" / f"{dataset.key}-{split}.npy"
-    images = None
-    if path.exists():
-        try:
-            images = np.load(path)
-        except (OSError, ValueError, EOFError):
-            images = None  # damaged: render again
-        if images is not None and len(images) != len(dataset):
-            images = None
+    """A split as training arrays. Its images are rendered once into the cache, one uint8 ``.npy``
+    per split (occupancy 0/1, BEV RGB 0-255), and memory-mapped read-only from there: training
+    reads a batch (and makes it float32) only when the network takes it, so the process holds the
+    pages in use rather than the split."""
+    path = Path(cache) / "images" / f"{dataset.key}-{split}-images{IMAGE_FORMAT}.npy"
+    images = _stored_images(path, dataset)
     if images is None:
-        images = np.stack([dataset.image(i) for i in tqdm(range(len(dataset)), desc=f"render {split}",
-                                                           disable=not progress, leave=False)])
-        with atomic_path(path) as temporary, open(temporary, "wb") as stream:
-            np.save(stream, images)
+        _render_images(dataset, path, f"render {split}", progress)
+        images = np.load(path, mmap_mode="r")
     return TrainingData(images, dataset.measurements, dataset.parameters, dataset.targets)
+
+
+def _stored_images(path: Path, dataset: Dataset) -> np.ndarray | None:
+    """The memory-mapped images of ``dataset`` at ``path``; None when missing or not of this split
+    (damaged, partial, another shape or type)."""
+    try:
+        images = np.load(path, mmap_mode="r")
+    except (OSError, ValueError, EOFError):
+        return None
+    if images.dtype != np.uint8 or images.shape != (len(dataset), *dataset.image_shape):
+        return None
+    return images
+
+
+def _render_images(dataset: Dataset, path: Path, description: str, progress: bool) -> None:
+    """Render every image of ``dataset`` into ``path`` atomically, chunk by chunk straight into the
+    file (a memory-mapped ``.npy``), so no more than a chunk of images is ever in RAM."""
+    shape = (len(dataset), *dataset.image_shape)
+    chunk = max(1, RENDER_CHUNK_BYTES // int(np.prod(shape[1:])))
+    bar = tqdm(total=len(dataset), desc=description, disable=not progress, leave=False)
+    with atomic_path(path) as temporary:
+        stored = np.lib.format.open_memmap(temporary, mode="w+", dtype=np.uint8, shape=shape)
+        for start in range(0, len(dataset), chunk):
+            stop = min(start + chunk, len(dataset))
+            stored[start:stop] = np.stack([dataset.image(i) for i in range(start, stop)])
+            bar.update(stop - start)
+        stored.flush()
+        del stored  # closes the mapping before the rename
+    bar.close()
 
 
 def train_job(job: TrainingJob) -> TrainedModel:

@@ -1,0 +1,71 @@
+"""Training images in the model cache: uint8, memory-mapped, rendered in chunks, scaled as before."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dcil_opt import DrivingWorld, RobotWorld
+from dcil_opt.policy import normalisation_from
+from dcil_opt.training import TrainingData, _tensors
+from sims.datasets import Dataset, DatasetSpec, build_dataset
+from sims.raster import RasterSpec, occupancy_raster
+from studies import models
+
+SPECS = {
+    "robot": DatasetSpec("robot", n_episodes=3, sample_every=4, raster=RasterSpec(size_px=24, px_per_m=24 / 12.8)),
+    "driving": DatasetSpec("driving", n_episodes=3, sample_every=8, route_length_m=60.0,
+                           raster=RasterSpec(size_px=32, px_per_m=32 / 38.4, ego_row=32 * (1 - 40 / 192))),
+}
+
+
+@pytest.fixture(scope="module")
+def splits(tmp_path_factory):
+    cache = tmp_path_factory.mktemp("data")
+    return {world: build_dataset(spec, cache) for world, spec in SPECS.items()}
+
+
+@pytest.mark.parametrize("world", sorted(SPECS))
+def test_images_are_stored_as_uint8_memory_mapped_and_read_back_without_rendering(world, splits, tmp_path,
+                                                                                  monkeypatch):
+    split = splits[world].train
+    per_sample = int(np.prod(split.image_shape))
+    monkeypatch.setattr(models, "RENDER_CHUNK_BYTES", 3 * per_sample + 1)  # several chunks of 3
+    data = models.rendered_data(split, "train", tmp_path)
+    images = data.images
+    assert isinstance(images, np.memmap) and not images.flags.writeable
+    assert images.dtype == np.uint8 and images.shape == (len(split), *split.image_shape) and len(split) > 3
+    np.testing.assert_array_equal(images, np.stack([split.image(i) for i in range(len(split))]))
+    assert [path.name for path in (tmp_path / "images").iterdir()] == [f"{split.key}-train-images2.npy"]
+    monkeypatch.setattr(Dataset, "image", lambda self, index: pytest.fail("rendered again"))
+    np.testing.assert_array_equal(models.rendered_data(split, "train", tmp_path).images, images)
+
+
+def test_a_damaged_image_file_is_rendered_again(splits, tmp_path):
+    split = splits["robot"].train
+    first = np.array(models.rendered_data(split, "train", tmp_path).images)
+    path = tmp_path / "images" / f"{split.key}-train-images2.npy"
+    path.write_bytes(path.read_bytes()[:-100])  # a partial file
+    np.testing.assert_array_equal(models.rendered_data(split, "train", tmp_path).images, first)
+
+
+def test_the_robot_network_sees_the_values_of_float_occupancy_and_the_driving_network_of_rgb(splits, tmp_path):
+    robot = models.rendered_data(splits["robot"].train, "train", tmp_path)
+    split = splits["robot"].train
+    nlp = RobotWorld().nlp()
+    state = nlp.parameters.slice("initial_state")
+    floats = np.stack([occupancy_raster(split._obstacles[split._obstacle_offsets[e]:split._obstacle_offsets[e + 1]],
+                                        split.parameters[i, state], split.spec.raster_spec)
+                       for i, e in enumerate(split.episodes)])
+    np.testing.assert_array_equal(robot.images, floats)  # 0/1 either way
+    float_data = TrainingData(floats, robot.measurements, robot.parameters, robot.targets)
+    as_float = normalisation_from(nlp, "dcil", floats, robot.measurements, robot.targets, robot.parameters)
+    as_uint8 = normalisation_from(nlp, "dcil", robot.images, robot.measurements, robot.targets, robot.parameters)
+    assert float(as_uint8["image_scale"]) == float(as_float["image_scale"]) == 1.0
+    index = np.array([2, 0, 1])
+    batch, float_batch = _tensors(robot, index, "cpu")[0], _tensors(float_data, index, "cpu")[0]
+    assert batch.dtype == float_batch.dtype and bool((batch == float_batch).all())
+    driving = models.rendered_data(splits["driving"].train, "train", tmp_path)
+    scale = normalisation_from(DrivingWorld().nlp(), "dcil", driving.images, driving.measurements, driving.targets,
+                               driving.parameters)["image_scale"]
+    assert float(scale) == 255.0 and driving.images.max() > 1
