@@ -1,8 +1,11 @@
 """Training (paper Algorithm 1) for every learned method from one configuration; checkpoints.
 
 Deterministic on the CPU for a seed: seeded initialisation, a seeded batch order, deterministic
-algorithms. The best epoch by validation loss is kept. A checkpoint holds everything needed to
-rebuild the planner (policy config, normalisation, the world's structure) and the training log.
+algorithms. The learning rate follows a cosine over the epoch budget, training stops early when the
+validation loss has not improved for a while, and the best epoch by validation loss is kept. A
+checkpoint holds everything needed to rebuild the planner (policy config, normalisation, the
+world's structure) and the training log; the log's wall-clock entries are the keys that say "time"
+or "timing" (:data:`TIMING_KEYS`), everything else in it is the same for the same seed.
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import pickle
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +32,9 @@ from .worlds import WORLDS, World
 
 # 2: the observation spec (raster, measurement) is stored beside the policy config.
 CHECKPOINT_FORMAT = 2
+SCHEDULES = ("cosine", "constant")
+# Wall-clock entries of the training log (seconds; samples per second): they differ between runs.
+TIMING_KEYS = ("epoch_time_s", "timing_samples_per_s")
 
 
 @dataclass(frozen=True)
@@ -64,6 +71,17 @@ class TrainingConfig:
     device: str = "cpu"
     progress: bool = True
     measurement_inputs: tuple[int, ...] | None = None  # entries of the measurement the network sees; None: all
+    # "cosine": the learning rate falls from learning_rate to learning_rate * final_learning_rate_fraction
+    # over the optimiser steps of all `epochs` (one step per batch); "constant": learning_rate throughout.
+    # Cosine rather than ReduceLROnPlateau: it depends on the step count only, so every method runs
+    # the same schedule over the same budget, whatever its (small, noisy) validation set says, and
+    # early stopping alone reads the validation loss.
+    learning_rate_schedule: str = "cosine"
+    final_learning_rate_fraction: float = 0.01  # [-], the cosine's last rate over learning_rate
+    # Epochs without a lower validation loss before training stops (the best epoch is restored
+    # either way); None: train all `epochs`. 10 rarely fires in the 2-15 epochs of the smaller
+    # profiles and cuts the paper profile's plateaus.
+    early_stopping_patience: int | None = 10
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size"):
@@ -71,6 +89,15 @@ class TrainingConfig:
                 raise ValueError(f"TrainingConfig.{name} must be >= 1, got {getattr(self, name)!r}")
         if not self.learning_rate > 0:
             raise ValueError(f"TrainingConfig.learning_rate must be > 0, got {self.learning_rate!r}")
+        if self.learning_rate_schedule not in SCHEDULES:
+            raise ValueError(f"TrainingConfig.learning_rate_schedule must be one of {SCHEDULES}, "
+                             f"got {self.learning_rate_schedule!r}")
+        if not 0 <= self.final_learning_rate_fraction <= 1:
+            raise ValueError("TrainingConfig.final_learning_rate_fraction must be in [0, 1], "
+                             f"got {self.final_learning_rate_fraction!r}")
+        patience = self.early_stopping_patience
+        if patience is not None and (isinstance(patience, bool) or not isinstance(patience, int) or patience < 1):
+            raise ValueError(f"TrainingConfig.early_stopping_patience must be None or an integer >= 1, got {patience!r}")
         if self.measurement_inputs is not None and (
                 not self.measurement_inputs or len(set(self.measurement_inputs)) != len(self.measurement_inputs)):
             raise ValueError("TrainingConfig.measurement_inputs must be None or distinct indices, "
@@ -138,20 +165,35 @@ def train(world: World, config: TrainingConfig, train_data: TrainingData,
 
 def _train(world: World, config: TrainingConfig, train_data: TrainingData,
            validation_data: TrainingData) -> tuple[Policy, list[dict[str, float]]]:
+    # No augmentation. Flipping the driving BEV turns right-hand into left-hand traffic. The robot's
+    # heading-up occupancy raster could be mirrored left-right exactly, but only together with its
+    # world-frame labels: y, x_init's frame, the goal, obstacles and reference states in p reflected
+    # about the heading line, heading phi -> 2 phi_0 - phi, omega and theta_goal negated in y, p and
+    # the measurement. That is world- and raster-specific knowledge this generic loop does not have
+    # (no World method mirrors a sample), and a mirror that misses one block corrupts labels silently.
     torch.manual_seed(config.seed)
     nlp = world.nlp()
     normalisation = normalisation_from(nlp, config.method, train_data.images, train_data.measurements,
                                        train_data.targets, train_data.parameters)
     policy = Policy(world, config.policy_config(nlp, train_data), normalisation).to(config.device)
     optimiser = torch.optim.Adam(policy.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+    size = len(train_data.images)
+    steps_per_epoch = size // config.batch_size + (size % config.batch_size >= 2)  # a last batch of one is skipped
+    schedule = None
+    if config.learning_rate_schedule == "cosine":
+        schedule = torch.optim.lr_scheduler.CosineAnnealingLR(
+            optimiser, T_max=max(config.epochs * steps_per_epoch, 1),
+            eta_min=config.learning_rate * config.final_learning_rate_fraction)
     rng = np.random.default_rng(config.seed)
     log: list[dict[str, float]] = []
-    best_state, best_loss = None, np.inf
+    best_state, best_loss, best_epoch = None, np.inf, 0
     epochs = tqdm(range(config.epochs), desc=f"train {config.method}", disable=not config.progress, leave=False)
     for epoch in epochs:
+        started = time.perf_counter()
         policy.train()
-        order = rng.permutation(len(train_data.images))
-        running, batches = 0.0, 0
+        order = rng.permutation(size)
+        learning_rate = optimiser.param_groups[0]["lr"]
+        running, batches, samples = 0.0, 0, 0
         for start in range(0, len(order), config.batch_size):
             index = order[start:start + config.batch_size]
             if len(index) < 2:
@@ -162,14 +204,23 @@ def _train(world: World, config: TrainingConfig, train_data: TrainingData,
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
-            running, batches = running + float(loss.detach()), batches + 1
+            if schedule is not None:
+                schedule.step()
+            running, batches, samples = running + float(loss.detach()), batches + 1, samples + len(index)
+        training_s = time.perf_counter() - started
         metrics = evaluate(policy, validation_data, device=config.device)
         log.append({"epoch": float(epoch + 1), "train_loss": running / max(batches, 1),
-                    **{f"val_{k}": v for k, v in metrics.items()}})
+                    "learning_rate": learning_rate,  # of the epoch's first step
+                    **{f"val_{k}": v for k, v in metrics.items()},
+                    "epoch_time_s": time.perf_counter() - started,  # training and validation
+                    "timing_samples_per_s": samples / training_s})  # training steps only
         epochs.set_postfix(val_loss=f"{metrics['loss']:.3f}")
         if metrics["loss"] < best_loss:
-            best_loss = metrics["loss"]
+            best_loss, best_epoch = metrics["loss"], epoch
             best_state = {k: v.detach().clone() for k, v in policy.state_dict().items()}
+        elif config.early_stopping_patience is not None and epoch - best_epoch >= config.early_stopping_patience:
+            break
+    epochs.close()
     if best_state is not None:
         policy.load_state_dict(best_state)
     policy.eval()
