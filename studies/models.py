@@ -142,8 +142,11 @@ def trained_model(setup: TrainingSetup, cache: Path, progress: bool = False) -> 
             pass  # damaged: retrain below
     if len(splits.train) < 2 or len(splits.validation) < 1:
         raise ValueError(f"profile: data set {splits.key} is too small to train on")
-    # One thread whatever the executor: the same seed then gives the same weights in a worker
-    # process as in this one.
+    # One thread whatever the executor, even with cores to spare: the same seed then gives the same
+    # weights in a worker process as in this one. Two intra-op threads would not: they sum the conv
+    # weight and bias gradients and BatchNorm1d's statistics in another order (measured for LeNet
+    # and ResNet: after two smoke epochs the weights differ by up to 1e-2), and results.json would
+    # depend on how many jobs were left.
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
