@@ -18,8 +18,9 @@ import hashlib
 import json
 import zipfile
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache, partial
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -231,15 +232,21 @@ def split_episodes(episode_ids: np.ndarray, seed: int) -> tuple[np.ndarray, np.n
     return ids[:n_train], ids[n_train:n_train + n_val], ids[n_train + n_val:]
 
 
-def build_dataset(spec: DatasetSpec, cache_dir: str | Path,
-                  progress: Callable[[int, int], None] | None = None) -> DatasetSplits:
-    """Load the data set from the cache, or roll the experts out and store it."""
+EpisodeMap = Callable[[Callable[[int], Any], Sequence[int]], list]
+
+
+def build_dataset(spec: DatasetSpec, cache_dir: str | Path, progress: Callable[[int, int], None] | None = None,
+                  map_episodes: EpisodeMap | None = None) -> DatasetSplits:
+    """Load the data set from the cache, or roll the experts out and store it. ``map_episodes``
+    maps a function over the episode indices and returns the results in order (e.g. a study's
+    executor, in parallel); None runs them here one after another, reporting ``progress``. Every
+    episode is seeded from the spec and its index alone, so the data set is the same either way."""
     cache_dir = Path(cache_dir)
     key = spec.key()
     arrays = _load_verified(cache_dir, key)
     hit = arrays is not None
     if arrays is None:
-        arrays = _build_arrays(spec, progress)
+        arrays = _build_arrays(spec, progress, map_episodes)
         _store(cache_dir, key, arrays)
     if arrays["parameters"].shape[0] == 0:
         raise ValueError(f"data set {key}: no expert episode reached its goal; nothing to learn from")
@@ -248,19 +255,47 @@ def build_dataset(spec: DatasetSpec, cache_dir: str | Path,
     return DatasetSplits(make(train), make(validation), make(test), key, hit)
 
 
-def _build_arrays(spec: DatasetSpec, progress) -> dict[str, np.ndarray]:
+def cached_split(spec: DatasetSpec, cache_dir: str | Path, episode_ids: Sequence[int]) -> Dataset:
+    """The samples of episodes ``episode_ids`` of a data set already in the cache (e.g. a split,
+    rebuilt in a worker process from ``np.unique(split.episodes)``); loaded once per process."""
+    arrays = _cached_arrays(spec, str(cache_dir))
+    return Dataset(spec, arrays, np.asarray(episode_ids), spec.key())
+
+
+@lru_cache(maxsize=4)
+def _cached_arrays(spec: DatasetSpec, cache_dir: str) -> dict[str, np.ndarray]:
+    arrays = _load_verified(Path(cache_dir), spec.key())
+    if arrays is None:
+        raise FileNotFoundError(f"data set {spec.key()} is not (or no longer) in the cache {cache_dir!r}")
+    return arrays
+
+
+def episode_samples(spec: DatasetSpec, i: int) -> tuple[dict[str, np.ndarray] | None, np.ndarray | None]:
+    """Episode ``i`` of the data set rolled out: its samples (None when the expert did not reach
+    the goal) and, for the robot, its obstacles (None for driving)."""
+    env, expert = _episode(spec, i)
+    samples = _rollout_samples(env, expert, spec.sample_every)
+    return samples, (env.episode.obstacles if spec.world == "robot" else None)
+
+
+def _build_arrays(spec: DatasetSpec, progress, map_episodes: EpisodeMap | None) -> dict[str, np.ndarray]:
+    run = partial(episode_samples, spec)  # picklable, for executors
+    if map_episodes is not None:
+        results = map_episodes(run, list(range(spec.n_episodes)))
+    else:
+        results = []
+        for i in range(spec.n_episodes):
+            results.append(run(i))
+            if progress is not None:
+                progress(i + 1, spec.n_episodes)
     chunks, obstacles, offsets = [], [], [0]
-    for i in range(spec.n_episodes):
-        env, expert = _episode(spec, i)
-        chunk = _rollout_samples(env, expert, spec.sample_every)
-        if spec.world == "robot":
-            obstacles.append(env.episode.obstacles)
-            offsets.append(offsets[-1] + len(env.episode.obstacles))
+    for i, (chunk, episode_obstacles) in enumerate(results):
+        if episode_obstacles is not None:
+            obstacles.append(episode_obstacles)
+            offsets.append(offsets[-1] + len(episode_obstacles))
         if chunk is not None:
             chunk["episode"] = np.full(len(chunk["parameters"]), i)
             chunks.append(chunk)
-        if progress is not None:
-            progress(i + 1, spec.n_episodes)
     if not chunks:
         return {"parameters": np.zeros((0, 0)), "episode": np.zeros(0, int)}
     arrays = {name: np.concatenate([c[name] for c in chunks]) for name in chunks[0]}

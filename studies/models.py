@@ -24,14 +24,18 @@ from dcil_opt import DrivingWorld, RobotWorld, World
 from dcil_opt.atomic import atomic_path
 from dcil_opt.policy import Policy
 from dcil_opt.training import CHECKPOINT_FORMAT, TrainingConfig, TrainingData, load_checkpoint, save_checkpoint, train
-from sims.datasets import Dataset, DatasetSpec, DatasetSplits, build_dataset
+from sims.datasets import Dataset, DatasetSpec, DatasetSplits, build_dataset, cached_split
 
+from .executors import Executor
 from .profiles import TrainingSetup, observation_spec
 
 # 2: trained on uint8 images (memory-mapped); no model trained on the float32 image files is reused.
 MODEL_FORMAT = 2
 IMAGE_FORMAT = 2  # in the image files' names: 2 is uint8 (1 was float32 for the robot)
 RENDER_CHUNK_BYTES = 32 * 2**20  # images rendered per chunk: at most this many bytes of them in RAM
+# Smaller splits render here even with an executor: starting a worker pool takes seconds, about
+# what rendering this many images (~0.5 ms each) takes.
+PARALLEL_RENDER_MIN = 5000
 DEFAULT_CACHE = Path(os.environ.get("DCIL_OPT_CACHE", ".dcil-cache"))  # shared by every study and studies.train
 
 
@@ -70,26 +74,34 @@ class TrainingJob:
     cache: str
 
 
-def prepare_training_data(spec: DatasetSpec, cache: Path, progress: bool = False) -> DatasetSplits:
+def prepare_training_data(spec: DatasetSpec, cache: Path, progress: bool = False,
+                          executor: Executor | None = None) -> DatasetSplits:
     """Build (or load) the data set and render (or load) its training and validation images, so
-    that training jobs running in parallel find everything in the cache."""
-    bar = tqdm(total=spec.n_episodes, desc=f"{spec.world} expert episodes", disable=not progress, leave=False)
-    splits = build_dataset(spec, cache, lambda done, total: bar.update(done - bar.n))
-    bar.close()
+    that training jobs running in parallel find everything in the cache. With ``executor``, the
+    expert episodes and the image chunks run on it; the data are the same as without."""
+    description = f"{spec.world} expert episodes"
+    if executor is None:
+        bar = tqdm(total=spec.n_episodes, desc=description, disable=not progress, leave=False)
+        splits = build_dataset(spec, cache, lambda done, total: bar.update(done - bar.n))
+        bar.close()
+    else:
+        splits = build_dataset(spec, cache, map_episodes=lambda run, episodes: executor.map(run, episodes, description))
     for split, name in ((splits.train, "train"), (splits.validation, "validation")):
-        rendered_data(split, name, Path(cache), progress)
+        rendered_data(split, name, Path(cache), progress, executor)
     return splits
 
 
-def rendered_data(dataset: Dataset, split: str, cache: Path, progress: bool = False) -> TrainingData:
+def rendered_data(dataset: Dataset, split: str, cache: Path, progress: bool = False,
+                  executor: Executor | None = None) -> TrainingData:
     """A split as training arrays. Its images are rendered once into the cache, one uint8 ``.npy``
     per split (occupancy 0/1, BEV RGB 0-255), and memory-mapped read-only from there: training
     reads a batch (and makes it float32) only when the network takes it, so the process holds the
-    pages in use rather than the split."""
+    pages in use rather than the split. With ``executor``, a large split renders in chunks on it
+    (the data set must be in ``cache``, where the workers read it)."""
     path = Path(cache) / "images" / f"{dataset.key}-{split}-images{IMAGE_FORMAT}.npy"
     images = _stored_images(path, dataset)
     if images is None:
-        _render_images(dataset, path, f"render {split}", progress)
+        _render_images(dataset, path, Path(cache), f"render {split}", progress, executor)
         images = np.load(path, mmap_mode="r")
     return TrainingData(images, dataset.measurements, dataset.parameters, dataset.targets)
 
@@ -106,21 +118,56 @@ def _stored_images(path: Path, dataset: Dataset) -> np.ndarray | None:
     return images
 
 
-def _render_images(dataset: Dataset, path: Path, description: str, progress: bool) -> None:
+@dataclass(frozen=True)
+class RenderChunk:
+    """Images ``start:stop`` of the split of ``episodes`` of a cached data set, written into the
+    image file being made at ``path`` (a picklable task for the executors)."""
+
+    spec: DatasetSpec
+    cache: str
+    episodes: tuple[int, ...]
+    path: str
+    start: int
+    stop: int
+
+
+def render_chunk(task: RenderChunk) -> None:
+    """Render a chunk in a worker: the split is rebuilt from the cache, the images written in place."""
+    _write_chunk(cached_split(task.spec, task.cache, task.episodes), task.path, task.start, task.stop)
+
+
+def _write_chunk(dataset: Dataset, path: str, start: int, stop: int) -> None:
+    stored = np.lib.format.open_memmap(path, mode="r+")
+    stored[start:stop] = np.stack([dataset.image(i) for i in range(start, stop)])
+    stored.flush()
+    del stored  # unmapped before the file is renamed
+
+
+def _render_images(dataset: Dataset, path: Path, cache: Path, description: str, progress: bool,
+                   executor: Executor | None) -> None:
     """Render every image of ``dataset`` into ``path`` atomically, chunk by chunk straight into the
     file (a memory-mapped ``.npy``), so no more than a chunk of images is ever in RAM."""
     shape = (len(dataset), *dataset.image_shape)
     chunk = max(1, RENDER_CHUNK_BYTES // int(np.prod(shape[1:])))
-    bar = tqdm(total=len(dataset), desc=description, disable=not progress, leave=False)
+    parallel = (executor is not None and executor.kind != "serial" and executor.workers > 1
+                and len(dataset) >= PARALLEL_RENDER_MIN)
+    if parallel:  # a few chunks per worker, to balance them
+        chunk = min(chunk, max(1, -(-len(dataset) // (4 * executor.workers))))
+    starts = range(0, len(dataset), chunk)
     with atomic_path(path) as temporary:
-        stored = np.lib.format.open_memmap(temporary, mode="w+", dtype=np.uint8, shape=shape)
-        for start in range(0, len(dataset), chunk):
-            stop = min(start + chunk, len(dataset))
-            stored[start:stop] = np.stack([dataset.image(i) for i in range(start, stop)])
-            bar.update(stop - start)
-        stored.flush()
-        del stored  # closes the mapping before the rename
-    bar.close()
+        # The file sized and its header written (the map is closed at once); chunks go in in place.
+        np.lib.format.open_memmap(temporary, mode="w+", dtype=np.uint8, shape=shape).flush()
+        if parallel:
+            episodes = tuple(np.unique(dataset.episodes).tolist())
+            tasks = [RenderChunk(dataset.spec, str(cache), episodes, temporary, start, min(start + chunk, len(dataset)))
+                     for start in starts]
+            executor.map(render_chunk, tasks, description)
+        else:
+            bar = tqdm(total=len(dataset), desc=description, disable=not progress, leave=False)
+            for start in starts:
+                _write_chunk(dataset, temporary, start, min(start + chunk, len(dataset)))
+                bar.update(min(chunk, len(dataset) - start))
+            bar.close()
 
 
 def train_job(job: TrainingJob) -> TrainedModel:

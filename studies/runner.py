@@ -140,10 +140,11 @@ class StudyRun:
 
     def train(self, setups: Sequence[TrainingSetup]) -> list[TrainedModel]:
         """Trained models of ``setups`` (from the cache where they are there): data sets and their
-        images are prepared first, here; the training jobs then run on the executor."""
+        images are prepared first (expert episodes and image chunks on the executor); the training
+        jobs then run on the executor."""
         with self.phase("data"):
             for spec in dict.fromkeys(s.dataset for s in setups):
-                prepare_training_data(spec, self.options.cache, self.options.progress)
+                prepare_training_data(spec, self.options.cache, self.options.progress, self.executor)
         with self.phase("training"):
             jobs = [TrainingJob(setup, str(self.options.cache)) for setup in setups]
             return self.executor.map(train_job, jobs, "training")

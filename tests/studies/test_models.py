@@ -1,4 +1,5 @@
-"""Training images in the model cache: uint8, memory-mapped, rendered in chunks, scaled as before."""
+"""Training data in the model cache: uint8 images, memory-mapped, rendered in chunks, scaled as before;
+episodes and image chunks on an executor."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from dcil_opt.training import TrainingData, _tensors
 from sims.datasets import Dataset, DatasetSpec, build_dataset
 from sims.raster import RasterSpec, occupancy_raster
 from studies import models
+from studies.executors import Executor
 
 SPECS = {
     "robot": DatasetSpec("robot", n_episodes=3, sample_every=4, raster=RasterSpec(size_px=24, px_per_m=24 / 12.8)),
@@ -69,3 +71,18 @@ def test_the_robot_network_sees_the_values_of_float_occupancy_and_the_driving_ne
     scale = normalisation_from(DrivingWorld().nlp(), "dcil", driving.images, driving.measurements, driving.targets,
                                driving.parameters)["image_scale"]
     assert float(scale) == 255.0 and driving.images.max() > 1
+
+
+@pytest.mark.slow
+def test_episodes_and_image_chunks_on_a_process_pool_give_the_serial_data(splits, tmp_path, monkeypatch):
+    spec = SPECS["robot"]
+    serial = splits["robot"]
+    monkeypatch.setattr(models, "PARALLEL_RENDER_MIN", 1)  # render even this small split on the pool
+    parallel = models.prepare_training_data(spec, tmp_path, executor=Executor("process", workers=2, progress=False))
+    for name in ("train", "validation", "test"):
+        a, b = getattr(serial, name), getattr(parallel, name)
+        for field in ("parameters", "measurements", "targets", "episodes"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+    # The chunks written by the workers: the serial rendering, image for image.
+    images = models.rendered_data(parallel.train, "train", tmp_path).images
+    np.testing.assert_array_equal(images, np.stack([serial.train.image(i) for i in range(len(serial.train))]))
