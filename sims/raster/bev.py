@@ -81,7 +81,7 @@ def _draw_world_raster(static: StaticLayers, px_per_m: float) -> _WorldRaster:
     cols, rows = np.ceil((upper + border - origin) * px_per_m).astype(int)
     raster = _WorldRaster(np.zeros((rows, cols), dtype=np.uint8), origin, px_per_m)
     for layer in ("road", "lane_marking"):
-        for shape in getattr(static, layer):  # one shape at a time: each fill visits its own box only
+        for shape in getattr(static, layer):  # one shape at a time: the fill's buffers hold one box
             _paint_shapes(raster.labels, ((shape, _LABEL[layer]),), raster.to_grid, px_per_m)
     raster.labels.flags.writeable = False
     return raster
