@@ -35,10 +35,10 @@ BACKENDS = ("auto", "generated", "autograd")
 
 # "auto" takes the generated path on the CPU when one sample's correction is at most this many
 # CasADi instructions. The CasADi VM costs ~3 ns per instruction and sample, torch's batched graph
-# mostly per operation, so the generated path wins on small NLPs and loses on large ones. Batch 64,
-# one core: the robot's (9.0e3 instructions) forward + backward 5.4 ms generated, 26 ms autograd;
-# the driving one's (1.05e6, 10 segments x 2 boundaries x 80 circle positions in the lane corridor)
-# 490 ms generated, 300 ms autograd. Interpolated, the two break even near 3e5.
+# mostly per operation, so the generated path wins on small NLPs and loses on large ones. Forward +
+# backward of the five steps at batch 64 on one core, generated over autograd time: the robot's
+# (9.0e3 instructions) 0.2-0.25, the driving one's (1.05e6: 10 segments x 2 boundaries x 80 circle
+# positions in the lane corridor) 1.6-2.3. Interpolated, the two break even at 2e5-3e5.
 GENERATED_INSTRUCTION_LIMIT = 100_000
 
 

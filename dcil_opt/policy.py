@@ -19,7 +19,7 @@ import torch
 from torch import nn
 
 from .constraints import ControlBounds
-from .correction import CorrectionConfig, alpha_vector, complete, correct
+from .correction import CorrectionConfig, alpha_vector, complete, correct, generated_completion, generated_correction
 from .losses import SoftLossConfig, soft_loss
 from .networks import NetworkConfig, PlanningNetwork
 from .observation import ObservationSpec
@@ -142,8 +142,12 @@ class Policy(nn.Module):
             states = torch.cat([initial_state[..., None, :], ego_to_world(local, initial_state)], dim=-2)
             return nlp.variables.join(states, controls, TORCH)
         controls = self.bounded_controls(raw, p.dtype)
-        if correct_now:
-            controls = correct(nlp, controls, p, self.config.correction, create_graph=create_graph)
+        if not correct_now:
+            return complete(nlp, initial_state, controls)
+        fast = generated_correction(nlp, self.config.correction, p.device)
+        if fast is not None:  # the same numbers from generated CasADi functions, no torch graph of the steps
+            return generated_completion(fast, controls if create_graph else controls.detach(), p)
+        controls = correct(nlp, controls, p, self.config.correction, create_graph=create_graph)
         return complete(nlp, initial_state, controls)
 
     def bounded_controls(self, raw: torch.Tensor, dtype: torch.dtype = torch.float64) -> torch.Tensor:
