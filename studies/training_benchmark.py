@@ -1,0 +1,112 @@
+"""Training throughput per method: ``python -m studies.training_benchmark``.
+
+Prints the samples per second one core trains (forward, loss, backward and Adam step, as
+:func:`dcil_opt.training.train` runs them) for il, sl, dkm and dcil in both worlds, with the
+default profile's networks and image sizes; DCIL's ratio to IL against the target of 0.8 (issue
+"Training a PyTorch researcher would call proper"); and DCIL with the generated correction
+gradient against the autograd one, whichever of the two ``backend="auto"`` picks. Measures, never
+asserts: the figures depend on the machine and on what else runs on it.
+
+The samples are the smoke data set's p, targets and measurements (built in a few seconds, or taken
+from the cache), repeated to ``--samples``, with random images of the default profile's size: the
+network's cost does not depend on what the image shows, nor the correction's on which constraints
+are active (both evaluate every row).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from dcil_opt import DrivingWorld, RobotWorld, World
+from dcil_opt.correction import generated_correction
+from dcil_opt.training import TrainingConfig, TrainingData, train
+from sims.datasets import build_dataset
+
+from .models import DEFAULT_CACHE
+from .profiles import training_setup
+
+METHODS = ("il", "sl", "dkm", "dcil")
+TARGET = 0.8  # DCIL samples/s over IL's, one core
+
+
+def benchmark_data(world: str, samples: int, cache: Path, seed: int = 0) -> TrainingData:
+    """``samples`` training samples of ``world``: smoke labels, images of the default size."""
+    splits = build_dataset(training_setup(world, "dcil", "smoke", seed).dataset, cache)
+    source = splits.train
+    index = np.arange(samples) % len(source)
+    size = training_setup(world, "dcil", "default").dataset.raster_spec.size_px
+    rng = np.random.default_rng(seed)
+    if world == "robot":  # occupancy 0/1, about a fifth occupied
+        images = (rng.random((samples, 1, size, size)) < 0.2).astype(np.uint8)
+    else:
+        images = rng.integers(0, 256, (samples, 3, size, size), dtype=np.uint8)
+    return TrainingData(images, source.measurements[index], source.parameters[index], source.targets[index])
+
+
+def samples_per_s(world: World, config: TrainingConfig, data: TrainingData, validation: TrainingData,
+                  epochs: int) -> float:
+    """The best epoch's training samples/s after a first, warm-up epoch (one-time set-up: CasADi
+    maps, allocator), of ``epochs`` timed ones."""
+    config = replace(config, epochs=epochs + 1, early_stopping_patience=None, progress=False)
+    _, log = train(world, config, data, validation)
+    return max(entry["timing_samples_per_s"] for entry in log[1:])
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m studies.training_benchmark", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--samples", type=int, default=512, help="training samples per epoch (default 512)")
+    parser.add_argument("--epochs", type=int, default=2, help="timed epochs per method, after a warm-up one (default 2)")
+    parser.add_argument("--worlds", nargs="+", choices=("robot", "driving"), default=["robot", "driving"])
+    parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="data-set cache (default .dcil-cache)")
+    return parser
+
+
+def benchmark_world(name: str, samples: int, epochs: int, cache: Path) -> dict[str, float]:
+    """Samples/s of every method in world ``name``, printed as they come; DCIL's under "dcil"
+    (the backend auto picks) and under "dcil/autograd" and "dcil/generated"."""
+    world = RobotWorld() if name == "robot" else DrivingWorld()
+    data = benchmark_data(name, samples, cache)
+    validation = benchmark_data(name, min(samples, 64), cache, seed=1)
+    dcil = training_setup(name, "dcil", "default").training
+    print(f"{name} ({dcil.encoder}, {data.images.shape[-1]} px, batch {dcil.batch_size}), one core:")
+    rates = {}
+    for method in METHODS[:-1]:
+        rates[method] = samples_per_s(world, training_setup(name, method, "default").training, data, validation, epochs)
+        print(f"  {method:5s} {rates[method]:7.0f} samples/s")
+    for backend in ("autograd", "generated"):
+        config = replace(dcil, correction=replace(dcil.correction, backend=backend))
+        rates[f"dcil/{backend}"] = samples_per_s(world, config, data, validation, epochs)
+        print(f"  dcil  {rates[f'dcil/{backend}']:7.0f} samples/s with the {backend} correction gradient")
+    auto = "generated" if generated_correction(world.nlp(), dcil.correction, torch.device("cpu")) else "autograd"
+    rates["dcil"] = rates[f"dcil/{auto}"]
+    ratio = rates["dcil"] / rates["il"]
+    print(f"  DCIL / IL = {ratio:.2f} with {auto} (the default; target {TARGET}: "
+          f"{'meets' if ratio >= TARGET else 'misses'}); generated / autograd = "
+          f"{rates['dcil/generated'] / rates['dcil/autograd']:.2f}")
+    return rates
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.samples < 2 or args.epochs < 1:
+        print("error: --samples must be >= 2 and --epochs >= 1", file=sys.stderr)
+        return 2
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # per core
+    try:
+        for name in args.worlds:
+            benchmark_world(name, args.samples, args.epochs, args.cache)
+    finally:
+        torch.set_num_threads(threads)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
