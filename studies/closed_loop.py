@@ -14,7 +14,7 @@ from typing import Sequence
 
 from reports import Report, Table, bar_chart
 
-from .collect import DRIVING_METRICS, ROBOT_METRICS, cell, error_lines, group, metric_bars, per_km, worlds_section
+from .collect import DRIVING_METRICS, ROBOT_METRICS, cell, error_lines, failure_table, group, metric_bars, per_km, worlds_section
 from .episodes import ALL_METHODS, MODEL_OF, EpisodeTask, Scenario
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 
@@ -78,6 +78,8 @@ def run(run: StudyRun) -> list[str]:
         report.add_table(table_one(section["robot"]))
     if "driving" in section:
         report.add_table(table_two(section["driving"]))
+    for world in section:
+        report.add_table(failure_table(world, section[world], STUDY))
     panels = []
     if "robot" in section:
         panels.append(("robot: goal reaching rate", metric_bars(section["robot"], "goal_reached", 100.0)))

@@ -36,8 +36,28 @@ def worlds_section(grouped: Mapping[str, Mapping[str, Sequence[EpisodeResult]]],
         section[world] = {"methods": {}}
         for method, results in methods.items():
             rows = [r.row for r in results]
-            section[world]["methods"][method] = {"metrics": summarise_rows(rows, metrics[world]), "episodes": rows}
+            section[world]["methods"][method] = {"metrics": summarise_rows(rows, metrics[world]),
+                                                 "failures": failure_counts(rows), "episodes": rows}
     return section
+
+
+def failure_counts(rows: Sequence[Mapping[str, Any]]) -> dict[str, int]:
+    """How many episodes ended in each circumstance (``sims.diagnosis``), most frequent first."""
+    counts: dict[str, int] = defaultdict(int)
+    for row in rows:
+        counts[str(row.get("failure", row.get("outcome", "unknown")))] += 1
+    return dict(sorted(counts.items(), key=lambda item: (-item[1], item[0])))
+
+
+def failure_table(world: str, section: Mapping[str, Any], study: str) -> Table:
+    """Methods as rows, episode counts per circumstance as columns (the closed-loop diagnosis)."""
+    methods = section["methods"]
+    labels = sorted({label for entry in methods.values() for label in entry["failures"]},
+                    key=lambda label: (label != "goal", label))
+    rows = tuple((method, *[entry["failures"].get(label, 0) for label in labels]) for method, entry in methods.items())
+    caption = (f"How the episodes ended, {world} world: episode counts per circumstance, over all seeds "
+               "(goal; otherwise where and how the episode failed, see sims/diagnosis.py).")
+    return Table(f"{study}_failures_{world}", caption, ("method", *[label.replace("_", " ") for label in labels]), rows)
 
 
 def per_km(rows: Sequence[Mapping[str, Any]]) -> dict[str, float]:

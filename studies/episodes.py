@@ -19,6 +19,7 @@ from sims import RobotEnvironment, generate_robot_episode
 from sims.driver import DriverConfig, RuleBasedDriver
 from sims.driving import DrivingEnvironment, DrivingEpisode
 from sims.dwa import DwaExpert
+from sims.diagnosis import driving_failure, robot_failure
 from sims.environment import EpisodeRecord, Outcome
 from sims.metrics import driving_episode_metrics, kinematic_violations, recovery
 from sims.render import write_animation
@@ -216,12 +217,16 @@ def measure(task: EpisodeTask, env, record: EpisodeRecord, wall_s: float) -> Epi
     }
     if task.scenario.world == "robot":
         kcv = kinematic_violations(record)
-        row.update(goal_reached=record.outcome is Outcome.GOAL,
+        row.update(failure=robot_failure(record, env.episode.goal, env.episode.obstacles, env.world.robot_radius),
+                   goal_reached=record.outcome is Outcome.GOAL,
                    collision=record.outcome is Outcome.COLLISION or any("collision" in s.events for s in steps),
                    kcv_count=kcv.count, kcv_checks=kcv.checks, kcv_percent=kcv.percent)
     else:
         metrics = driving_episode_metrics(record)
-        row.update(success=metrics.success, driving_score=metrics.driving_score,
+        row.update(failure=driving_failure(record, env.route.centreline,
+                                           np.array([s_line for s_line, _ in env.route.stop_lines]),
+                                           env.start_arclength_m),
+                   success=metrics.success, driving_score=metrics.driving_score,
                    route_completion_percent=metrics.route_completion_percent,
                    infraction_penalty_percent=100.0 * metrics.infraction_penalty, distance_km=metrics.distance_km,
                    outside_lane_m=metrics.outside_lane_m, wrong_lane_m=metrics.wrong_lane_m,
@@ -248,7 +253,7 @@ def _error_result(task: EpisodeTask, env, message: str) -> EpisodeResult:
     row: dict[str, Any] = {
         "episode_id": task.scenario.label, "seed": task.seed, "method": task.label, "planner": task.method,
         "world": task.scenario.world, "scenario": dataclasses.asdict(task.scenario),
-        "outcome": Outcome.PLANNER_ERROR.value, "steps": 0,
+        "outcome": Outcome.PLANNER_ERROR.value, "failure": "planner_error", "steps": 0,
         "duration_s": 0.0, "first_status": "error", "first_step_infeasible": False, "first_step_failed": True, "failed_steps": 0,
         "infeasible_steps": 0, "planner_error": True, "start_violation_m": violation, "max_violation_m": violation,
         "integrated_violation_m_s": 0.0, "recovered": False, "time_to_recover_s": None, "error": message,

@@ -18,8 +18,8 @@ import numpy as np
 from reports import Path2D, Report, Table, TrajectoryPanel, bar_chart, line_plot, trajectory_panels
 from reports.figures import Series
 
-from .collect import (DRIVING_METRICS, ROBOT_METRICS, START_METRICS, error_lines, group, mean_violation_series,
-                      metric_bars, metric_table, worlds_section)
+from .collect import (DRIVING_METRICS, ROBOT_METRICS, START_METRICS, error_lines, failure_table, group,
+                      mean_violation_series, metric_bars, metric_table, worlds_section)
 from .episodes import ALL_METHODS, MODEL_OF, EpisodeResult, EpisodeTask, Scenario, environment
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 
@@ -74,6 +74,7 @@ def run(run: StudyRun) -> list[str]:
     report = Report("Robustness to infeasible initial states", title_facts(result))
     for world in section:
         report.add_table(_table(world, section[world]))
+        report.add_table(failure_table(world, section[world], STUDY))
     for world in section:
         report.add_figure(f"robustness_{world}", _robustness_figure(world, grouped[world], starts),
                           _robustness_caption(world))
