@@ -97,6 +97,7 @@ class ScriptedPlanner:
     """Fails on the steps listed, otherwise plans 'drive straight at 0.5 m/s'."""
 
     name = "scripted"
+    observation_spec = None  # plans from the NLP parameters alone, like the direct solvers
 
     def __init__(self, failing_steps):
         self.failing, self.calls = set(failing_steps), 0
