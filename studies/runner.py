@@ -2,8 +2,8 @@
 cache, the results document, the report and the one-screen summary.
 
 Every study is ``python -m studies.NAME [--profile smoke|default|paper] [--out DIR] [--seeds N]
-[--executor serial|process|dask] [--scheduler ADDRESS] [--workers N] [--device cpu|cuda] [--cache DIR] [--quiet]``. User
-errors print one line naming the flag and exit 2.
+[--executor serial|process|dask] [--scheduler ADDRESS] [--workers N] [--device cpu|cuda] [--cache DIR] [--quiet]
+[--animate N] [--dry-run]``. User errors print one line naming the flag and exit 2.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ import argparse
 import contextlib
 import dataclasses
 import datetime
+import functools
 import hashlib
 import json
 import shutil
@@ -25,6 +26,8 @@ from dcil_opt.atomic import write_atomic
 from reports import Report
 
 from . import episodes as episode_module
+from .estimate import (DryRunFinished, ModelEstimate, TrainingEstimator, device_description, estimate_lines,
+                       placeholder_model)
 from .executors import EXECUTORS, Executor, PersistedTask, run_persisted
 from .models import DEFAULT_CACHE, TrainedModel, TrainingJob, prepare_training_data, train_job
 from .profiles import PROFILES, TrainingSetup, training_setup, with_norm
@@ -55,6 +58,7 @@ class StudyOptions:
     cache: Path
     progress: bool
     animate: int = 0  # the first N episodes are also written as GIFs under OUT/animations/
+    dry_run: bool = False  # estimate the training time of every model instead of training and running
 
 
 def build_parser(study: str, description: str, default_seeds: Mapping[str, int]) -> argparse.ArgumentParser:
@@ -86,6 +90,11 @@ def build_parser(study: str, description: str, default_seeds: Mapping[str, int])
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     parser.add_argument("--animate", type=int, default=0, metavar="N",
                         help="also write the first N episodes as top-down GIF animations to OUT/animations/")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="print the estimated per-epoch and total training time of every model the study "
+                             "would train (e.g. with --profile paper, to size a GPU run) and exit; trains nothing "
+                             "and runs no episode, and of the data sets builds only the smoke one the rates are "
+                             "measured on")
     return parser
 
 
@@ -112,7 +121,7 @@ def parse_options(study: str, description: str, argv: Sequence[str] | None,
     if args.cache.exists() and not args.cache.is_dir():
         raise UsageError(f"--cache: {str(args.cache)!r} exists and is not a folder")
     return StudyOptions(study, args.profile, out, tuple(range(seeds)), args.executor, args.scheduler, args.workers,
-                        args.device, args.cache, not args.quiet, args.animate)
+                        args.device, args.cache, not args.quiet, args.animate, args.dry_run)
 
 
 @dataclass
@@ -121,6 +130,7 @@ class StudyRun:
 
     options: StudyOptions
     timing: dict[str, float] = field(default_factory=dict)
+    estimates: list[ModelEstimate] = field(default_factory=list)  # of every train() call of a dry run
 
     @property
     def executor(self) -> Executor:
@@ -134,6 +144,11 @@ class StudyRun:
         finally:
             self.timing[f"{name}_s"] = self.timing.get(f"{name}_s", 0.0) + time.perf_counter() - started
 
+    @functools.cached_property
+    def estimator(self) -> TrainingEstimator:
+        """The dry run's estimator: one per run, so every train() call shares its measured rates."""
+        return TrainingEstimator(self.options.cache)
+
     def setup(self, world: str, method: str, seed: int, norm: str = "unsquared") -> TrainingSetup:
         base = training_setup(world, method, self.options.profile, seed, self.options.device)
         return with_norm(base, norm)
@@ -141,7 +156,11 @@ class StudyRun:
     def train(self, setups: Sequence[TrainingSetup]) -> list[TrainedModel]:
         """Trained models of ``setups`` (from the cache where they are there): data sets and their
         images are prepared first (expert episodes and image chunks on the executor); the training
-        jobs then run on the executor."""
+        jobs then run on the executor. A dry run estimates each setup instead and returns models
+        that cannot be loaded."""
+        if self.options.dry_run:
+            self.estimates += [self.estimator.estimate(setup) for setup in setups]
+            return [placeholder_model(setup) for setup in setups]
         with self.phase("data"):
             for spec in dict.fromkeys(s.dataset for s in setups):
                 prepare_training_data(spec, self.options.cache, self.options.progress, self.executor)
@@ -154,9 +173,16 @@ class StudyRun:
         """Finished episodes of an interrupted run (removed when the study completes)."""
         return self.options.out / ".work"
 
+    def stop_if_dry_run(self) -> None:
+        """End a dry run where the study would first use its trained models: raises
+        :class:`DryRunFinished` with the estimates of every model trained so far."""
+        if self.options.dry_run:
+            raise DryRunFinished(estimate_lines(self.estimates, device_description(self.options.device)))
+
     def episodes(self, tasks: Sequence[Any]) -> list[Any]:
         """Run episode tasks on the executor; each finished one is stored, so a rerun of an
-        interrupted study only runs what is missing."""
+        interrupted study only runs what is missing. A dry run ends here (:meth:`stop_if_dry_run`)."""
+        self.stop_if_dry_run()
         chosen = self.options.animate
         folder = self.options.out / "animations"
         tasks = [dataclasses.replace(task, animation=str(folder / f"{k:03d}-{episode_module.task_name(task)}.gif"))
@@ -249,6 +275,12 @@ def main(study: str, description: str, default_seeds: Mapping[str, int],
     except UsageError as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_USAGE
+    except DryRunFinished as finished:
+        print(f"{study} dry run ({options.profile} profile, seeds {list(options.seeds)}, "
+              f"{time.perf_counter() - started:.0f} s): training estimated, no model trained, no episode run")
+        for line in finished.lines:
+            print(line)
+        return 0
     print(f"{study} ({options.profile} profile, seeds {list(options.seeds)}) "
           f"in {time.perf_counter() - started:.0f} s -> {options.out}")
     for line in summary:

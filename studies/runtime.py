@@ -81,6 +81,7 @@ def run(run: StudyRun) -> list[str]:
     seed = run.options.seeds[0]
     setups = [run.setup(world, method, seed) for world in ("robot", "driving") for method in TRAINED]
     models = run.train(setups)
+    run.stop_if_dry_run()  # the checkpoints are read next
     paths = {(s.dataset.world, m.method): str(m.path) for s, m in zip(setups, models)}
     # Every model of a world and profile observes the same raster; the checkpoints say which.
     observes = {world: load_policy(paths[(world, "dcil")]).observation_spec for world in ("robot", "driving")}

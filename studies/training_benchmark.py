@@ -36,12 +36,13 @@ METHODS = ("il", "sl", "dkm", "dcil")
 TARGET = 0.8  # DCIL samples/s over IL's, one core
 
 
-def benchmark_data(world: str, samples: int, cache: Path, seed: int = 0) -> TrainingData:
-    """``samples`` training samples of ``world``: smoke labels, images of the default size."""
+def benchmark_data(world: str, samples: int, cache: Path, seed: int = 0, image_px: int | None = None) -> TrainingData:
+    """``samples`` training samples of ``world``: smoke labels, random images of ``image_px`` pixels
+    a side (None: the default profile's size)."""
     splits = build_dataset(training_setup(world, "dcil", "smoke", seed).dataset, cache)
     source = splits.train
     index = np.arange(samples) % len(source)
-    size = training_setup(world, "dcil", "default").dataset.raster_spec.size_px
+    size = image_px if image_px is not None else training_setup(world, "dcil", "default").dataset.raster_spec.size_px
     rng = np.random.default_rng(seed)
     if world == "robot":  # occupancy 0/1, about a fifth occupied
         images = (rng.random((samples, 1, size, size)) < 0.2).astype(np.uint8)

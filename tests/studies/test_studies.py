@@ -106,5 +106,6 @@ def test_out_that_is_a_file_is_a_usage_error(tmp_path, capsys):
 def test_help_documents_every_flag():
     text = subprocess.run([sys.executable, "-m", "studies.infeasible_start", "--help"], capture_output=True,
                           text=True, check=True).stdout
-    for flag in ("--profile", "--out", "--seeds", "--executor", "--workers", "--device", "--cache", "--quiet"):
+    for flag in ("--profile", "--out", "--seeds", "--executor", "--workers", "--device", "--cache", "--quiet",
+                 "--dry-run"):
         assert flag in text

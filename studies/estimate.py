@@ -1,0 +1,149 @@
+"""Training-time estimates of a study's models, for ``--dry-run``: how long a profile's training
+would take, without building its data sets or training anything.
+
+A model's estimate is its training samples times its epochs over a training rate measured here:
+
+- samples: the first :data:`ROLLOUTS` expert episodes of the data set's own spec are rolled out
+  (:func:`sims.datasets.episode_samples`, seeded as in the real build; a failed episode counts
+  with no samples, as in the data set) and their mean, after ``sample_every``, is scaled to the
+  episodes :func:`sims.datasets.split_episodes` puts in the training split;
+- rate: a warm-up epoch and a timed one on :data:`RATE_SAMPLES` samples at the setup's own network,
+  correction, batch size, image size and device, on one torch thread as the studies train
+  (:mod:`studies.training_benchmark`: the smoke data set's labels, built in the cache if missing,
+  with random images), measured once per distinct configuration: seeds and the loss norm do not
+  change the cost of a step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from sims.datasets import DatasetSpec, episode_samples, split_episodes
+
+from .models import TrainedModel, world_of
+from .profiles import TrainingSetup
+from .training_benchmark import benchmark_data, samples_per_s
+
+ROLLOUTS = 2  # expert episodes rolled out per data set: 0.3-2 s each at paper size, on this 2-core machine
+RATE_SAMPLES = 128  # training samples of the timed epoch
+VALIDATION_SAMPLES = 16  # the validation pass is not timed; a few samples keep it short
+
+
+class DryRunFinished(Exception):
+    """Raised where a dry run would first need a trained model or run an episode; carries the
+    estimate's printable lines."""
+
+    def __init__(self, lines: Sequence[str]):
+        super().__init__("dry run: nothing trained")
+        self.lines = list(lines)
+
+
+@dataclass(frozen=True)
+class ModelEstimate:
+    """The estimated training time of one model."""
+
+    world: str
+    method: str
+    seed: int
+    norm: str
+    train_samples: int
+    epochs: int
+    epoch_s: float  # training steps of one epoch over the estimated training split
+
+    @property
+    def total_s(self) -> float:
+        """All epochs, if early stopping ends none sooner."""
+        return self.epochs * self.epoch_s
+
+
+def estimated_train_samples(spec: DatasetSpec, rollouts: int = ROLLOUTS) -> int:
+    """The training split's size of the data set ``spec``, from its first ``rollouts`` episodes.
+    The training episodes are counted by :func:`split_episodes` itself, which is exact for the few
+    episodes of the smaller profiles where 10/12 of them is not (smoke robot: 4 of 6)."""
+    counts = []
+    for i in range(min(rollouts, spec.n_episodes)):
+        samples, _ = episode_samples(spec, i)
+        counts.append(0 if samples is None else len(samples["parameters"]))
+    train_episodes = len(split_episodes(np.arange(spec.n_episodes), spec.seed)[0])
+    return int(round(train_episodes * float(np.mean(counts))))
+
+
+def device_description(device: str) -> str:
+    """Where the rates are measured, in words."""
+    if device == "cuda":
+        return f"cuda ({torch.cuda.get_device_name()}), 1 torch thread"
+    return f"cpu ({os.cpu_count()} cores visible), 1 torch thread"
+
+
+class TrainingEstimator:
+    """Estimates of the models of a study; data-set sizes and training rates are measured once
+    each and reused for every seed and norm that shares them."""
+
+    def __init__(self, cache: Path):
+        self.cache = Path(cache)  # where the smoke labels of the rate measurement are built
+        self._samples: dict[str, int] = {}
+        self._rates: dict[str, float] = {}
+
+    def estimate(self, setup: TrainingSetup) -> ModelEstimate:
+        """The estimate of the model ``setup`` trains."""
+        spec, training = setup.dataset, setup.training
+        key = spec.key()
+        if key not in self._samples:
+            self._samples[key] = estimated_train_samples(spec)
+        samples = self._samples[key]
+        return ModelEstimate(spec.world, training.method, training.seed, training.loss.norm, samples,
+                             training.epochs, samples / self.rate(setup))
+
+    def rate(self, setup: TrainingSetup) -> float:
+        """Training samples/s of ``setup``'s configuration (measured on its first request)."""
+        training = setup.training
+        # Seed, norm and the epoch budget leave a step's cost as it is; progress bars are not part of it.
+        cost = dataclasses.replace(training, seed=0, epochs=1, progress=False,
+                                   loss=dataclasses.replace(training.loss, norm="unsquared"))
+        size = setup.dataset.raster_spec.size_px
+        key = json.dumps({"world": setup.dataset.world, "image_px": size, "training": dataclasses.asdict(cost)},
+                         sort_keys=True, default=str)
+        if key not in self._rates:
+            world = setup.dataset.world
+            data = benchmark_data(world, RATE_SAMPLES, self.cache, image_px=size)
+            validation = benchmark_data(world, VALIDATION_SAMPLES, self.cache, image_px=size)
+            threads = torch.get_num_threads()
+            torch.set_num_threads(1)  # as studies.models trains every model
+            try:
+                self._rates[key] = samples_per_s(world_of(world), training, data, validation, epochs=1)
+            finally:
+                torch.set_num_threads(threads)
+        return self._rates[key]
+
+
+def placeholder_model(setup: TrainingSetup) -> TrainedModel:
+    """What a dry run returns in place of a trained model: its path lies under the null device,
+    where no file can exist, so loading it by accident fails."""
+    method = setup.training.method
+    return TrainedModel(Path(os.devnull) / "dry-run-not-trained" / f"{method}.pt", "dry-run", method, (), False)
+
+
+def estimate_lines(estimates: Sequence[ModelEstimate], device: str) -> list[str]:
+    """The dry run's table (one row per model), the study's total and how the rates were measured."""
+    lines = [f"{'world':<8} {'method':<6} {'seed':>4} {'norm':<9} {'est. train samples':>18} {'epochs':>6} "
+             f"{'per-epoch [s]':>13} {'model total [min]':>17}"]
+    for e in estimates:
+        lines.append(f"{e.world:<8} {e.method:<6} {e.seed:>4} {e.norm:<9} {e.train_samples:>18,} {e.epochs:>6} "
+                     f"{e.epoch_s:>13.1f} {e.total_s / 60:>17.1f}")
+    total = sum(e.total_s for e in estimates) / 60
+    lines += [f"study total: {total:.1f} min ({total / 60:.1f} h) of training for {len(estimates)} models, one "
+              "after another (the executor's workers train several at once)",
+              f"per-epoch time: training steps only, at the samples/s measured on {device} (as the studies "
+              f"train), an epoch of {RATE_SAMPLES} samples (the smoke data set's labels, random images of the "
+              "model's size) after a warm-up one",
+              f"train samples: {ROLLOUTS} expert episodes of each data set, scaled to its training split; "
+              "early stopping may end a model sooner"]
+    return lines
