@@ -25,7 +25,7 @@ from sims.simulator import Decision
 
 from .profiles import training_setup
 
-BEV_TARGET_S = 1e-3  # per frame at 96 px (issue "Images at scale")
+BEV_TARGET_S = 1e-3  # per frame at 96 px (docs/design.md §8)
 
 
 class _TimedController:

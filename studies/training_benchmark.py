@@ -2,8 +2,8 @@
 
 Prints the samples per second one core trains (forward, loss, backward and Adam step, as
 :func:`dcil_opt.training.train` runs them) for il, sl, dkm and dcil in both worlds, with the
-default profile's networks and image sizes; DCIL's ratio to IL against the target of 0.8 (issue
-"Training a PyTorch researcher would call proper"); and DCIL with the generated correction
+default profile's networks and image sizes; DCIL's ratio to IL against the target of 0.8
+(docs/design.md §8); and DCIL with the generated correction
 gradient against the autograd one, whichever of the two ``backend="auto"`` picks. Measures, never
 asserts: the figures depend on the machine and on what else runs on it.
 
