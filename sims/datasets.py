@@ -56,6 +56,8 @@ class DatasetSpec:
     raster: RasterSpec | None = None  # None: the world's default raster
     # Noise on the executed control while collecting, and which future is the label (DART).
     perturbation: ControlPerturbation = field(default_factory=ControlPerturbation)
+    # Label the last H·dt of each episode with the clean expert's roll-out continued past its end.
+    label_tail: bool = False
 
     def __post_init__(self) -> None:
         if self.world not in ("robot", "driving"):
@@ -114,8 +116,14 @@ def _episode(spec: DatasetSpec, i: int) -> tuple[Environment, PerturbedExpert]:
     return env, PerturbedExpert(expert, spec.perturbation, seed=spec.seed * 15_485_863 + i)
 
 
-def _rollout_samples(env: Environment, expert: PerturbedExpert, keep_every: int = 1) -> dict[str, np.ndarray] | None:
-    """The samples of one expert episode (every ``keep_every``-th step), or None if it failed."""
+def _rollout_samples(env: Environment, expert: PerturbedExpert, keep_every: int = 1,
+                     label_tail: bool = False) -> dict[str, np.ndarray] | None:
+    """The samples of one expert episode (every ``keep_every``-th step), or None if it failed.
+
+    A sample's label is the expert's next H planner steps. The executed episode holds them only up
+    to H·dt before its end; with ``label_tail`` the last steps are labelled too, by the clean
+    expert's roll-out continued past the end (otherwise a learner never sees the final approach).
+    """
     recorder = _Recorder(expert)
     config = SimulatorConfig()
     record = run_episode(env, recorder, config)
@@ -127,27 +135,26 @@ def _rollout_samples(env: Environment, expert: PerturbedExpert, keep_every: int 
         raise ValueError(f"planner dt {world.dt} s is not a multiple of the simulator step {env.sim_dt} s")
     states = np.vstack([np.array([s.state for s in record.steps]), record.final_state[None]])
     controls = np.array([s.control for s in record.steps])
-    n = len(record.steps) + 1 - world.horizon * stride  # len(steps) + 1 recorded states
-    if n <= 0:
+    complete = len(record.steps) + 1 - world.horizon * stride  # steps whose executed future is complete
+    kept = np.arange(0, len(record.steps) if label_tail else complete, keep_every)
+    if kept.size == 0:
         return None
-    kept = np.arange(0, n, keep_every)
-    index = kept[:, None] + stride * np.arange(world.horizon + 1)[None]
-    if expert.perturbation.active and expert.perturbation.labels is LabelSource.EXPERT:
-        # DART: the label is what the unperturbed expert does from the state actually reached.
-        futures = [expert_future(recorder.environments[i], expert.snapshots[i], states[i],
-                                 controls[i - 1] if i else env.initial_control(), i * env.sim_dt,
-                                 world.horizon * stride, config.integration_dt) for i in kept]
-        offsets = stride * np.arange(world.horizon + 1)
-        future_states = np.array([f[0][offsets] for f in futures])  # (n, H + 1, n_x)
-        future_controls = np.array([f[1][offsets[:-1]] for f in futures])  # (n, H, n_u)
-    else:
-        future_states = states[index]  # (n, H + 1, n_x)
-        future_controls = controls[index[:, :-1]]  # (n, H, n_u)
+    offsets = stride * np.arange(world.horizon + 1)
+    # DART labels every sample with the clean expert's roll-out from the state actually reached.
+    dart = expert.perturbation.active and expert.perturbation.labels is LabelSource.EXPERT
+    executed = kept[kept < complete] if not dart else kept[:0]
+    future_states, future_controls = [states[executed[:, None] + offsets]], [controls[executed[:, None] + offsets[:-1]]]
+    for i in kept[len(executed):]:
+        rolled_states, rolled_controls = expert_future(
+            recorder.environments[i], expert.snapshots[i], states[i], controls[i - 1] if i else env.initial_control(),
+            i * env.sim_dt, world.horizon * stride, config.integration_dt)
+        future_states.append(rolled_states[offsets][None])
+        future_controls.append(rolled_controls[offsets[:-1]][None])
     nlp = world.nlp()
     return {
         "parameters": np.array(recorder.parameters)[kept],
         "measurements": np.array(recorder.measurements)[kept],
-        "targets": nlp.variables.join(future_states, future_controls, NUMPY),
+        "targets": nlp.variables.join(np.concatenate(future_states), np.concatenate(future_controls), NUMPY),
         "arclength": np.array(recorder.scene)[kept],
         "time_s": kept * env.sim_dt,
     }
@@ -274,7 +281,7 @@ def episode_samples(spec: DatasetSpec, i: int) -> tuple[dict[str, np.ndarray] | 
     """Episode ``i`` of the data set rolled out: its samples (None when the expert did not reach
     the goal) and, for the robot, its obstacles (None for driving)."""
     env, expert = _episode(spec, i)
-    samples = _rollout_samples(env, expert, spec.sample_every)
+    samples = _rollout_samples(env, expert, spec.sample_every, spec.label_tail)
     return samples, (env.episode.obstacles if spec.world == "robot" else None)
 
 

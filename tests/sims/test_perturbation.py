@@ -77,3 +77,20 @@ def test_bad_perturbations_are_refused():
     expert = PerturbedExpert(DwaExpert(), ControlPerturbation((0.1, 0.1, 0.1)), seed=0)
     with pytest.raises(ValueError, match="control_std"):
         expert.act(env, env.initial_state(), env.initial_control(), 0.0)
+
+
+def test_tail_labels_extend_the_episode_and_keep_the_rest(tmp_path):
+    """With label_tail the last H·dt of an episode gets samples too (the clean expert continued past
+    the goal); the other samples and labels are those of the plain data set."""
+    plain = build_dataset(DatasetSpec("robot", n_episodes=3, seed=1, sample_every=4), tmp_path)
+    tail = build_dataset(DatasetSpec("robot", n_episodes=3, seed=1, sample_every=4, label_tail=True), tmp_path)
+    for a, b in ((plain.train, tail.train), (plain.validation, tail.validation)):
+        assert len(b) > len(a)
+        shared = np.isin(b.parameters, a.parameters).all(axis=1)
+        np.testing.assert_array_equal(b.parameters[shared], a.parameters)
+        np.testing.assert_allclose(b.targets[shared], a.targets, atol=1e-12)
+    # Every label starts at the state its sample acted on.
+    nlp = RobotEnvironment(generate_robot_episode(0)).world.nlp()
+    states, _ = nlp.variables.split(tail.train.targets)
+    initial = tail.train.parameters[:, nlp.parameters.slice("initial_state")]
+    np.testing.assert_allclose(states[:, 0], initial, atol=1e-12)
