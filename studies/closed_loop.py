@@ -31,7 +31,7 @@ def closed_loop_scenarios(profile: str) -> list[Scenario]:
     # with the lights): a stuck method then ends by timeout instead of idling through the worlds'
     # own blocked windows (20 s, 45 s).
     if profile == "default":
-        robot_episodes, routes, length, robot_limit, driving_limit = 6, 4, 80.0, 50.0, 35.0
+        robot_episodes, routes, length, robot_limit, driving_limit = 30, 4, 80.0, 50.0, 35.0
     else:
         robot_episodes, routes, length, robot_limit, driving_limit = 76, 25, 300.0, 90.0, None
     return ([Scenario("robot", i, time_limit_s=robot_limit) for i in range(robot_episodes)]

@@ -51,7 +51,11 @@ def training_setup(world: str, method: str, profile: str, seed: int = 0, device:
     if world == "robot":
         loss = SoftLossConfig(lambda_g=0.5, lambda_h=0.5)  # paper MRE
         network = dict(encoder="lenet", measurement_hidden=None, measurement_inputs=ROBOT_MEASUREMENT_INPUTS[profile])
-        sizes = {"smoke": (6, 3, 48, 3), "default": (40, 2, 64, 15), "paper": (838, 1, 128, 100)}
+        # default: many episodes sampled sparsely. With 40 episodes every 2nd step (2.9k samples), or
+        # 120 every step (23k), the validation loss was lowest after 1-6 epochs (memorised scenes)
+        # and DCIL reached 12 / 15 of 20 unseen goals with 5 / 3 collisions; 600 every 5th step
+        # (24k) kept improving to epoch 6 and, with the final approach labelled, reached 20 / 20.
+        sizes = {"smoke": (6, 3, 48, 3), "default": (600, 5, 64, 15), "paper": (838, 1, 128, 100)}
     elif world == "driving":
         loss = SoftLossConfig(lambda_g=5.0, lambda_h=5.0, lambda_u=1.0)  # paper SDE
         network = dict(encoder="resnet", measurement_hidden=64)
@@ -62,8 +66,11 @@ def training_setup(world: str, method: str, profile: str, seed: int = 0, device:
     if world == "driving":
         network.update(resnet_width=64, resnet_blocks=(2, 2, 2, 2)) if profile == "paper" else network.update(
             resnet_width=8 if profile == "smoke" else 16, resnet_blocks=(1, 1, 1, 1))
+    # The robot's last H·dt before its goal is labelled by the expert continued past it; without it
+    # the learners circled within 1-3 m of goals they never saw approached. Driving: not measured.
     dataset = DatasetSpec(world, n_episodes=episodes, seed=seed, sample_every=sample_every,
-                          route_length_m=80.0 if profile == "smoke" else 200.0, raster=_raster(world, image_px))
+                          route_length_m=80.0 if profile == "smoke" else 200.0, raster=_raster(world, image_px),
+                          label_tail=world == "robot")
     batch_size = 16 if profile == "smoke" else 64  # smoke data sets hold a few dozen samples
     training = TrainingConfig(method, epochs=epochs, batch_size=batch_size, learning_rate=1e-3, seed=seed, loss=loss,
                               correction=CorrectionConfig(step_size=CORRECTION_STEP[world], n_steps=5), device=device,
