@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from gymnasium.wrappers import RenderCollection
+from gymnasium.wrappers import RecordVideo, RenderCollection
 
 import sims  # noqa: F401 - registers the environments
 from sims import RobotEnvironment, generate_robot_episode
@@ -24,9 +24,22 @@ def test_the_checker_passes_with_rgb_array_rendering(env_id):
     assert frame.shape == (400, 400, 3) and frame.dtype == np.uint8 and frame.std() > 0
 
 
+@pytest.mark.parametrize("env_id", ["dcil/RobotNavigation-v0", "dcil/Driving-v0"])
+def test_record_video_writes_an_mp4(tmp_path, env_id):
+    """gymnasium's RecordVideo (moviepy, a test dependency) records an episode from rgb_array frames."""
+    env = RecordVideo(gym.make(env_id, render_mode="rgb_array"), str(tmp_path), episode_trigger=lambda _: True,
+                      disable_logger=True)
+    env.reset(seed=3)
+    for _ in range(8):
+        env.step(np.asarray(env.action_space.high, np.float32) * 0.3)
+    env.close()
+    videos = list(tmp_path.glob("*.mp4"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 1000
+
+
 def test_render_collection_frames_become_a_gif(tmp_path):
-    """gymnasium's RecordVideo needs moviepy, which this package does not depend on; its
-    RenderCollection wrapper collects the same frames, and sims.render writes them as a GIF."""
+    """gymnasium's RenderCollection wrapper collects the frames, and sims.render writes them as a
+    GIF without moviepy or ffmpeg."""
     env = RenderCollection(gym.make("dcil/RobotNavigation-v0", render_mode="rgb_array"))
     env.reset(seed=3)
     for _ in range(5):
