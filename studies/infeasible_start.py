@@ -1,4 +1,4 @@
-"""Robustness to infeasible initial states (paper §V-B, Q2; docs/design.md §6):
+"""Robustness to infeasible initial states (the paper's Sec. V-B, Q2; docs/design.md §6):
 ``python -m studies.infeasible_start``.
 
 Every backend drives closed loop from the same infeasible starts: the car spawned towards or on

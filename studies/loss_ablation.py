@@ -1,4 +1,4 @@
-"""The soft loss' norm (paper §V-C, "Discussion"; docs/design.md §6): ``python -m studies.loss_ablation``.
+"""The soft loss' norm (the paper's Sec. V-C, "Discussion"; docs/design.md §6): ``python -m studies.loss_ablation``.
 
 SL and DCIL are trained with the unsquared soft loss (the default, as DC3's code and the paper)
 and with the squared one, for several seeds, and driven closed loop in both worlds. Reported:

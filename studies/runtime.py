@@ -2,7 +2,7 @@
 
 Each backend plans the first step of the same unseen episodes (robot) and test-town routes
 (driving), with images for the learned ones, torch on one thread (docs/design.md §8: one core). Reported:
-wall time per plan() call (p50, p95), iterations, statuses, and the ratios of §8 with their
+wall time per plan() call (p50, p95), iterations, statuses, and the ratios of docs/design.md §8 with their
 targets; a missed target is printed with its gap, never hidden. The hybrid is measured twice: on
 those first steps, where it has DCIL's primal plan only, and on the steps of closed-loop episodes,
 where the previous step's multipliers warm-start IPOPT too (docs/design.md §5), each against a cold IPOPT
