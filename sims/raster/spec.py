@@ -11,6 +11,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from dcil_opt.rendering import BEV_COLOURS  # one colour table for the town BEV and an instance's BEV
+
 from ..geometry import to_local, to_world
 
 
@@ -72,14 +74,4 @@ def occupancy_raster(obstacles: np.ndarray, pose: np.ndarray, spec: RasterSpec =
     return image[None].astype(np.float32)
 
 
-# Bird's-eye-view classes (RGB), painted in this order; colour-coded as in Roach's BEV.
-BEV_COLOURS: dict[str, tuple[int, int, int]] = {
-    "road": (80, 80, 80),
-    "route": (40, 90, 170),
-    "lane_marking": (255, 255, 255),
-    "light_green": (0, 200, 0),
-    "light_yellow": (230, 200, 0),
-    "light_red": (230, 0, 0),
-    "ego": (0, 220, 220),
-}
 DRIVING_RASTER = RasterSpec(size_px=192, px_per_m=5.0, ego_row=152.0)  # paper: ego 40 px above the bottom
