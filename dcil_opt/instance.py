@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 from typing import Any, Mapping
 
+from .limits import MAX_INSTANCE_BYTES
 from .types import ProblemInstance
 from .validation import InstanceError
 from .worlds import WORLDS
@@ -16,21 +17,32 @@ def parse_instance(data: Any) -> ProblemInstance:
     if not isinstance(data, Mapping):
         raise InstanceError("<instance>", f"must be a JSON object, got {type(data).__name__}")
     world = data.get("world")
-    if world not in WORLDS:
-        raise InstanceError("world", f"unknown world {world!r}; expected one of {sorted(WORLDS)}")
+    if not isinstance(world, str) or world not in WORLDS:
+        shown = repr(world) if isinstance(world, (str, type(None))) else f"a JSON {type(world).__name__}"
+        raise InstanceError("world", f"unknown world {shown[:60]}; expected one of {sorted(WORLDS)}")
     return WORLDS[world].instance_from_fields(data)
 
 
 def load_instance(path: str | Path) -> ProblemInstance:
-    """Read and validate an instance file."""
+    """Read and validate an instance file (at most :data:`~dcil_opt.limits.MAX_INSTANCE_BYTES`)."""
     try:
-        text = Path(path).read_text()
+        with open(path, "rb") as stream:
+            raw = stream.read(MAX_INSTANCE_BYTES + 1)  # a larger file is never read whole
     except OSError as error:
         raise InstanceError("--instance", f"cannot read {str(path)!r}: {error.strerror}") from None
+    if len(raw) > MAX_INSTANCE_BYTES:
+        raise InstanceError("--instance", f"{str(path)!r} is larger than {MAX_INSTANCE_BYTES // 2**20} MiB "
+                                          "(size limits: docs/design.md §9)")
     try:
-        data = json.loads(text)
+        data = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as error:
+        raise InstanceError("<json>", f"not UTF-8 text (byte {error.start})") from None
     except json.JSONDecodeError as error:
         raise InstanceError("<json>", f"malformed JSON at line {error.lineno} column {error.colno}: {error.msg}") from None
+    except RecursionError:
+        raise InstanceError("<json>", "nested too deeply") from None
+    except ValueError as error:  # e.g. an integer literal of more than 4300 digits
+        raise InstanceError("<json>", f"unreadable value: {str(error)[:80]}") from None
     return parse_instance(data)
 
 

@@ -59,6 +59,18 @@ def default_guess(nlp: TrajectoryNLP, instance: ProblemInstance) -> np.ndarray:
     return np.asarray(nlp.casadi.completion(instance.initial_state, controls)).ravel()
 
 
+def held_control_plan(instance: ProblemInstance, status: SolveStatus, diagnostics: dict | None = None) -> Plan:
+    """The previous control held over the horizon, rolled out in NumPy (no CasADi function is
+    built), with its violations measured: the plan of a call stopped before any solver answered."""
+    nlp = instance.world.nlp()
+    controls = np.tile(instance.parameters["previous_control"], (nlp.horizon, 1))
+    states = nlp.unroll(instance.initial_state, controls, NUMPY)
+    y = nlp.variables.join(states, controls, NUMPY)
+    p = instance.parameter_vector
+    return Plan(states, controls, status, objective=float(nlp.objective(y, p)),
+                violations=nlp.violations(y, p), diagnostics=dict(diagnostics or {}))
+
+
 def group_violations(nlp: TrajectoryNLP, g: np.ndarray, h: np.ndarray) -> dict[str, float]:
     """Largest violation per group from g, plus the equality residual as ``dynamics``."""
     result = {

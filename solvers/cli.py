@@ -3,15 +3,20 @@
 Every method plans from the same instance file (formats: README "Solving one instance", and
 ``docs/design.md`` "Instance and plan formats"); a learned method renders its observation from the
 instance when the file carries none. User errors (unknown method, malformed or invalid instance, an
-observation that does not match the model) print one line naming the field and exit 2; a solve that
-fails is a plan with its status (exit 0). Only the chosen backend's modules are imported.
+observation that does not match the model, an instance beyond the size limits of docs/design.md §9)
+print one line naming the field and exit 2; a solve that fails is a plan with its status (exit 0).
+``--time-limit`` bounds the whole call, building the structure included: past it the plan has
+status ``time_limit`` (see :mod:`solvers.deadline`). Only the chosen backend's modules are imported.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
@@ -20,9 +25,12 @@ import numpy as np
 from dcil_opt import InstanceError, Plan, SolveStatus, load_instance
 from dcil_opt.atomic import write_atomic
 
-from .base import MODEL_METHODS, OPTIONAL_MODEL_METHODS, available_planners, make_planner
+from . import deadline
+from .base import MODEL_METHODS, OPTIONAL_MODEL_METHODS, available_planners, held_control_plan, make_planner
 
 EXIT_USAGE = 2
+DEFAULT_TIME_LIMIT_S = 60.0
+IPOPT_METHODS = ("ipopt", "ipopt-soft", "hybrid", "hybrid-soft")  # they take IpoptOptions
 
 
 class UsageError(Exception):
@@ -49,6 +57,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--warm-start", type=Path, dest="warm_start",
         help="plan JSON (as this command writes) to start from; the plan 'qp' corrects",
     )
+    parser.add_argument(
+        "--time-limit", type=float, dest="time_limit", default=DEFAULT_TIME_LIMIT_S, metavar="SECONDS",
+        help=f"wall-clock bound of the whole call: reading the instance, building the structure (seconds for "
+             f"a large driving instance) and solving; past it the plan has status time_limit "
+             f"(default {DEFAULT_TIME_LIMIT_S:g})",
+    )
     return parser
 
 
@@ -56,6 +70,8 @@ def read_plan(path: Path) -> Plan:
     """A plan JSON written by this command, as a warm start."""
     try:
         data = json.loads(path.read_text())
+        if not isinstance(data, dict):
+            raise ValueError(f"a JSON {type(data).__name__}, not an object")
         return Plan(
             states=_matrix(data["states"]),
             controls=_matrix(data["controls"]),
@@ -63,8 +79,8 @@ def read_plan(path: Path) -> Plan:
         )
     except OSError as error:
         raise UsageError(f"--warm-start: cannot read {str(path)!r}: {error.strerror}") from None
-    except (ValueError, KeyError, TypeError) as error:
-        raise UsageError(f"--warm-start: not a plan JSON ({error})") from None
+    except (ValueError, KeyError, TypeError, RecursionError) as error:
+        raise UsageError(f"--warm-start: not a plan JSON ({str(error)[:80]})") from None
 
 
 def _matrix(rows) -> np.ndarray:
@@ -75,28 +91,53 @@ def _matrix(rows) -> np.ndarray:
 
 
 def run(argv: Sequence[str]) -> int:
+    """The command on ``argv``: 0 with a plan, or :class:`UsageError` / ``InstanceError``."""
+    started = time.monotonic()
     args = build_parser().parse_args(argv)
     if args.method not in available_planners():
         raise UsageError(f"method: unknown method {args.method!r}; available: {', '.join(available_planners())}")
     if args.method in MODEL_METHODS and args.model is None:
         raise UsageError(f"--model: method {args.method!r} needs a checkpoint (python -m studies.train ... --out DIR)")
+    if not (math.isfinite(args.time_limit) and args.time_limit > 0):
+        raise UsageError(f"--time-limit: must be a finite number of seconds > 0, got {args.time_limit!r}")
     instance = load_instance(args.instance)
     warm_start = read_plan(args.warm_start) if args.warm_start else None
     try:
-        takes_model = args.method in MODEL_METHODS or (args.method in OPTIONAL_MODEL_METHODS and args.model)
-        planner = make_planner(args.method, model=args.model) if takes_model else make_planner(args.method)
-    except ValueError as error:  # an unreadable or mismatched checkpoint
-        raise UsageError(f"--model: {error}") from None
-    try:
-        plan = planner.plan(instance, warm_start)
-    except ValueError as error:  # input the planner cannot use: a warm start or an observation of the wrong shape
-        raise UsageError(str(error)) from None
+        with deadline.wall_clock_limit(args.time_limit - (time.monotonic() - started)):
+            plan = _plan(args, instance, warm_start)
+    except deadline.DeadlineExceeded:
+        plan = held_control_plan(instance, SolveStatus.TIME_LIMIT, {
+            "return_status": f"--time-limit of {args.time_limit:g} s passed before a solver answered",
+            "held_previous_control": True})
+        plan = replace(plan, solve_time_s=time.monotonic() - started)
     text = json.dumps(plan.to_dict(), indent=2) + "\n"
     if args.out:
-        write_atomic(args.out, text)
+        try:
+            write_atomic(args.out, text)
+        except OSError as error:
+            raise UsageError(f"--out: cannot write {str(args.out)!r}: {error.strerror}") from None
     else:
         sys.stdout.write(text)
     return 0
+
+
+def _plan(args: argparse.Namespace, instance, warm_start: Plan | None) -> Plan:
+    options = {}
+    if args.method in IPOPT_METHODS:
+        from .ipopt import IpoptOptions
+
+        options["options"] = IpoptOptions(stop_at_deadline=True)
+    try:
+        takes_model = args.method in MODEL_METHODS or (args.method in OPTIONAL_MODEL_METHODS and args.model)
+        if takes_model:
+            options["model"] = args.model
+        planner = make_planner(args.method, **options)
+    except ValueError as error:  # an unreadable or mismatched checkpoint
+        raise UsageError(f"--model: {error}") from None
+    try:
+        return planner.plan(instance, warm_start)
+    except ValueError as error:  # input the planner cannot use: a warm start or an observation of the wrong shape
+        raise UsageError(str(error)) from None
 
 
 def main(argv: Sequence[str] | None = None) -> int:

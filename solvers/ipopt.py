@@ -16,6 +16,7 @@ import numpy as np
 
 from dcil_opt import DualSolution, Plan, ProblemInstance, SolveStatus, TrajectoryNLP, World
 
+from . import deadline
 from .base import PlannerBase, default_guess, group_violations, plan_vector, register
 
 # IPOPT's return_status (as CasADi reports it) onto the common vocabulary.
@@ -27,6 +28,7 @@ IPOPT_STATUS: dict[str, SolveStatus] = {
     "Maximum_Iterations_Exceeded": SolveStatus.MAX_ITER,
     "Maximum_CpuTime_Exceeded": SolveStatus.TIME_LIMIT,
     "Maximum_WallTime_Exceeded": SolveStatus.TIME_LIMIT,
+    "User_Requested_Stop": SolveStatus.TIME_LIMIT,  # only the deadline callback stops IPOPT
 }
 # Statuses that end in a point IPOPT could not make feasible: infeasible when the point really is.
 RESTORATION_STATUSES = {"Restoration_Failed", "Search_Direction_Becomes_Too_Small", "Error_In_Step_Computation"}
@@ -54,6 +56,9 @@ class IpoptOptions:
     warm_start_bound_push: float | None = None
     warm_start_mult_bound_push: float | None = None
     extra: tuple[tuple[str, Any], ...] = ()  # any other IPOPT option, as (name, value) pairs
+    # Stop at the deadline of solvers.deadline.wall_clock_limit (an iteration callback: about 80 us
+    # per iteration, so only the CLI, which bounds its whole call, turns it on).
+    stop_at_deadline: bool = False
 
     def casadi_options(self) -> dict[str, Any]:
         ipopt: dict[str, Any] = {
@@ -114,6 +119,7 @@ class _Program:
     slack_groups: dict[str, slice]  # positions of each softened group's slacks after y
     slack_rows: np.ndarray  # inequality index of every slack
     slack_weights: np.ndarray
+    callback: Any = None  # the deadline callback the solver calls (kept alive with it)
 
 
 def _compile(nlp: TrajectoryNLP, options: IpoptOptions, soft: SoftConstraints | None) -> _Program:
@@ -136,8 +142,13 @@ def _compile(nlp: TrajectoryNLP, options: IpoptOptions, soft: SoftConstraints | 
         g = g - ca.mtimes(selection, slack)
         objective = objective + ca.dot(ca.DM(weights), slack)
     problem = {"x": ca.vertcat(y, slack), "p": p, "f": objective, "g": ca.vertcat(h, g)}
-    solver = ca.nlpsol("ipopt_" + ("soft" if rows else "hard"), "ipopt", problem, options.casadi_options())
     n_x = nlp.n_y + len(rows)
+    casadi_options = options.casadi_options()
+    callback = None
+    if options.stop_at_deadline:
+        callback = deadline.DeadlineCallback(n_x, nlp.n_h + nlp.n_g, nlp.n_p)
+        casadi_options["iteration_callback"] = callback
+    solver = ca.nlpsol("ipopt_" + ("soft" if rows else "hard"), "ipopt", problem, casadi_options)
     return _Program(
         solver=solver,
         lbx=np.concatenate([np.full(nlp.n_y, -np.inf), np.zeros(len(rows))]),
@@ -147,7 +158,30 @@ def _compile(nlp: TrajectoryNLP, options: IpoptOptions, soft: SoftConstraints | 
         slack_groups=slack_groups,
         slack_rows=np.asarray(rows, dtype=int),
         slack_weights=np.asarray(weights, dtype=float),
+        callback=callback,
     )
+
+
+# Compiled programs shared by every planner of the same options in this process (a CLI call
+# or a study worker makes new planners; a driving structure's nlpsol takes seconds to build).
+_PROGRAMS: dict[tuple, _Program] = {}
+MAX_SHARED_PROGRAMS = 16
+
+
+def _soft_key(soft: SoftConstraints | None) -> tuple | None:
+    if soft is None:
+        return None
+    return tuple(sorted(soft.weights.items())), soft.default_weight, tuple(sorted(soft.hard))
+
+
+def shared_program(world: World, options: IpoptOptions, soft: SoftConstraints | None) -> _Program:
+    """The compiled program of a structure, options and slacks: built once per process."""
+    key = (world, options, _soft_key(soft))
+    if key not in _PROGRAMS:
+        if len(_PROGRAMS) >= MAX_SHARED_PROGRAMS:
+            del _PROGRAMS[next(iter(_PROGRAMS))]  # the oldest
+        _PROGRAMS[key] = _compile(world.nlp(), options, soft)
+    return _PROGRAMS[key]
 
 
 class IpoptPlanner(PlannerBase):
@@ -162,7 +196,7 @@ class IpoptPlanner(PlannerBase):
     def program(self, world: World) -> _Program:
         """The compiled problem of a structure (built on first use, then reused)."""
         if world not in self._programs:
-            self._programs[world] = _compile(world.nlp(), self.options, self.soft)
+            self._programs[world] = shared_program(world, self.options, self.soft)
         return self._programs[world]
 
     def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
@@ -179,7 +213,8 @@ class IpoptPlanner(PlannerBase):
         if dual is not None and dual.constraints.shape == program.lbg.shape and dual.variables.shape == program.lbx.shape:
             arguments.update(lam_g0=dual.constraints, lam_x0=dual.variables)
         try:
-            solution = program.solver(**arguments)
+            with deadline.native_section():
+                solution = program.solver(**arguments)
         except RuntimeError as error:  # CasADi raises on e.g. NaN in a user callback
             return Plan(*nlp.variables.split(y0), status=SolveStatus.NUMERICAL_ERROR,
                         diagnostics={"error": str(error).splitlines()[-1]})

@@ -25,6 +25,7 @@ import scipy.sparse as sp
 
 from dcil_opt import Plan, ProblemInstance, SolveStatus, TrajectoryNLP, World
 
+from . import deadline
 from .base import PlannerBase, default_guess, group_violations, plan_vector
 
 # OSQP 1.0 renamed "polish" to "polishing".
@@ -184,8 +185,11 @@ class QpSafetyLayer(PlannerBase):
 
     def _solve(self, qp: _LinearisedProblem) -> tuple[SolveStatus, str]:
         options = self.options
+        time_limit_s = min(options.time_limit_s, deadline.remaining_s())  # within a CLI call's limit
+        if time_limit_s <= 0:
+            return SolveStatus.TIME_LIMIT, "the wall-clock limit passed before the QP"
         try:
-            with warnings.catch_warnings():
+            with warnings.catch_warnings(), deadline.native_section():
                 # cvxpy warns on inaccurate solutions; here that is the SOLVED_INACCURATE status.
                 warnings.simplefilter("ignore", UserWarning)
                 qp.problem.solve(
@@ -194,7 +198,7 @@ class QpSafetyLayer(PlannerBase):
                     eps_abs=options.eps_abs,
                     eps_rel=options.eps_rel,
                     max_iter=options.max_iter,
-                    time_limit=options.time_limit_s,
+                    time_limit=max(time_limit_s, 1e-3),
                     **{POLISH_OPTION: options.polish},
                 )
         except cp.error.SolverError as error:

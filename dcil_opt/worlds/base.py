@@ -11,6 +11,7 @@ from typing import Any, ClassVar, Mapping
 import numpy as np
 
 from ..dynamics import Dynamics
+from ..limits import LIMITS, MAX_IMAGE_CHANNELS, MAX_IMAGE_SIDE_PX, check_list_length
 from ..observation import ObservationSpec, pixel_centres
 from ..transcription import TrajectoryNLP
 from ..types import Observation, ProblemInstance
@@ -19,6 +20,7 @@ from ..validation import InstanceError, read_image, read_integer, read_number, r
 # Fields every world's instance JSON accepts (docs/design.md §10).
 COMMON_FIELDS = {"world", "horizon", "dt", "state", "previous_control", "reference", "measurement", "image",
                  "image_px_per_m", "image_ego_row"}
+MAX_MEASUREMENT_ENTRIES = 64  # the worlds' measurements have 4 and 5
 
 
 class World(ABC):
@@ -106,7 +108,7 @@ class World(ABC):
 
     def structure_from_fields(self, data: Mapping[str, Any], **counts: int):
         """This structure with the instance's horizon, dt and constraint counts."""
-        horizon = read_integer(data, "horizon", self.horizon, minimum=1)
+        horizon = read_integer(data, "horizon", self.horizon, minimum=1, maximum=LIMITS[self.name].horizon)
         dt = read_number(data, "dt", self.dt, positive=True)
         return replace(self, horizon=horizon, dt=dt, **counts)
 
@@ -124,7 +126,7 @@ class World(ABC):
                 raise InstanceError(f"reference.{sorted(set(reference) - {'states'})[0]}", "unknown field")
             if "states" not in reference:
                 raise InstanceError("reference.states", "is required")
-            reference_states = read_rows(reference["states"], "reference.states", n_x)
+            reference_states = read_rows(reference["states"], "reference.states", n_x, max_rows=self.horizon + 1)
             if reference_states.shape[0] != self.horizon + 1:
                 raise InstanceError(
                     "reference.states",
@@ -134,13 +136,14 @@ class World(ABC):
         if data.get("measurement") is not None:
             measurement = data["measurement"]
             if not isinstance(measurement, list):
-                raise InstanceError("measurement", f"must be a list of numbers, got {measurement!r}")
+                raise InstanceError("measurement", f"must be a list of numbers, got {type(measurement).__name__}")
+            check_list_length(measurement, "measurement", MAX_MEASUREMENT_ENTRIES, "entries")
             observation = Observation(measurement=read_vector(measurement, "measurement", len(measurement)))
         if data.get("image") is not None:
             # The raster the image was drawn at; a learned planner checks it against its model's.
             px_per_m = read_number(data, "image_px_per_m", positive=True) if "image_px_per_m" in data else None
             ego_row = read_number(data, "image_ego_row", nonnegative=True) if "image_ego_row" in data else None
-            observation = Observation(read_image(data["image"], "image"),
+            observation = Observation(read_image(data["image"], "image", MAX_IMAGE_SIDE_PX, MAX_IMAGE_CHANNELS),
                                       None if observation is None else observation.measurement, px_per_m, ego_row)
         return {
             "state": read_vector(data["state"], "state", n_x),

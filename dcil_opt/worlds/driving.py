@@ -19,6 +19,7 @@ from ..constraints import (
 )
 from ..dynamics import KinematicBicycle
 from ..geometry import Footprint, signed_distance_to_polyline
+from ..limits import DRIVING_LIMITS, check_structure
 from ..ops import ArrayOps
 from ..rendering import corridor_bev
 from ..transcription import TrajectoryNLP
@@ -180,8 +181,8 @@ class DrivingWorld(World):
         for name in ("lane_left", "lane_right"):
             if name not in data:
                 raise InstanceError(name, "is required (a polyline of [x, y] points in m)")
-        lane_left = read_polyline(data["lane_left"], "lane_left")
-        lane_right = read_polyline(data["lane_right"], "lane_right")
+        lane_left = read_polyline(data["lane_left"], "lane_left", DRIVING_LIMITS.boundary_points)
+        lane_right = read_polyline(data["lane_right"], "lane_right", DRIVING_LIMITS.boundary_points)
         stop_line = None
         if data.get("stop_line") is not None:
             stop_line = read_rows(data["stop_line"], "stop_line", 2)
@@ -189,10 +190,12 @@ class DrivingWorld(World):
                 raise InstanceError("stop_line", f"must be two points [[x1, y1], [x2, y2]], got {stop_line.shape[0]}")
             if np.hypot(*(stop_line[1] - stop_line[0])) < 1e-6:
                 raise InstanceError("stop_line", "its two points coincide")
-        obstacles = read_obstacles(data)
+        obstacles = read_obstacles(data, max_rows=DRIVING_LIMITS.obstacles)
         v_max = read_number(data, "v_max", cls.speed_limit, positive=True)
         n_segments = max(cls.n_segments, len(lane_left) - 1, len(lane_right) - 1)
         world = cls().structure_from_fields(data, n_segments=n_segments, n_obstacles=len(obstacles))
+        longer = "lane_left" if len(lane_left) >= len(lane_right) else "lane_right"
+        check_structure(cls.name, world.horizon, len(obstacles), n_segments, longer)
         common = world.common_fields(data)
         return world.instance(
             common["state"],

@@ -10,6 +10,7 @@ import numpy as np
 from ..constraints import ControlBounds, ControlRateBounds, ObstacleClearance, Trajectory
 from ..dynamics import Unicycle
 from ..geometry import Footprint
+from ..limits import ROBOT_LIMITS, check_structure
 from ..ops import ArrayOps
 from ..parameters import ParameterBlock
 from ..rendering import inside_discs
@@ -120,8 +121,9 @@ class RobotWorld(World):
     @classmethod
     def instance_from_fields(cls, data: Mapping[str, Any]) -> ProblemInstance:
         check_known_fields(data, COMMON_FIELDS | {"obstacles", "goal"})
-        obstacles = read_obstacles(data)
+        obstacles = read_obstacles(data, max_rows=ROBOT_LIMITS.obstacles)
         world = cls().structure_from_fields(data, n_obstacles=max(cls.n_obstacles, len(obstacles)))
+        check_structure(cls.name, world.horizon, len(obstacles))
         common = world.common_fields(data)
         if data.get("goal") is not None:
             goal = read_vector(data["goal"], "goal", 2)
