@@ -1,0 +1,155 @@
+"""Train one learned configuration and judge it in the closed loop: the experiment behind the
+profiles' data and training sizes. ``python -m studies.diagnose --world driving --episodes 120``.
+
+It changes one thing against a world's ``default`` profile (data size, sampling, labels, the
+measurement the network sees, epochs) and prints, per method, the success rate with its Wilson
+95 % interval, the mean driving score or time, how the failed episodes ended (``sims.diagnosis``),
+and what the training did (samples, best validation epoch, minutes). The scenarios are the
+closed-loop study's kind: unseen robot episodes, or routes of the test towns, each with the world's
+own time limit unless ``--time-limit`` caps it. One training seed: its intervals cover the
+episodes, not the training noise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+from sims.perturbation import ControlPerturbation, LabelSource
+
+from .collect import failure_counts
+from .episodes import EpisodeTask, Scenario, run_episode_task
+from .executors import Executor
+from .models import DEFAULT_CACHE, TrainingJob, prepare_training_data, train_job
+from .profiles import TrainingSetup, training_setup
+from .results import summarise_rows
+from .runner import EXIT_USAGE
+
+METHODS = ("il", "sl", "dkm", "dcil")
+SCORE = {"robot": ("goal_reached", "duration_s"), "driving": ("success", "driving_score")}
+
+
+def _indices(text: str) -> tuple[int, ...] | None | str:
+    """``all`` (None: every entry), ``profile`` (left as the profile has it) or ``I,J,...``."""
+    return None if text == "all" else text if text == "profile" else tuple(int(i) for i in text.split(","))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m studies.diagnose", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--world", choices=("robot", "driving"), required=True)
+    parser.add_argument("--methods", nargs="+", choices=METHODS, default=["sl", "dcil"])
+    parser.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
+    parser.add_argument("--episodes", type=int, help="expert episodes / routes of the data set (default: the profile's)")
+    parser.add_argument("--sample-every", type=int, help="simulator steps between samples (default: the profile's)")
+    parser.add_argument("--route-length", type=float, help="driving data: route length in m (default: the profile's)")
+    parser.add_argument("--label-tail", choices=("on", "off"), help="label the last H*dt of each episode "
+                        "with the clean expert continued past its end (default: the profile's)")
+    parser.add_argument("--driver-noise", type=float, nargs=2, metavar=("ACCEL", "STEER"),
+                        help="driving data: the driver's own OU noise, m/s^2 and rad (default: the profile's)")
+    parser.add_argument("--dart", type=float, nargs="+", metavar="STD",
+                        help="DART perturbation of the executed control, one std per control (clean-expert labels)")
+    parser.add_argument("--measurement-inputs", type=_indices, default="profile", metavar="I,J,...|all",
+                        help="measurement entries the network sees (default: the profile's)")
+    parser.add_argument("--epochs", type=int, help="training epochs (default: the profile's)")
+    parser.add_argument("--scenarios", type=int, default=12, help="closed-loop episodes / routes (default 12)")
+    parser.add_argument("--eval-route-length", type=float, default=200.0, help="driving: test route length in m")
+    parser.add_argument("--time-limit", type=float, default=None, help="cap per episode in s (default: the world's)")
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: the CPU cores)")
+    parser.add_argument("--cache", default=str(DEFAULT_CACHE))
+    parser.add_argument("--out", default=None, help="also write the rows and summary as JSON here")
+    return parser
+
+
+def setup_of(args: argparse.Namespace, method: str) -> TrainingSetup:
+    """The ``default`` setup of ``method`` with the flags' changes."""
+    base = training_setup(args.world, method, "default", args.seed)
+    data: dict[str, Any] = {}
+    for flag, field in (("episodes", "n_episodes"), ("sample_every", "sample_every"),
+                        ("route_length", "route_length_m")):
+        if getattr(args, flag) is not None:
+            data[field] = getattr(args, flag)
+    if args.label_tail is not None:
+        data["label_tail"] = args.label_tail == "on"
+    if args.driver_noise is not None:
+        data["driver"] = dataclasses.replace(base.dataset.driver, acceleration_noise=args.driver_noise[0],
+                                             steering_noise=args.driver_noise[1])
+    if args.dart is not None:
+        data["perturbation"] = ControlPerturbation(tuple(args.dart), labels=LabelSource.EXPERT)
+    training: dict[str, Any] = {}
+    if args.epochs is not None:
+        training["epochs"] = args.epochs
+    if args.measurement_inputs != "profile":
+        training["measurement_inputs"] = args.measurement_inputs
+    return TrainingSetup(dataclasses.replace(base.dataset, **data), dataclasses.replace(base.training, **training))
+
+
+def scenarios(args: argparse.Namespace) -> list[Scenario]:
+    if args.world == "robot":
+        return [Scenario("robot", i, time_limit_s=args.time_limit) for i in range(args.scenarios)]
+    return [Scenario("driving", r, town_seed=r % 2, route_length_m=args.eval_route_length,
+                     time_limit_s=args.time_limit) for r in range(args.scenarios)]
+
+
+def summary_line(method: str, rows: Sequence[dict[str, Any]], world: str) -> str:
+    rate, score = SCORE[world]
+    summary = summarise_rows(rows, (rate, score, "collision"))
+    r, s, c = summary[rate], summary[score], summary["collision"]
+    interval = "undefined" if r["ci95_low"] is None else f"[{100 * r['ci95_low']:.0f}, {100 * r['ci95_high']:.0f}]"
+    return (f"{method:6s} {rate} {100 * r['mean']:.0f} % {interval}  {score} {s['mean']:.1f}  "
+            f"collision {100 * c['mean']:.0f} %  failures {failure_counts(rows)}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:
+        return EXIT_USAGE if exit_.code else 0
+    try:
+        setups = [setup_of(args, method) for method in args.methods]
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_USAGE
+    cache = Path(args.cache)
+    executor = Executor("process", args.workers, progress=False)
+    started = time.perf_counter()
+    splits = prepare_training_data(setups[0].dataset, cache, executor=executor)
+    data_s = time.perf_counter() - started
+    print(f"data {splits.key}: train {len(splits.train)} / validation {len(splits.validation)} samples, "
+          f"{data_s / 60:.1f} min", flush=True)
+    started = time.perf_counter()
+    models = executor.map(train_job, [TrainingJob(s, str(cache)) for s in setups], "train")
+    train_s = time.perf_counter() - started
+    for model in models:
+        best = min(model.log, key=lambda entry: entry["val_loss"])
+        print(f"{model.method}: {len(model.log)} epochs, best validation {best['val_loss']:.4g} at epoch "
+              f"{int(best['epoch'])}{' (cached)' if model.cache_hit else ''}", flush=True)
+    print(f"training {train_s / 60:.1f} min", flush=True)
+    starts = scenarios(args)
+    tasks = [EpisodeTask(s, "expert", {}) for s in starts]
+    tasks += [EpisodeTask(s, m.method, {m.method: str(m.path)}, args.seed) for m in models for s in starts]
+    started = time.perf_counter()
+    results = executor.map(run_episode_task, tasks, "episodes")
+    print(f"episodes {(time.perf_counter() - started) / 60:.1f} min", flush=True)
+    by_method: dict[str, list[dict[str, Any]]] = {}
+    for result in results:
+        by_method.setdefault(result.row["method"], []).append(result.row)
+    for method, rows in by_method.items():
+        print(summary_line(method, rows, args.world), flush=True)
+    if args.out is not None:
+        document = {"flags": {k: v for k, v in vars(args).items()}, "dataset": splits.key,
+                    "samples": {"train": len(splits.train), "validation": len(splits.validation)},
+                    "logs": {m.method: list(m.log) for m in models},
+                    "rows": {method: [{k: v for k, v in row.items() if k != "timing"} for row in rows]
+                             for method, rows in by_method.items()}}
+        Path(args.out).write_text(json.dumps(document, indent=1, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

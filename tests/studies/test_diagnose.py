@@ -1,0 +1,41 @@
+"""studies.diagnose: its flags change exactly one thing against the default profile."""
+
+from __future__ import annotations
+
+import pytest
+
+from sims.perturbation import LabelSource
+from studies.diagnose import build_parser, main, scenarios, setup_of
+from studies.profiles import training_setup
+
+
+def _setup(*argv: str, method: str = "sl"):
+    return setup_of(build_parser().parse_args(["--world", "driving", *argv]), method)
+
+
+def test_without_flags_it_is_the_default_profile():
+    assert _setup() == training_setup("driving", "sl", "default", 0)
+
+
+def test_each_flag_changes_its_field_only():
+    base = training_setup("driving", "dcil", "default", 0)
+    changed = _setup("--episodes", "120", "--sample-every", "5", "--label-tail", "on", method="dcil")
+    assert (changed.dataset.n_episodes, changed.dataset.sample_every, changed.dataset.label_tail) == (120, 5, True)
+    assert changed.training == base.training
+    assert _setup("--measurement-inputs", "0,4").training.measurement_inputs == (0, 4)
+    assert _setup("--measurement-inputs", "all").training.measurement_inputs is None
+    dart = _setup("--dart", "0.8", "0.04", "--driver-noise", "0", "0").dataset
+    assert dart.perturbation.control_std == (0.8, 0.04) and dart.perturbation.labels is LabelSource.EXPERT
+    assert (dart.driver.acceleration_noise, dart.driver.steering_noise) == (0.0, 0.0)
+
+
+def test_scenarios_are_test_town_routes():
+    starts = scenarios(build_parser().parse_args(["--world", "driving", "--scenarios", "3"]))
+    assert [(s.seed, s.town_seed, s.route_length_m) for s in starts] == [(0, 0, 200.0), (1, 1, 200.0), (2, 0, 200.0)]
+
+
+@pytest.mark.parametrize("argv", [["--world", "boat"], ["--world", "driving", "--dart", "0.8", "0.04"]])
+def test_bad_flags_exit_2(argv, capsys):
+    # A DART perturbation beside the driver's own noise is refused by DatasetSpec, naming the field.
+    assert main(argv) == 2
+    assert "error" in capsys.readouterr().err
