@@ -1,37 +1,29 @@
-"""Training (paper Algorithm 1) for every learned method from one configuration; checkpoints.
+"""Training (paper Algorithm 1) for every learned method from one configuration.
 
 Deterministic on the CPU for a seed: seeded initialisation, a seeded batch order, deterministic
 algorithms. The learning rate follows a cosine over the epoch budget, training stops early when the
-validation loss has not improved for a while, and the best epoch by validation loss is kept. A
-checkpoint holds everything needed to rebuild the planner (policy config, normalisation, the
-world's structure) and the training log; the log's wall-clock entries are the keys that say "time"
-or "timing" (:data:`TIMING_KEYS`), everything else in it is the same for the same seed.
+validation loss has not improved for a while, and the best epoch by validation loss is kept.
+Checkpoints (:mod:`dcil_opt.checkpoints`, re-exported here) hold everything needed to rebuild the
+planner and the training log; the log's wall-clock entries are the keys that say "time" or
+"timing" (:data:`TIMING_KEYS`), everything else in it is the same for the same seed.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import io
-import pickle
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from .atomic import write_atomic
+from .checkpoints import CHECKPOINT_FORMAT, load_checkpoint, save_checkpoint  # noqa: F401 (re-exported)
 from .correction import CorrectionConfig
 from .losses import SoftLossConfig
 from .networks import NetworkConfig
-from .observation import ObservationSpec
 from .policy import Policy, PolicyConfig, normalisation_from, output_size
-from .worlds import WORLDS, World
+from .worlds import World
 
-# 2: the observation spec (raster, measurement) is stored beside the policy config.
-CHECKPOINT_FORMAT = 2
 SCHEDULES = ("cosine", "constant")
 # Wall-clock entries of the training log (seconds; samples per second): they differ between runs.
 TIMING_KEYS = ("epoch_time_s", "timing_samples_per_s")
@@ -225,85 +217,3 @@ def _train(world: World, config: TrainingConfig, train_data: TrainingData,
         policy.load_state_dict(best_state)
     policy.eval()
     return policy, log
-
-
-def save_checkpoint(path: str | Path, policy: Policy, world: World, log: list[dict[str, float]],
-                    extra: dict[str, Any] | None = None, observation: ObservationSpec | None = None) -> None:
-    """Write the checkpoint atomically (temporary file, then rename). ``observation`` (or the one
-    attached to the policy) is the raster and measurement the network was trained on: a planner
-    loaded from the checkpoint renders and checks its observations with it."""
-    if observation is not None:
-        policy.attach_observation(observation)
-    spec = policy.observation_spec
-    if spec is None:
-        raise ValueError("save_checkpoint: the policy has no observation spec; pass observation= "
-                         "(World.observation_spec of the training images)")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    payload = {
-        "format": CHECKPOINT_FORMAT,
-        "world": {"name": world.name, "structure": _plain(dataclasses.asdict(world))},
-        # The spec travels as plain values, so reading it needs no class of this package.
-        "policy_config": dataclasses.replace(policy.config, observation=None),
-        "observation": spec.to_dict(),
-        "normalisation": {k: getattr(policy, k).cpu().numpy()
-                          for k in ("measurement_mean", "measurement_std", "output_scale", "image_scale")},
-        "state_dict": policy.state_dict(),
-        "log": log,
-        "extra": extra or {},
-    }
-    buffer = io.BytesIO()
-    torch.save(payload, buffer)
-    write_atomic(path, buffer.getvalue())
-
-
-def load_checkpoint(path: str | Path, world: World | None = None) -> tuple[Policy, World, list[dict[str, float]]]:
-    """Rebuild the policy (with its observation spec); with ``world`` given, a checkpoint of another
-    structure is an error."""
-    try:
-        payload = torch.load(Path(path), map_location="cpu", weights_only=False)
-    except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as error:
-        raise ValueError(f"cannot read checkpoint {str(path)!r}: {error}") from None
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{str(path)!r} is not a dcil-opt checkpoint (format {CHECKPOINT_FORMAT}); "
-                         "retrain it with python -m studies.train")
-    try:
-        stored = payload["world"]
-        world_cls = WORLDS.get(stored["name"])
-        if world_cls is None:
-            raise ValueError(f"unknown world {stored['name']!r}")
-        checkpoint_world = _rebuild_world(world_cls, stored["structure"])
-        policy = Policy(checkpoint_world, payload["policy_config"], payload["normalisation"])
-        policy.load_state_dict(payload["state_dict"])
-        policy.attach_observation(ObservationSpec.from_dict(payload["observation"]))
-    except (KeyError, TypeError, ValueError, RuntimeError) as error:
-        raise ValueError(f"checkpoint {str(path)!r} is damaged or from another version: {error}") from None
-    if world is not None and world != checkpoint_world:
-        raise ValueError(f"checkpoint {str(path)!r} was trained for {checkpoint_world}, not for {world}")
-    policy.eval()
-    return policy, checkpoint_world, payload["log"]
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
-
-
-def _rebuild_world(world_cls: type, structure: dict[str, Any]) -> World:
-    fields = {f.name: f for f in dataclasses.fields(world_cls)}
-    unknown = sorted(set(structure) - set(fields))
-    if unknown:  # a renamed field must not fall back to its default unnoticed
-        raise ValueError(f"{world_cls.__name__} has no fields {unknown}")
-    values = {}
-    for name, value in structure.items():
-        default = getattr(world_cls(), name)
-        if dataclasses.is_dataclass(default):
-            values[name] = type(default)(**value)
-        elif isinstance(default, tuple):
-            values[name] = tuple(value)
-        else:
-            values[name] = value
-    return world_cls(**values)
