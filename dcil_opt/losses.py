@@ -41,6 +41,15 @@ def imitation_distance(nlp: TrajectoryNLP, y_hat: torch.Tensor, y_true: torch.Te
     return imitation_distance_terms(nlp.trajectory(y_hat), states_true, TORCH)[..., 0]
 
 
+def displacement_errors(nlp: TrajectoryNLP, y_hat: torch.Tensor, y_true: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Open-loop position errors of a plan against the expert's, per sample ``(B,)`` each, in m:
+    the average displacement over k = 1..H (ADE) and the final one at k = H (FDE)."""
+    states_hat, _ = nlp.variables.split(y_hat)
+    states_true, _ = nlp.variables.split(y_true)
+    error = torch.linalg.vector_norm(states_hat[..., 1:, :2] - states_true[..., 1:, :2], dim=-1)
+    return error.mean(dim=-1), error[..., -1]
+
+
 def soft_loss(nlp: TrajectoryNLP, y_hat: torch.Tensor, y_true: torch.Tensor, p: torch.Tensor,
               alpha: torch.Tensor, config: SoftLossConfig) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """Mean soft loss over the batch and its per-term means (for the training log)."""

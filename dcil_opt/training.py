@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from .checkpoints import CHECKPOINT_FORMAT, load_checkpoint, save_checkpoint  # noqa: F401 (re-exported)
 from .correction import CorrectionConfig
-from .losses import SoftLossConfig
+from .losses import SoftLossConfig, displacement_errors
 from .networks import NetworkConfig
 from .policy import Policy, PolicyConfig, normalisation_from, output_size
 from .worlds import World
@@ -121,7 +121,8 @@ def _tensors(data: TrainingData, index: np.ndarray, device: str) -> tuple[torch.
 
 
 def evaluate(policy: Policy, data: TrainingData, batch_size: int = 256, device: str = "cpu") -> dict[str, float]:
-    """Validation loss and its terms, mean violation per group and the equality residual."""
+    """Validation loss and its terms, mean violation per group, the equality residual and the
+    open-loop position errors of the plans (ADE / FDE, m)."""
     policy.eval()
     totals: dict[str, float] = {}
     count = 0
@@ -133,8 +134,10 @@ def evaluate(policy: Policy, data: TrainingData, batch_size: int = 256, device: 
             y_hat = policy(image, measurement, p, training_step=False)
             loss, terms = policy.loss(y_hat, target, p)
             g = nlp.inequalities(y_hat, p)
+            ade, fde = displacement_errors(nlp, y_hat, target)
             values = {"loss": float(loss), **{k: float(v) for k, v in terms.items()},
-                      "equality_residual": float(torch.abs(nlp.equalities(y_hat, p)).max(dim=-1).values.mean())}
+                      "equality_residual": float(torch.abs(nlp.equalities(y_hat, p)).max(dim=-1).values.mean()),
+                      "ade_m": float(ade.mean()), "fde_m": float(fde.mean())}
             for name, part in nlp.group_slices.items():
                 values[f"violation/{name}"] = float(torch.relu(g[..., part]).mean())
             for name, value in values.items():

@@ -127,8 +127,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     train_s = time.perf_counter() - started
     for model in models:
         best = min(model.log, key=lambda entry: entry["val_loss"])
+        errors = (f", ADE {best['val_ade_m']:.2f} m, FDE {best['val_fde_m']:.2f} m" if "val_ade_m" in best else "")
         print(f"{model.method}: {len(model.log)} epochs, best validation {best['val_loss']:.4g} at epoch "
-              f"{int(best['epoch'])}{' (cached)' if model.cache_hit else ''}", flush=True)
+              f"{int(best['epoch'])}{errors}{' (cached)' if model.cache_hit else ''}", flush=True)
     print(f"training {train_s / 60:.1f} min", flush=True)
     starts = scenarios(args)
     tasks = [EpisodeTask(s, "expert", {}) for s in starts]

@@ -8,7 +8,8 @@ import torch
 
 from dcil_opt import DrivingWorld, RobotWorld
 from dcil_opt.correction import CorrectionConfig, FastCorrection, alpha_vector, complete, correct, inequality_penalty
-from dcil_opt.losses import SoftLossConfig, soft_loss
+from dcil_opt.losses import SoftLossConfig, displacement_errors, soft_loss
+from dcil_opt.ops import TORCH
 from dcil_opt.training import TrainingConfig, load_checkpoint, save_checkpoint, train
 
 from studies.profiles import CORRECTION_STEP
@@ -89,6 +90,21 @@ def test_soft_loss_norms():
         SoftLossConfig(norm="cubed")
 
 
+def test_displacement_errors_of_a_shifted_plan():
+    # Every planned position 3 m east and 4 m north of the expert's: ADE = FDE = 5 m; a plan that
+    # drifts linearly to 5 m at k = H has FDE 5 m and ADE the mean of the ramp.
+    nlp, p, controls = driving_batch()
+    y = complete(nlp, torch.tensor(p)[:, nlp.parameters.slice("initial_state")], torch.tensor(controls))
+    states, u = nlp.variables.split(y)
+    shifted = nlp.variables.join(states + torch.tensor([3.0, 4.0, 0.0, 0.0]), u, TORCH)
+    ade, fde = displacement_errors(nlp, shifted, y)
+    assert torch.allclose(ade, torch.full_like(ade, 5.0)) and torch.allclose(fde, torch.full_like(fde, 5.0))
+    ramp = torch.arange(nlp.horizon + 1, dtype=y.dtype)[:, None] / nlp.horizon * torch.tensor([3.0, 4.0, 0.0, 0.0])
+    ade, fde = displacement_errors(nlp, nlp.variables.join(states + ramp, u, TORCH), y)
+    assert torch.allclose(fde, torch.full_like(fde, 5.0))
+    assert torch.allclose(ade, torch.full_like(ade, 5.0 * (nlp.horizon + 1) / (2 * nlp.horizon)))
+
+
 @pytest.mark.parametrize("world, method", [("robot", "il"), ("robot", "sl"), ("robot", "dkm"), ("robot", "dcil"),
                                            ("driving", "il"), ("driving", "sl"), ("driving", "dkm"),
                                            ("driving", "dcil")])
@@ -96,6 +112,7 @@ def test_training_reduces_the_validation_loss(world, method):
     _, log = trained(world, method)
     losses = [entry["val_loss"] for entry in log]
     assert min(losses[1:]) < losses[0]
+    assert all(entry["val_fde_m"] >= 0 and np.isfinite(entry["val_ade_m"]) for entry in log)
 
 
 def test_dcil_plans_after_correction_on_held_out_samples():
