@@ -58,12 +58,25 @@ class ProblemInstance:
     observation: Observation | None = None
 
     def __post_init__(self) -> None:
+        from .worlds.base import World  # here: the worlds import this module
+
+        if not isinstance(self.world, World):
+            raise ValueError(f"ProblemInstance.world must be a World, got {type(self.world).__name__}")
+        if not isinstance(self.parameters, Mapping):
+            raise ValueError(f"ProblemInstance.parameters must be a mapping of blocks, got "
+                             f"{type(self.parameters).__name__}")
+        if self.observation is not None and not isinstance(self.observation, Observation):
+            raise ValueError(f"ProblemInstance.observation must be an Observation or None, got "
+                             f"{type(self.observation).__name__}")
         layout = self.world.nlp().parameters
         blocks = {}
         for name, block in layout.blocks.items():
             if name not in self.parameters:
                 raise ValueError(f"ProblemInstance.parameters: missing block {name!r}")
-            value = np.asarray(self.parameters[name], dtype=float)
+            try:
+                value = np.asarray(self.parameters[name], dtype=float)
+            except (TypeError, ValueError, OverflowError):
+                raise ValueError(f"ProblemInstance.parameters[{name!r}]: must be an array of numbers") from None
             if value.shape != block.shape:
                 raise ValueError(
                     f"ProblemInstance.parameters[{name!r}]: shape {value.shape}, expected {block.shape}"

@@ -166,3 +166,35 @@ def check_known_fields(data: Mapping[str, Any], known: set[str], where: str = ""
     unknown = sorted(set(data) - known)
     if unknown:
         raise InstanceError(f"{where}{unknown[0]}", f"unknown field; expected one of {sorted(known)}")
+
+
+def check_dataclass_fields(obj: Any, *, integers: Mapping[str, int] = {}, positive: tuple[str, ...] = (),
+                           nonnegative: tuple[str, ...] = (), pairs: tuple[str, ...] = ()) -> None:
+    """Validate a configuration dataclass's fields; raises ``ValueError`` naming ``Class.field``.
+
+    ``integers`` maps names to their minimum (bool is no integer); ``positive`` and
+    ``nonnegative`` are finite real numbers > 0 and >= 0; ``pairs`` are tuples ``(low, high)`` of
+    finite numbers with ``low < high`` (tuples, so the dataclass stays hashable).
+    """
+    owner = type(obj).__name__
+
+    def real(name: str, value: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ValueError(f"{owner}.{name} must be a finite number, got {_shown(value)}")
+        return float(value)
+
+    for name, minimum in integers.items():
+        value = getattr(obj, name)
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            raise ValueError(f"{owner}.{name} must be an integer >= {minimum}, got {_shown(value)}")
+    for name in positive + nonnegative:
+        value = real(name, getattr(obj, name))
+        if value < 0 or (name in positive and value == 0):
+            raise ValueError(f"{owner}.{name} must be {'> 0' if name in positive else '>= 0'}, got {value!r}")
+    for name in pairs:
+        value = getattr(obj, name)
+        if not isinstance(value, tuple) or len(value) != 2:
+            raise ValueError(f"{owner}.{name} must be a tuple (low, high), got {_shown(value)}")
+        low, high = real(f"{name}[0]", value[0]), real(f"{name}[1]", value[1])
+        if not low < high:
+            raise ValueError(f"{owner}.{name} must have low < high, got {value!r}")

@@ -1,4 +1,5 @@
-"""Shared fixtures: small instances of both worlds with known geometry."""
+"""Shared fixtures: small instances of both worlds with known geometry; the count of
+hypothesis-generated cases, printed at the end of the run."""
 
 from __future__ import annotations
 
@@ -10,6 +11,37 @@ from dcil_opt import DrivingWorld, RobotWorld
 
 settings.register_profile("ci", deadline=None, max_examples=60, derandomize=True)
 settings.load_profile("ci")
+
+# Generated cases run per hypothesis test (every call of the test body, shrinking included).
+GENERATED_CASES: dict[str, int] = {}
+
+
+def _counting(test_id: str, inner):
+    def counted(*args, **kwargs):
+        GENERATED_CASES[test_id] = GENERATED_CASES.get(test_id, 0) + 1
+        return inner(*args, **kwargs)
+
+    return counted
+
+
+def pytest_collection_modifyitems(items) -> None:
+    """Wrap the body of every hypothesis test (``test.hypothesis.inner_test``, the hook hypothesis
+    offers plugins) so that each generated case is counted."""
+    for item in items:
+        handle = getattr(getattr(item, "obj", None), "hypothesis", None)
+        if handle is not None and not getattr(handle.inner_test, "_counts_cases", False):
+            handle.inner_test = _counting(item.nodeid, handle.inner_test)
+            handle.inner_test._counts_cases = True
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    """One line: the generated cases of the run, and how many of them the hostile-input suites
+    (test files named ``*fuzz*``) ran."""
+    if GENERATED_CASES:
+        total = sum(GENERATED_CASES.values())
+        fuzz = sum(n for test_id, n in GENERATED_CASES.items() if "fuzz" in test_id.split("::")[0])
+        terminalreporter.write_line(f"hypothesis: {total} generated cases in {len(GENERATED_CASES)} tests, "
+                                    f"{fuzz} of them in the hostile-input suites (tests/**/*fuzz*.py)")
 
 
 def straight_lane(y_centre: float = 0.0, half_width: float = 2.0, x_from: float = -10.0,

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from dataclasses import replace
 from functools import lru_cache
@@ -15,7 +14,7 @@ from ..limits import LIMITS, MAX_IMAGE_CHANNELS, MAX_IMAGE_SIDE_PX, check_list_l
 from ..observation import ObservationSpec, pixel_centres
 from ..transcription import TrajectoryNLP
 from ..types import Observation, ProblemInstance
-from ..validation import InstanceError, read_image, read_integer, read_number, read_rows, read_vector
+from ..validation import InstanceError, check_dataclass_fields, read_image, read_integer, read_number, read_rows, read_vector
 
 # Fields every world's instance JSON accepts (docs/design.md §10).
 COMMON_FIELDS = {"world", "horizon", "dt", "state", "previous_control", "reference", "measurement", "image",
@@ -80,10 +79,7 @@ class World(ABC):
         """The measurement vector (entries :attr:`measurement_names`) of ``instance``."""
 
     def _check_structure(self) -> None:
-        if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) or self.horizon < 1:
-            raise ValueError(f"{type(self).__name__}.horizon must be an integer >= 1, got {self.horizon!r}")
-        if not (math.isfinite(self.dt) and self.dt > 0):
-            raise ValueError(f"{type(self).__name__}.dt must be > 0 s, got {self.dt!r}")
+        check_dataclass_fields(self, integers={"horizon": 1}, positive=("dt",))
 
     def base_parameters(
         self,

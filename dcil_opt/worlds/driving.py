@@ -26,6 +26,7 @@ from ..transcription import TrajectoryNLP
 from ..types import Observation, ProblemInstance
 from ..validation import (
     InstanceError,
+    check_dataclass_fields,
     check_known_fields,
     read_number,
     read_obstacles,
@@ -70,12 +71,14 @@ class DrivingWorld(World):
 
     def __post_init__(self) -> None:
         self._check_structure()
-        for name, minimum in (("n_footprint_circles", 1), ("n_segments", 1), ("n_obstacles", 0)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-                raise ValueError(f"DrivingWorld.{name} must be an integer >= {minimum}, got {value!r}")
-        if not self.speed_limit > 0:
-            raise ValueError(f"DrivingWorld.speed_limit must be > 0 m/s, got {self.speed_limit!r}")
+        if not isinstance(self.vehicle, KinematicBicycle):
+            raise ValueError(f"DrivingWorld.vehicle must be a KinematicBicycle, got {type(self.vehicle).__name__}")
+        check_dataclass_fields(
+            self, integers={"n_footprint_circles": 1, "n_segments": 1, "n_obstacles": 0},
+            positive=("speed_limit", "far_stop_line_distance"),
+            nonnegative=("obstacle_margin", "lateral_weight", "speed_weight", "acceleration_weight", "steering_weight",
+                         "jerk_weight", "steering_rate_weight", "collision_alpha", "stop_line_alpha", "kinematic_alpha"),
+            pairs=("acceleration_bounds", "steering_bounds"))
 
     @property
     def dynamics(self) -> KinematicBicycle:

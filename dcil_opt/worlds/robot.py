@@ -16,7 +16,7 @@ from ..parameters import ParameterBlock
 from ..rendering import inside_discs
 from ..transcription import TrajectoryNLP
 from ..types import Observation, ProblemInstance
-from ..validation import InstanceError, check_known_fields, read_obstacles, read_vector
+from ..validation import InstanceError, check_dataclass_fields, check_known_fields, read_obstacles, read_vector
 from .base import COMMON_FIELDS, World, padded_obstacles
 
 @dataclass(frozen=True)
@@ -42,10 +42,10 @@ class RobotWorld(World):
 
     def __post_init__(self) -> None:
         self._check_structure()
-        if isinstance(self.n_obstacles, bool) or not isinstance(self.n_obstacles, int) or self.n_obstacles < 0:
-            raise ValueError(f"RobotWorld.n_obstacles must be an integer >= 0, got {self.n_obstacles!r}")
-        if not self.robot_radius >= 0 or not self.obstacle_margin >= 0:
-            raise ValueError("RobotWorld.robot_radius and obstacle_margin must be >= 0 m")
+        check_dataclass_fields(self, integers={"n_obstacles": 0},
+                               nonnegative=("robot_radius", "obstacle_margin", "goal_weight", "yaw_rate_weight"),
+                               pairs=("speed_bounds", "yaw_rate_bounds", "acceleration_bounds",
+                                      "yaw_acceleration_bounds"))
 
     @property
     def dynamics(self) -> Unicycle:

@@ -1,18 +1,20 @@
-"""Hostile instances thrown at ``python -m solvers`` and the planners (hypothesis).
+"""Hostile instances thrown at ``python -m solvers`` (run in this process) and at the planners.
 
-Every input must end in one of two ways: a one-line error naming a field (exit 2 from the CLI,
-``InstanceError`` from the parser), or a plan whose status is one of the SolveStatus values
-(exit 0). Never a traceback, never a hang: IPOPT and OSQP run with iteration and time limits,
-and each example has a deadline.
+Every field of a robot and a driving instance gets values of every JSON type (tests/hostile.py).
+Each case must end in one of two ways: one line ``error: FIELD: ...`` with exit 2, or a plan with
+one of the SolveStatus values (exit 0), written whole or not at all. Never a traceback, never a
+hang: every CLI call runs under ``--time-limit`` and hypothesis's deadline.
 """
 
 from __future__ import annotations
 
+import io
 import json
-import math
+from contextlib import redirect_stderr, redirect_stdout
 from datetime import timedelta
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -20,88 +22,43 @@ from dcil_opt import InstanceError, Observation, ProblemInstance, SolveStatus, p
 from solvers import make_planner
 from solvers.cli import main
 
+from ..hostile import DRIVING, ROBOT, STATUSES, check_cli, mutated_instances
 from ..learned_fixtures import trained
 
-HOSTILE_NUMBERS = st.one_of(
-    st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([0.0, -1.0, 1e-12, 1e12, -1e12, 1e308]),
-    st.floats(-50, 50))
-SANE = st.floats(-20, 20)
-STATUSES = {status.value for status in SolveStatus}
-FUZZ = settings(max_examples=25, deadline=timedelta(seconds=30), derandomize=True,
-                suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+DIRECT_METHODS = ["ipopt", "ipopt-soft", "qp"]
+FUZZ = dict(deadline=timedelta(seconds=60), derandomize=True,
+            suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+# A new structure (another horizon, more segments) can take seconds to build: past this the CLI
+# answers with a time_limit plan, which is one of the outcomes the cases check.
+TIME_LIMIT = ["--time-limit", "3"]
 
 
-def numbers(n: int, hostile: bool) -> st.SearchStrategy:
-    return st.lists(HOSTILE_NUMBERS if hostile else SANE, min_size=n, max_size=n)
+@pytest.fixture(scope="module")
+def compiled_structures(tmp_path_factory) -> None:
+    """Each direct method run once on both bases, so that the cases find the default structures
+    built (a driving one takes seconds, longer than the cases' time limit)."""
+    path = tmp_path_factory.mktemp("warm") / "instance.json"
+    for base in (ROBOT, DRIVING):
+        path.write_text(json.dumps(base))
+        for method in DIRECT_METHODS:
+            with redirect_stdout(io.StringIO()), redirect_stderr(io.StringIO()):
+                assert main([method, "--instance", str(path)]) == 0
 
 
-def polyline(hostile: bool) -> st.SearchStrategy:
-    point = st.tuples(HOSTILE_NUMBERS if hostile else SANE, HOSTILE_NUMBERS if hostile else SANE).map(list)
-    return st.one_of(
-        st.lists(point, min_size=0, max_size=6),  # empty, single points, zig-zags, self-intersections
-        st.lists(st.just([1.0, 1.0]), min_size=2, max_size=4),  # zero-length segments only
-        st.just([[0, -2], [50, -2], [0, 2], [50, 2]]),  # a self-intersecting corridor
-    )
+@settings(max_examples=300, **FUZZ)
+@given(data=mutated_instances(ROBOT), method=st.sampled_from(DIRECT_METHODS), out=st.booleans())
+def test_cli_on_mutated_robot_instances(compiled_structures, data, method, out, tmp_path, capsys):
+    check_cli([method, *TIME_LIMIT], data, tmp_path, capsys, out)
 
 
-@st.composite
-def robot_instances(draw) -> dict:
-    hostile = draw(st.booleans())
-    data = {"world": "robot", "state": draw(numbers(3, hostile)), "goal": draw(numbers(2, hostile)),
-            "previous_control": draw(numbers(2, hostile)),
-            "obstacles": draw(st.lists(numbers(3, hostile), max_size=5))}
-    for name, choices in (("horizon", [10, 0, -3, 2.5, "ten", None]), ("dt", [0.3, 0.0, -0.3, math.nan])):
-        if draw(st.booleans()):
-            data[name] = draw(st.sampled_from(choices))
-    if draw(st.booleans()):
-        data["obstacles"] = draw(st.sampled_from([[[0.0, 0.0, 5.0]], [[1.0, 0.0, -1.0]], "many", [[1, 2]]]))
-    return data
+@settings(max_examples=150, **FUZZ)
+@given(data=mutated_instances(DRIVING), method=st.sampled_from(DIRECT_METHODS), out=st.booleans())
+def test_cli_on_mutated_driving_instances(compiled_structures, data, method, out, tmp_path, capsys):
+    check_cli([method, *TIME_LIMIT], data, tmp_path, capsys, out)
 
 
-@st.composite
-def driving_instances(draw) -> dict:
-    hostile = draw(st.booleans())
-    data = {"world": "driving", "state": draw(numbers(4, hostile)), "lane_left": draw(polyline(hostile)),
-            "lane_right": draw(polyline(hostile))}
-    if draw(st.booleans()):  # a well-formed corridor, so that solves are reached too
-        data["lane_left"], data["lane_right"] = [[-10, 2], [70, 2]], [[-10, -2], [70, -2]]
-    if draw(st.booleans()):
-        data["stop_line"] = draw(st.one_of(st.none(), st.just([[5.0, -2.0], [5.0, 2.0]]), polyline(hostile)))
-    if draw(st.booleans()):
-        data["v_max"] = draw(HOSTILE_NUMBERS)
-    return data
-
-
-def _check_cli(method: str, data: dict, tmp_path, capsys) -> None:
-    path = tmp_path / "instance.json"
-    path.write_text(json.dumps(data, allow_nan=True))
-    code = main([method, "--instance", str(path)])
-    captured = capsys.readouterr()
-    assert code in (0, 2)
-    if code == 2:
-        lines = captured.err.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith("error:")
-        assert "Traceback" not in captured.err
-    else:
-        plan = json.loads(captured.out)
-        assert plan["status"] in STATUSES
-        assert all(v is None or math.isfinite(v) for v in plan["violations"].values())
-
-
-@FUZZ
-@given(data=robot_instances(), method=st.sampled_from(["ipopt", "ipopt-soft", "qp"]))
-def test_cli_on_hostile_robot_instances(data, method, tmp_path, capsys):
-    _check_cli(method, data, tmp_path, capsys)
-
-
-@FUZZ
-@given(data=driving_instances(), method=st.sampled_from(["ipopt", "ipopt-soft", "qp"]))
-def test_cli_on_hostile_driving_instances(data, method, tmp_path, capsys):
-    _check_cli(method, data, tmp_path, capsys)
-
-
-@settings(max_examples=25, deadline=timedelta(seconds=30), derandomize=True)
-@given(data=robot_instances(), image=st.sampled_from(["ok", "nan", "shape"]))
+@settings(max_examples=40, **FUZZ)
+@given(data=mutated_instances(ROBOT), image=st.sampled_from(["ok", "nan", "shape"]))
 def test_learned_planners_on_hostile_robot_instances(data, image):
     policy, _ = trained("robot", "dcil")
     network = policy.config.network
