@@ -48,12 +48,12 @@ def plain(value: Any) -> Any:
 
 def policy_config_from_plain(data: Mapping[str, Any]) -> PolicyConfig:
     """The :class:`PolicyConfig` of :func:`plain` data (no observation spec; attach it separately)."""
-    network = dict(data["network"])
+    network = dict(_mapping(data["network"], "policy_config.network"))
     network["resnet_blocks"] = tuple(network["resnet_blocks"])
-    correction = dict(data["correction"])
-    correction["alpha"] = dict(correction["alpha"])
+    correction = dict(_mapping(data["correction"], "policy_config.correction"))
+    correction["alpha"] = dict(_mapping(correction["alpha"], "policy_config.correction.alpha"))
     inputs = data["measurement_inputs"]
-    return PolicyConfig(method=data["method"], network=NetworkConfig(**network), loss=SoftLossConfig(**data["loss"]),
+    return PolicyConfig(method=data["method"], network=NetworkConfig(**network), loss=SoftLossConfig(**_mapping(data["loss"], "policy_config.loss")),
                         correction=CorrectionConfig(**correction),
                         measurement_inputs=None if inputs is None else tuple(int(i) for i in inputs))
 
@@ -93,31 +93,45 @@ def load_checkpoint(path: str | Path, world: World | None = None) -> tuple[Polic
         payload = torch.load(Path(path), map_location="cpu", weights_only=True)
     except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError, AttributeError, TypeError,
             IndexError, KeyError, UnicodeDecodeError, MemoryError) as error:
-        raise ValueError(f"cannot read checkpoint {str(path)!r}: {str(error).splitlines()[0][:200]}") from None
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"cannot read checkpoint {str(path)!r}: {_first_line(error)}") from None
+    stored_format = payload.get("format") if isinstance(payload, dict) else None
+    if type(stored_format) is not int or stored_format != CHECKPOINT_FORMAT:
         raise ValueError(f"{str(path)!r} is not a dcil-opt checkpoint (format {CHECKPOINT_FORMAT}); "
                          "retrain it with python -m studies.train")
     try:
-        stored = payload["world"]
+        stored = _mapping(payload["world"], "world")
         world_cls = WORLDS.get(stored["name"]) if isinstance(stored["name"], str) else None
         if world_cls is None:
             raise ValueError(f"unknown world {stored['name']!r}")
-        checkpoint_world = _rebuild_world(world_cls, stored["structure"])
-        config = policy_config_from_plain(payload["policy_config"])
-        normalisation = {k: _tensor(payload["normalisation"][k], f"normalisation.{k}") for k in NORMALISATION}
-        state = {k: _tensor(v, f"state_dict.{k}") for k, v in dict(payload["state_dict"]).items()}
+        checkpoint_world = _rebuild_world(world_cls, _mapping(stored["structure"], "world.structure"))
+        config = policy_config_from_plain(_mapping(payload["policy_config"], "policy_config"))
+        stored_normalisation = _mapping(payload["normalisation"], "normalisation")
+        normalisation = {k: _tensor(stored_normalisation[k], f"normalisation.{k}") for k in NORMALISATION}
+        state = {k: _tensor(v, f"state_dict.{k}") for k, v in _mapping(payload["state_dict"], "state_dict").items()}
         _check_layout(checkpoint_world, config, normalisation, state)
         policy = Policy(checkpoint_world, config, {k: v.numpy() for k, v in normalisation.items()})
         policy.load_state_dict(state)
-        policy.attach_observation(ObservationSpec.from_dict(payload["observation"]))
-        log = [dict(entry) for entry in payload["log"]]
-    except (KeyError, TypeError, ValueError, RuntimeError, AttributeError, OverflowError) as error:
+        policy.attach_observation(ObservationSpec.from_dict(_mapping(payload["observation"], "observation")))
+        log = [dict(_mapping(entry, "log entry")) for entry in payload["log"]]
+    except (KeyError, TypeError, ValueError, RuntimeError, AttributeError, OverflowError, IndexError) as error:
         raise ValueError(f"checkpoint {str(path)!r} is damaged or from another version: "
-                         f"{str(error).splitlines()[0][:200]}") from None
+                         f"{_first_line(error)}") from None
     if world is not None and world != checkpoint_world:
         raise ValueError(f"checkpoint {str(path)!r} was trained for {checkpoint_world}, not for {world}")
     policy.eval()
     return policy, checkpoint_world, log
+
+
+def _first_line(error: BaseException) -> str:
+    """The first line of an error's message (its type when it has none), at most 200 characters."""
+    lines = str(error).splitlines()
+    return (lines[0] if lines else type(error).__name__)[:200]
+
+
+def _mapping(value: Any, name: str) -> dict:
+    if not isinstance(value, dict):
+        raise ValueError(f"{name} is a {type(value).__name__}, not a dictionary")
+    return value
 
 
 def _tensor(value: Any, name: str) -> torch.Tensor:

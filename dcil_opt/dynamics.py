@@ -105,8 +105,8 @@ class KinematicBicycle(Dynamics):
     def __post_init__(self) -> None:
         for name in ("length", "width", "front_axle_to_centre", "rear_axle_to_centre"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
-                raise ValueError(f"KinematicBicycle.{name} must be a positive length in m, got {value!r:.60}")
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 < value < 1e6):
+                raise ValueError(f"KinematicBicycle.{name} must be a positive length in m (below 1000 km), got {value!r:.60}")
 
     def derivative_components(self, state, control, ops):
         _, _, psi, v = state

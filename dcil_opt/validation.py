@@ -179,9 +179,13 @@ def check_dataclass_fields(obj: Any, *, integers: Mapping[str, int] = {}, positi
     owner = type(obj).__name__
 
     def real(name: str, value: Any) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        try:
+            number = float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else math.nan
+        except OverflowError:  # an integer beyond float's range
+            number = math.inf
+        if not math.isfinite(number):
             raise ValueError(f"{owner}.{name} must be a finite number, got {_shown(value)}")
-        return float(value)
+        return number
 
     for name, minimum in integers.items():
         value = getattr(obj, name)

@@ -3,6 +3,8 @@ hypothesis-generated cases, printed at the end of the run."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 from hypothesis import settings
@@ -17,6 +19,7 @@ GENERATED_CASES: dict[str, int] = {}
 
 
 def _counting(test_id: str, inner):
+    @functools.wraps(inner)
     def counted(*args, **kwargs):
         GENERATED_CASES[test_id] = GENERATED_CASES.get(test_id, 0) + 1
         return inner(*args, **kwargs)
