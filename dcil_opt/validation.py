@@ -202,3 +202,9 @@ def check_dataclass_fields(obj: Any, *, integers: Mapping[str, int] = {}, positi
         low, high = real(f"{name}[0]", value[0]), real(f"{name}[1]", value[1])
         if not low < high:
             raise ValueError(f"{owner}.{name} must have low < high, got {value!r}")
+
+
+def one_line(message: str) -> str:
+    """``message`` as one printable line: line breaks and other control characters (which a hostile
+    value may carry into an error) escaped as ``\\xNN``."""
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in message)

@@ -24,6 +24,7 @@ import numpy as np
 
 from dcil_opt import InstanceError, Plan, SolveStatus, load_instance
 from dcil_opt.atomic import write_atomic
+from dcil_opt.validation import one_line
 
 from . import deadline
 from .base import MODEL_METHODS, OPTIONAL_MODEL_METHODS, available_planners, held_control_plan, make_planner
@@ -144,5 +145,5 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return run(sys.argv[1:] if argv is None else argv)
     except (UsageError, InstanceError) as error:
-        print(f"error: {error}", file=sys.stderr)
+        print(f"error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
 from dcil_opt.atomic import write_atomic
+from dcil_opt.validation import one_line
 from reports import Report
 
 from . import episodes as episode_module
@@ -266,14 +267,14 @@ def main(study: str, description: str, default_seeds: Mapping[str, int],
     try:
         options = parse_options(study, description, argv, default_seeds)
     except UsageError as error:
-        print(f"error: {error}", file=sys.stderr)
+        print(f"error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE
     run = StudyRun(options)
     started = time.perf_counter()
     try:
         summary = run_study(run)
     except UsageError as error:
-        print(f"error: {error}", file=sys.stderr)
+        print(f"error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE
     except DryRunFinished as finished:
         print(f"{study} dry run ({options.profile} profile, seeds {list(options.seeds)}, "

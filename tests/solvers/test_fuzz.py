@@ -12,6 +12,7 @@ import io
 import json
 from contextlib import redirect_stderr, redirect_stdout
 from datetime import timedelta
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,7 +23,7 @@ from dcil_opt import InstanceError, Observation, ProblemInstance, SolveStatus, p
 from solvers import make_planner
 from solvers.cli import main
 
-from ..hostile import DRIVING, ROBOT, STATUSES, check_cli, mutated_instances
+from ..hostile import ANY_JSON, DRIVING, NUMBERS, ROBOT, STATUSES, check_cli, mutated_instances
 from ..learned_fixtures import trained
 
 DIRECT_METHODS = ["ipopt", "ipopt-soft", "qp"]
@@ -84,3 +85,36 @@ def test_learned_planners_on_hostile_robot_instances(data, image):
             assert np.all(np.isfinite(plan.states)) and np.all(np.isfinite(plan.controls))
         if image == "nan":
             assert plan.status is SolveStatus.NUMERICAL_ERROR
+
+
+@st.composite
+def command_lines(draw, folder: Path) -> list[str]:
+    """The CLI's flags with hostile values; the instance itself is the valid robot base."""
+    methods = st.one_of(st.sampled_from(DIRECT_METHODS + ["dcil", "hybrid", "IPOPT", "", "--instance"]),
+                        st.text(max_size=6))
+    values = st.one_of(st.sampled_from(["0", "-1", "nan", "inf", "1e400", "9" * 5000, "0.5", "", "\x00"]),
+                       st.text(max_size=6), st.sampled_from([str(folder), str(folder / "missing" / "x"),
+                                                             str(folder / "warm.json"), "/"]))
+    argv = [draw(methods), "--instance", str(folder / "instance.json")]
+    for _ in range(draw(st.integers(0, 3))):
+        argv += [draw(st.sampled_from(["--time-limit", "--warm-start", "--model", "--out", "--instance", "--bogus",
+                                       "--time"])), draw(values)]
+    return argv
+
+
+@settings(max_examples=150, **FUZZ)
+@given(data=st.data(), warm=st.one_of(ANY_JSON, st.builds(
+    lambda states, controls: {"states": states, "controls": controls},
+    st.lists(st.lists(NUMBERS, max_size=4), max_size=12), st.lists(st.lists(NUMBERS, max_size=3), max_size=11))))
+def test_cli_flags_and_warm_starts(compiled_structures, data, warm, tmp_path, capsys):
+    (tmp_path / "warm.json").write_text(json.dumps(warm, allow_nan=True))
+    (tmp_path / "instance.json").write_text(json.dumps(ROBOT))
+    argv = data.draw(command_lines(tmp_path))
+    code = main(argv)
+    captured = capsys.readouterr()
+    assert code in (0, 2)
+    if code == 2:
+        lines = captured.err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: ") and captured.out == ""
+    elif "--out" not in argv:
+        assert json.loads(captured.out)["status"] in STATUSES
