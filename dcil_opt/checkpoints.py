@@ -6,13 +6,17 @@ tensors, so loading one needs no class of this package and unpickles nothing els
 ``weights_only=True`` refuses any other object, so a file crafted to run code on load is an error,
 not a program. The layout is checked before anything is allocated (the configured network is
 built on torch's ``meta`` device and its tensor shapes compared with the stored ones), so a
-tampered file cannot ask for a network of terabytes either.
+tampered file cannot ask for a network of terabytes either, and a digest over the whole content
+(plain parts and tensor bytes) is checked first, so a damaged byte inside a tensor is refused
+rather than loaded as other weights.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import io
+import json
 import pickle
 from pathlib import Path
 from typing import Any, Mapping
@@ -81,6 +85,7 @@ def save_checkpoint(path: str | Path, policy: Policy, world: World, log: list[di
         "log": plain(log),
         "extra": plain(extra or {}),
     }
+    payload["digest"] = content_digest(payload)
     buffer = io.BytesIO()
     torch.save(payload, buffer)
     write_atomic(Path(path), buffer.getvalue())
@@ -99,6 +104,8 @@ def load_checkpoint(path: str | Path, world: World | None = None) -> tuple[Polic
         raise ValueError(f"{str(path)!r} is not a dcil-opt checkpoint (format {CHECKPOINT_FORMAT}); "
                          "retrain it with python -m studies.train")
     try:
+        if payload.get("digest") != content_digest(payload):
+            raise ValueError("its content does not match its digest (changed after it was written)")
         stored = _mapping(payload["world"], "world")
         world_cls = WORLDS.get(stored["name"]) if isinstance(stored["name"], str) else None
         if world_cls is None:
@@ -120,6 +127,30 @@ def load_checkpoint(path: str | Path, world: World | None = None) -> tuple[Polic
         raise ValueError(f"checkpoint {str(path)!r} was trained for {checkpoint_world}, not for {world}")
     policy.eval()
     return policy, checkpoint_world, log
+
+
+def content_digest(payload: Mapping[str, Any]) -> str:
+    """SHA-256 of a checkpoint payload without its ``digest``: the plain parts as sorted JSON, then
+    every tensor's name, type, shape and bytes."""
+    digest = hashlib.sha256()
+    tensors: list[tuple[str, torch.Tensor]] = []
+
+    def plain_part(value: Any, name: str) -> Any:
+        if isinstance(value, torch.Tensor):
+            tensors.append((name, value))
+            return f"<tensor {name}>"
+        if isinstance(value, dict):
+            return {str(k): plain_part(v, f"{name}.{k}") for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [plain_part(v, f"{name}[{i}]") for i, v in enumerate(value)]
+        return value
+
+    parts = plain_part({k: v for k, v in payload.items() if k != "digest"}, "")
+    digest.update(json.dumps(parts, sort_keys=True, default=repr).encode())
+    for name, tensor in sorted(tensors, key=lambda item: item[0]):
+        digest.update(f"{name} {tensor.dtype} {tuple(tensor.shape)}".encode())
+        digest.update(tensor.detach().cpu().contiguous().numpy().tobytes() if tensor.numel() else b"")
+    return digest.hexdigest()
 
 
 def _first_line(error: BaseException) -> str:

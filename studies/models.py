@@ -21,7 +21,7 @@ import torch
 from tqdm import tqdm
 
 from dcil_opt import DrivingWorld, RobotWorld, World
-from dcil_opt.atomic import atomic_path
+from dcil_opt.atomic import atomic_path, write_atomic
 from dcil_opt.policy import Policy
 from dcil_opt.training import CHECKPOINT_FORMAT, TrainingConfig, TrainingData, load_checkpoint, save_checkpoint, train
 from sims.datasets import Dataset, DatasetSpec, DatasetSplits, build_dataset, cached_split
@@ -108,14 +108,29 @@ def rendered_data(dataset: Dataset, split: str, cache: Path, progress: bool = Fa
 
 def _stored_images(path: Path, dataset: Dataset) -> np.ndarray | None:
     """The memory-mapped images of ``dataset`` at ``path``; None when missing or not of this split
-    (damaged, partial, another shape or type)."""
+    (damaged, partial, another shape or type, or content that is not what its digest file says)."""
     try:
+        if _digest_path(path).read_text().strip() != _file_digest(path):
+            return None  # changed since it was rendered (or rendered before digests were kept)
         images = np.load(path, mmap_mode="r")
-    except (OSError, ValueError, EOFError):
+    except (OSError, ValueError, EOFError, UnicodeDecodeError):
         return None
     if images.dtype != np.uint8 or images.shape != (len(dataset), *dataset.image_shape):
         return None
     return images
+
+
+def _digest_path(path: Path) -> Path:
+    return path.with_name(path.name + ".sha256")
+
+
+def _file_digest(path: Path) -> str:
+    """SHA-256 of a file, read in 16 MiB blocks (an image file may be larger than the memory to spare)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as stream:
+        for block in iter(lambda: stream.read(16 * 2**20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 @dataclass(frozen=True)
@@ -146,7 +161,8 @@ def _write_chunk(dataset: Dataset, path: str, start: int, stop: int) -> None:
 def _render_images(dataset: Dataset, path: Path, cache: Path, description: str, progress: bool,
                    executor: Executor | None) -> None:
     """Render every image of ``dataset`` into ``path`` atomically, chunk by chunk straight into the
-    file (a memory-mapped ``.npy``), so no more than a chunk of images is ever in RAM."""
+    file (a memory-mapped ``.npy``), so no more than a chunk of images is ever in RAM; then write
+    its digest beside it (an image file without its digest is rendered again)."""
     shape = (len(dataset), *dataset.image_shape)
     chunk = max(1, RENDER_CHUNK_BYTES // int(np.prod(shape[1:])))
     parallel = (executor is not None and executor.kind != "serial" and executor.workers > 1
@@ -168,6 +184,7 @@ def _render_images(dataset: Dataset, path: Path, cache: Path, description: str, 
                 _write_chunk(dataset, temporary, start, min(start + chunk, len(dataset)))
                 bar.update(min(chunk, len(dataset) - start))
             bar.close()
+    write_atomic(_digest_path(path), _file_digest(path) + "\n")
 
 
 def train_job(job: TrainingJob) -> TrainedModel:

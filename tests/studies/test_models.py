@@ -38,7 +38,8 @@ def test_images_are_stored_as_uint8_memory_mapped_and_read_back_without_renderin
     assert isinstance(images, np.memmap) and not images.flags.writeable
     assert images.dtype == np.uint8 and images.shape == (len(split), *split.image_shape) and len(split) > 3
     np.testing.assert_array_equal(images, np.stack([split.image(i) for i in range(len(split))]))
-    assert [path.name for path in (tmp_path / "images").iterdir()] == [f"{split.key}-train-images2.npy"]
+    assert sorted(path.name for path in (tmp_path / "images").iterdir()) == [
+        f"{split.key}-train-images2.npy", f"{split.key}-train-images2.npy.sha256"]  # the images and their digest
     monkeypatch.setattr(Dataset, "image", lambda self, index: pytest.fail("rendered again"))
     np.testing.assert_array_equal(models.rendered_data(split, "train", tmp_path).images, images)
 
