@@ -1,18 +1,20 @@
 """Executors: how a study's independent tasks (training jobs, episodes) run.
 
-``serial`` runs them in this process; ``process`` on local cores (a process pool, one torch
-thread per worker). Results come back in task order, so every executor gives the same results.
+``serial`` runs them in this process, with one torch thread as a worker has; ``process`` on local
+cores (a process pool, one torch thread per worker). Results come back in task order, so every
+executor gives the same results.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import multiprocessing
 import os
 import pickle
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence, TypeVar
+from typing import Any, Callable, Iterator, Sequence, TypeVar
 
 from tqdm import tqdm
 
@@ -49,9 +51,10 @@ class Executor:
                 return self._dask(function, tasks, bar)
             if self.kind == "serial" or len(tasks) <= 1 or self.workers == 1:
                 results = []
-                for task in tasks:
-                    results.append(function(task))
-                    bar.update()
+                with _torch_threads(1):  # as in a worker: results must not depend on this machine's cores
+                    for task in tasks:
+                        results.append(function(task))
+                        bar.update()
                 return results
             return self._processes(function, tasks, bar)
         finally:
@@ -99,6 +102,20 @@ def _one_thread() -> None:
     import torch
 
     torch.set_num_threads(1)
+
+
+@contextlib.contextmanager
+def _torch_threads(threads: int) -> Iterator[None]:
+    """torch's intra-op threads set to ``threads`` inside the block, restored after. A driving
+    network's plan moves by ~1e-8 between 1 and 2 threads, which results.json would show."""
+    import torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
 
 
 @dataclass(frozen=True)

@@ -76,7 +76,15 @@ def time_plans(planner, batch: Sequence[ProblemInstance]) -> tuple[np.ndarray, l
 
 
 def run(run: StudyRun) -> list[str]:
-    torch.set_num_threads(1)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # per-step latency on one core; restored for whoever runs next in this process
+    try:
+        return _run(run)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _run(run: StudyRun) -> list[str]:
     steps = STEPS[run.options.profile]
     seed = run.options.seeds[0]
     setups = [run.setup(world, method, seed) for world in ("robot", "driving") for method in TRAINED]
