@@ -11,7 +11,6 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar
 
-import math
 
 from .ops import Array, ArrayOps, ops_for
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -97,13 +96,3 @@ def check_cli(argv: Sequence[str], data: Any, folder: Path, capsys, out: bool = 
     assert all(v is None or math.isfinite(v) for v in plan["violations"].values())
     return plan
 
-
-class Stopwatch:
-    """Wall time of a block, in seconds (``elapsed``)."""
-
-    def __enter__(self) -> "Stopwatch":
-        self.started = time.perf_counter()
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.elapsed = time.perf_counter() - self.started

@@ -15,13 +15,12 @@ import pickle
 from datetime import timedelta
 from pathlib import Path
 
-import numpy as np
 import pytest
 import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from dcil_opt import DrivingWorld, RobotWorld, SolveStatus
+from dcil_opt import DrivingWorld, RobotWorld
 from dcil_opt.checkpoints import CHECKPOINT_FORMAT, load_checkpoint, save_checkpoint
 from solvers import make_planner
 

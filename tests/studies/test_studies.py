@@ -1,4 +1,5 @@
-"""The four studies end to end on the smoke profile: outputs, schema, PDF, determinism, CLI errors."""
+"""The four studies end to end on the smoke profile: outputs, schema, PDF, CLI errors (a second run giving
+the same results: tests/studies/test_kill.py, whose reruns compare with these smoke runs)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import pypdf
 import pytest
 
 from studies import infeasible_start, loss_ablation, runtime
-from studies.results import validate, without_timing
+from studies.results import validate
 
 from .conftest import STUDIES
 
@@ -76,14 +77,6 @@ def test_runtime_prints_every_ratio(smoke_runs):
     ratios = result["comparisons"]["timing"]["ratios"]
     assert set(ratios) == set(runtime.TARGETS) | {"episodes with 2 worker processes: speed-up over 1"}
     assert all(r["verdict"] == "meets" or r["verdict"].startswith("misses") for r in ratios.values())
-
-
-def test_same_seed_gives_the_same_results(smoke_runs, study_cache, tmp_path):
-    first = json.loads((smoke_runs["infeasible_start"] / "results.json").read_text())
-    assert infeasible_start.main(["--profile", "smoke", "--out", str(tmp_path), "--cache", str(study_cache),
-                                  "--quiet", "--executor", "serial"]) == 0
-    second = json.loads((tmp_path / "results.json").read_text())
-    assert without_timing(first) == without_timing(second)
 
 
 @pytest.mark.parametrize("arguments, field", [
