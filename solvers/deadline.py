@@ -19,7 +19,7 @@ from typing import Iterator
 
 import casadi as ca
 
-_state = {"expires": math.inf, "native": 0}
+_state = {"expires": math.inf, "native": 0, "armed": False}
 # After a native solver stopped at the deadline, the Python that reads its answer back gets this
 # long (s) before the alarm interrupts it.
 READ_BACK_GRACE_S = 1.0
@@ -40,6 +40,8 @@ def expired() -> bool:
 
 
 def _on_alarm(signum, frame) -> None:
+    if not _state["armed"]:  # the limit's block is ending: nothing left to interrupt
+        return
     if _state["native"]:  # the solver stops itself; its answer is read back within the grace
         signal.setitimer(signal.ITIMER_REAL, READ_BACK_GRACE_S)
         return
@@ -50,19 +52,23 @@ def _on_alarm(signum, frame) -> None:
 def wall_clock_limit(seconds: float) -> Iterator[None]:
     """Bound the enclosed work to ``seconds`` of wall time (``SIGALRM``: main thread only; in other
     threads the native solvers still stop at the deadline)."""
-    previous_expires = _state["expires"]
+    previous = _state["expires"], _state["armed"]
     _state["expires"] = time.monotonic() + seconds
-    armed = threading.current_thread() is threading.main_thread()
-    previous_handler = signal.signal(signal.SIGALRM, _on_alarm) if armed else None
-    if armed:
-        signal.setitimer(signal.ITIMER_REAL, max(seconds, 1e-3))
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous_handler = None
     try:
+        if main_thread:
+            previous_handler = signal.signal(signal.SIGALRM, _on_alarm)
+            _state["armed"] = True
+            signal.setitimer(signal.ITIMER_REAL, max(seconds, 1e-3))
         yield
     finally:
-        if armed:
+        _state["armed"] = False  # first: an alarm from here on interrupts nothing
+        if main_thread:
             signal.setitimer(signal.ITIMER_REAL, 0.0)
-            signal.signal(signal.SIGALRM, previous_handler)
-        _state["expires"] = previous_expires
+            if previous_handler is not None:
+                signal.signal(signal.SIGALRM, previous_handler)
+        _state["expires"], _state["armed"] = previous
 
 
 @contextlib.contextmanager
