@@ -250,7 +250,7 @@ def build_dataset(spec: DatasetSpec, cache_dir: str | Path, progress: Callable[[
     episode is seeded from the spec and its index alone, so the data set is the same either way."""
     cache_dir = Path(cache_dir)
     key = spec.key()
-    arrays = _load_verified(cache_dir, key)
+    arrays = _load_verified(cache_dir, key, spec.world)
     hit = arrays is not None
     if arrays is None:
         arrays = _build_arrays(spec, progress, map_episodes)
@@ -271,7 +271,7 @@ def cached_split(spec: DatasetSpec, cache_dir: str | Path, episode_ids: Sequence
 
 @lru_cache(maxsize=4)
 def _cached_arrays(spec: DatasetSpec, cache_dir: str) -> dict[str, np.ndarray]:
-    arrays = _load_verified(Path(cache_dir), spec.key())
+    arrays = _load_verified(Path(cache_dir), spec.key(), spec.world)
     if arrays is None:
         raise FileNotFoundError(f"data set {spec.key()} is not (or no longer) in the cache {cache_dir!r}")
     return arrays
@@ -325,13 +325,40 @@ def _store(cache_dir: Path, key: str, arrays: dict[str, np.ndarray]) -> None:
     write_atomic(cache_dir / f"dataset-{key}.json", json.dumps(meta))
 
 
-def _load_verified(cache_dir: Path, key: str) -> dict[str, np.ndarray] | None:
+def _load_verified(cache_dir: Path, key: str, world: str) -> dict[str, np.ndarray] | None:
+    """The arrays of a cache entry, or None (rebuild) when it is missing, partial, corrupt, or
+    holds arrays that are not a data set of ``world``'s NLP (another width, ragged lengths)."""
     data_path, meta_path = cache_dir / f"dataset-{key}.npz", cache_dir / f"dataset-{key}.json"
     try:
         meta = json.loads(meta_path.read_text())
-        if meta.get("sha256") != _digest(data_path):
+        if not isinstance(meta, dict) or meta.get("sha256") != _digest(data_path):
             return None  # corrupt or partial: rebuild
-        with np.load(data_path) as archive:
-            return {name: archive[name] for name in archive.files}
+        with np.load(data_path, allow_pickle=False) as archive:
+            arrays = {name: archive[name] for name in archive.files}
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
         return None
+    return arrays if _fits(arrays, world) else None
+
+
+def _fits(arrays: dict[str, np.ndarray], world: str) -> bool:
+    """Whether ``arrays`` have the layout :func:`_build_arrays` writes for ``world``."""
+    if "parameters" not in arrays or "episode" not in arrays:
+        return False
+    n = arrays["parameters"].shape[0]
+    if n == 0:
+        return arrays["episode"].shape == (0,)  # an empty data set (no expert reached its goal)
+    structure = RobotWorld() if world == "robot" else DrivingWorld()
+    nlp = structure.nlp()
+    widths = {"parameters": nlp.parameters.size, "targets": nlp.variables.size,
+              "measurements": len(structure.measurement_names), "arclength": 0, "time_s": 0, "episode": 0}
+    for name, width in widths.items():
+        array = arrays.get(name)
+        if array is None or array.dtype.kind not in "fiu" or array.shape != ((n, width) if width else (n,)):
+            return False
+    if world == "robot":  # every sample's episode has its obstacles
+        obstacles, offsets = arrays.get("obstacles"), arrays.get("obstacle_offsets")
+        if obstacles is None or offsets is None or obstacles.ndim != 2 or obstacles.shape[1:] != (3,) \
+                or offsets.ndim != 1 or offsets.dtype.kind not in "iu" or offsets[-1] != len(obstacles) \
+                or np.any(np.diff(offsets) < 0) or arrays["episode"].max() >= len(offsets) - 1:
+            return False
+    return True

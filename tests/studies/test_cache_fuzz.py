@@ -78,7 +78,7 @@ def reference(tmp_path_factory) -> dict:
 def test_a_damaged_data_set_is_rebuilt(reference, part, how, tmp_path):
     first = build_dataset(ONE_EPISODE, tmp_path)
     if part == "json" and how[0] == "json" and not isinstance(how[1], dict):
-        how = ("json", {"key": how[1], "sha256": how[1]})  # a meta file that is no object: the xfail below
+        how = ("json", {"key": how[1], "sha256": how[1]})  # a meta file that is no object: its own test below
     damage(tmp_path / f"dataset-{first.key}.{part}", how)
     again = build_dataset(ONE_EPISODE, tmp_path)
     np.testing.assert_array_equal(again.train.parameters, reference["parameters"])
@@ -133,17 +133,12 @@ def _valid_entry_of_other_shapes(cache: Path, key: str) -> None:
     (cache / f"dataset-{key}.json").write_text(json.dumps(meta))
 
 
-@pytest.mark.xfail(strict=True, reason="sims/datasets.py checks a cache entry's hash, not its arrays' shapes "
-                                       "against the world's NLP (a change for that module's owner)")
 def test_a_data_set_entry_of_other_shapes_is_rebuilt(reference, tmp_path):
     key = build_dataset(ONE_EPISODE, tmp_path).key
     _valid_entry_of_other_shapes(tmp_path, key)
     np.testing.assert_array_equal(build_dataset(ONE_EPISODE, tmp_path).train.parameters, reference["parameters"])
 
 
-@pytest.mark.xfail(strict=True, raises=AttributeError,
-                   reason="sims/datasets.py reads a meta file that is JSON but no object with .get "
-                          "(a change for that module's owner)")
 def test_a_data_set_meta_file_that_is_no_object_is_rebuilt(reference, tmp_path):
     key = build_dataset(ONE_EPISODE, tmp_path).key
     (tmp_path / f"dataset-{key}.json").write_text("[1, 2]")
