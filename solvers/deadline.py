@@ -45,6 +45,8 @@ def _on_alarm(signum, frame) -> None:
     if _state["native"]:  # the solver stops itself; its answer is read back within the grace
         signal.setitimer(signal.ITIMER_REAL, READ_BACK_GRACE_S)
         return
+    # Again soon, should this one be swallowed (raised inside a __del__, it is only printed).
+    signal.setitimer(signal.ITIMER_REAL, 0.1)
     raise DeadlineExceeded("the wall-clock limit passed")
 
 
