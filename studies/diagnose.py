@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
+from dcil_opt.validation import one_line
 from sims.perturbation import ControlPerturbation, LabelSource
 
 from .collect import failure_counts
@@ -28,7 +29,7 @@ from .executors import Executor
 from .models import DEFAULT_CACHE, TrainingJob, prepare_training_data, train_job
 from .profiles import TrainingSetup, training_setup
 from .results import summarise_rows
-from .runner import EXIT_USAGE
+from .runner import EXIT_USAGE, OneLineParser, UsageError
 
 METHODS = ("il", "sl", "dkm", "dcil")
 SCORE = {"robot": ("goal_reached", "duration_s"), "driving": ("success", "driving_score")}
@@ -40,7 +41,7 @@ def _indices(text: str) -> tuple[int, ...] | None | str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m studies.diagnose", description=__doc__.split("\n\n")[0])
+    parser = OneLineParser(prog="python -m studies.diagnose", description=__doc__.split("\n\n")[0])
     parser.add_argument("--world", choices=("robot", "driving"), required=True)
     parser.add_argument("--methods", nargs="+", choices=METHODS, default=["sl", "dcil"])
     parser.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
@@ -108,12 +109,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-    except SystemExit as exit_:
-        return EXIT_USAGE if exit_.code else 0
-    try:
         setups = [setup_of(args, method) for method in args.methods]
-    except ValueError as error:
-        print(f"error: {error}", file=sys.stderr)
+    except (UsageError, ValueError) as error:
+        print(f"error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE
     cache = Path(args.cache)
     executor = Executor("process", args.workers, progress=False)

@@ -41,7 +41,10 @@ class UsageError(Exception):
     """A user error: one line on stderr, exit code 2."""
 
 
-class _Parser(argparse.ArgumentParser):
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are a :class:`UsageError` (one line, exit 2 from ``main``)
+    instead of argparse's usage text and exit."""
+
     def error(self, message: str) -> None:
         raise UsageError(message)
 
@@ -63,8 +66,8 @@ class StudyOptions:
 
 
 def build_parser(study: str, description: str, default_seeds: Mapping[str, int]) -> argparse.ArgumentParser:
-    parser = _Parser(prog=f"python -m studies.{study}", description=description,
-                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = OneLineParser(prog=f"python -m studies.{study}", description=description,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--profile", choices=PROFILES, default="default",
                         help="smoke: plumbing check in <= 60 s; default: meaningful results in minutes on a "
                              "laptop; paper: the paper's sizes (hours on a CPU). Default: default")

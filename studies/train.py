@@ -19,16 +19,18 @@ from tqdm import tqdm
 
 from dcil_opt import DrivingWorld, RobotWorld
 from dcil_opt.training import save_checkpoint, train
+from dcil_opt.validation import one_line
 from sims.datasets import build_dataset
 
 from .models import DEFAULT_CACHE, rendered_data
 from .profiles import PROFILES, observation_spec, training_setup
+from .runner import EXIT_USAGE, OneLineParser, UsageError
 
 TRAINABLE = ("il", "sl", "dkm", "dcil")  # dkm-corr uses the dkm checkpoint
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m studies.train", description=__doc__.split("\n\n")[0])
+    parser = OneLineParser(prog="python -m studies.train", description=__doc__.split("\n\n")[0])
     parser.add_argument("--world", choices=("robot", "driving"), required=True)
     parser.add_argument("--method", choices=TRAINABLE, required=True)
     parser.add_argument("--profile", choices=PROFILES, default="default")
@@ -41,13 +43,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except UsageError as error:
+        print(f"error: {one_line(str(error))}", file=sys.stderr)
+        return EXIT_USAGE
     if args.device == "cuda":
         import torch
 
         if not torch.cuda.is_available():
             print("error: --device: cuda requested but torch sees no GPU", file=sys.stderr)
-            return 2
+            return EXIT_USAGE
     setup = training_setup(args.world, args.method, args.profile, args.seed, args.device)
     progress = not args.quiet
     bar = tqdm(total=setup.dataset.n_episodes, desc="expert episodes", disable=not progress, leave=False)
@@ -55,7 +61,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     bar.close()
     if len(splits.train) < 2 or len(splits.validation) < 1:
         print(f"error: --profile: data set {splits.key} is too small to train on", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     world = RobotWorld() if args.world == "robot" else DrivingWorld()
     training = replace(setup.training, progress=progress)
     policy, log = train(world, training, rendered_data(splits.train, "train", args.cache, progress),

@@ -1,4 +1,5 @@
-"""studies.diagnose: its flags change exactly one thing against the default profile."""
+"""studies.diagnose: its flags change exactly one thing against the default profile; it and
+studies.train refuse bad flags with one line and exit 2."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import pytest
 from sims.perturbation import LabelSource
 from studies.diagnose import build_parser, main, scenarios, setup_of
 from studies.profiles import training_setup
+from studies.train import main as train_main
 
 
 def _setup(*argv: str, method: str = "sl"):
@@ -34,8 +36,19 @@ def test_scenarios_are_test_town_routes():
     assert [(s.seed, s.town_seed, s.route_length_m) for s in starts] == [(0, 0, 200.0), (1, 1, 200.0), (2, 0, 200.0)]
 
 
-@pytest.mark.parametrize("argv", [["--world", "boat"], ["--world", "driving", "--dart", "0.8", "0.04"]])
-def test_bad_flags_exit_2(argv, capsys):
+@pytest.mark.parametrize("argv, field", [(["--world", "boat"], "--world"), ([], "--world"),
+                                         (["--world", "driving", "--measurement-inputs", "x"], "--measurement-inputs"),
+                                         (["--world", "driving", "--dart", "0.8", "0.04"], "perturbation")])
+def test_bad_flags_are_one_line_and_exit_2(argv, field, capsys):
     # A DART perturbation beside the driver's own noise is refused by DatasetSpec, naming the field.
     assert main(argv) == 2
-    assert "error" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and field in err
+
+
+@pytest.mark.parametrize("argv, field", [([], "--world"), (["--world", "boat", "--method", "dcil", "--out", "x"], "--world"),
+                                         (["--world", "robot", "--method", "dcil", "--out", "x", "--seed", "one"], "--seed")])
+def test_studies_train_bad_flags_are_one_line_and_exit_2(argv, field, capsys):
+    assert train_main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and field in err
