@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
+from dcil_opt.atomic import write_atomic
 from dcil_opt.validation import one_line
 from sims.perturbation import ControlPerturbation, LabelSource
 
@@ -109,10 +110,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        for flag in ("scenarios", "workers"):
+            if getattr(args, flag) is not None and getattr(args, flag) < 1:
+                raise UsageError(f"--{flag}: must be >= 1, got {getattr(args, flag)}")
         setups = [setup_of(args, method) for method in args.methods]
-    except (UsageError, ValueError) as error:
+        return _run(args, setups)
+    except (UsageError, ValueError) as error:  # bad flags, or a data set too small to train on
         print(f"error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE
+
+
+def _run(args: argparse.Namespace, setups: Sequence[TrainingSetup]) -> int:
     cache = Path(args.cache)
     executor = Executor("process", args.workers, progress=False)
     started = time.perf_counter()
@@ -141,12 +149,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     for method, rows in by_method.items():
         print(summary_line(method, rows, args.world), flush=True)
     if args.out is not None:
-        document = {"flags": {k: v for k, v in vars(args).items()}, "dataset": splits.key,
+        document = {"flags": dict(vars(args)), "dataset": splits.key,
                     "samples": {"train": len(splits.train), "validation": len(splits.validation)},
                     "logs": {m.method: list(m.log) for m in models},
                     "rows": {method: [{k: v for k, v in row.items() if k != "timing"} for row in rows]
                              for method, rows in by_method.items()}}
-        Path(args.out).write_text(json.dumps(document, indent=1, default=str))
+        write_atomic(Path(args.out), json.dumps(document, indent=1, default=str))
     return 0
 
 

@@ -38,7 +38,8 @@ def test_scenarios_are_test_town_routes():
 
 @pytest.mark.parametrize("argv, field", [(["--world", "boat"], "--world"), ([], "--world"),
                                          (["--world", "driving", "--measurement-inputs", "x"], "--measurement-inputs"),
-                                         (["--world", "driving", "--dart", "0.8", "0.04"], "perturbation")])
+                                         (["--world", "driving", "--dart", "0.8", "0.04"], "perturbation"),
+                                         (["--world", "robot", "--scenarios", "0"], "--scenarios")])
 def test_bad_flags_are_one_line_and_exit_2(argv, field, capsys):
     # A DART perturbation beside the driver's own noise is refused by DatasetSpec, naming the field.
     assert main(argv) == 2
