@@ -2,14 +2,25 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
 import dcil_opt.training as training
 from dcil_opt import RobotWorld
-from dcil_opt.training import TIMING_KEYS, TrainingConfig, train
+from dcil_opt.training import TIMING_KEYS, TrainingConfig, TrainingData, train
 
 from ..learned_fixtures import smoke_data
+
+
+def small_smoke_data(n: int = 48) -> tuple[TrainingData, TrainingData]:
+    """The first ``n`` training and validation samples of the robot's smoke data: these tests
+    check the loop's schedule, stopping and log, which do not need the whole set (a third of the
+    steps per epoch keeps each run to a few seconds)."""
+    train_data, validation, _ = smoke_data("robot")
+    first = lambda data: TrainingData(*(np.asarray(a[:n]) for a in (data.images, data.measurements,  # noqa: E731
+                                                                    data.parameters, data.targets)))
+    return first(train_data), first(validation)
 
 
 def config(**changes) -> TrainingConfig:
@@ -26,7 +37,7 @@ def timing(key: str) -> bool:
 
 
 def test_the_cosine_schedule_falls_per_step_and_the_constant_one_stays():
-    train_data, validation, _ = smoke_data("robot")
+    train_data, validation = small_smoke_data()
     _, cosine = train(RobotWorld(), config(learning_rate=1e-3), train_data, validation)
     rates = [entry["learning_rate"] for entry in cosine]
     assert rates[0] == 1e-3 and rates[0] > rates[1] > rates[2] > 1e-5
@@ -35,7 +46,7 @@ def test_the_cosine_schedule_falls_per_step_and_the_constant_one_stays():
 
 
 def test_the_log_times_each_epoch_and_is_otherwise_the_same_for_a_seed():
-    train_data, validation, _ = smoke_data("robot")
+    train_data, validation = small_smoke_data()
     logs = [train(RobotWorld(), config(epochs=2), train_data, validation)[1] for _ in range(2)]
     for entry in logs[0]:
         assert set(TIMING_KEYS) <= set(entry) and all(entry[key] > 0 for key in TIMING_KEYS)
@@ -46,7 +57,7 @@ def test_the_log_times_each_epoch_and_is_otherwise_the_same_for_a_seed():
 def test_early_stopping_keeps_the_best_epoch(monkeypatch):
     """Validation losses 3, 2, 4, 5, 6, ...: with patience 2 training stops after epoch 4 and
     returns the weights of epoch 2."""
-    train_data, validation, _ = smoke_data("robot")
+    train_data, validation = small_smoke_data()
     losses, states, original = iter([3.0, 2.0, 4.0, 5.0, 6.0, 7.0]), [], training.evaluate
 
     def scripted(policy, data, **kwargs):
