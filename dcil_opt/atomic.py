@@ -1,9 +1,11 @@
 """Atomic file writes: a temporary file in the target's folder, renamed into place once complete,
-so a partial file never carries the final name (results, caches, reports, plans)."""
+so a partial file never carries the final name (results, caches, reports, plans); and the content
+digest the caches verify their entries by."""
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import tempfile
 from pathlib import Path
@@ -32,3 +34,13 @@ def write_atomic(target: str | Path, data: str | bytes) -> Path:
         with open(temporary, "wb" if isinstance(data, bytes) else "w") as stream:
             stream.write(data)
     return Path(target)
+
+
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 of a file's content, read in 16 MiB blocks (a cache file may be larger than the
+    memory to spare); what the caches store beside their entries to detect a changed byte."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as stream:
+        for block in iter(lambda: stream.read(16 * 2**20), b""):
+            digest.update(block)
+    return digest.hexdigest()

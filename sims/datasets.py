@@ -25,7 +25,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from dcil_opt import NUMPY, DrivingWorld, RobotWorld
-from dcil_opt.atomic import atomic_path, write_atomic
+from dcil_opt.atomic import atomic_path, file_sha256, write_atomic
 
 from .driver import DriverConfig, RuleBasedDriver
 from .driving import DrivingEnvironment, DrivingEpisode
@@ -312,16 +312,12 @@ def _build_arrays(spec: DatasetSpec, progress, map_episodes: EpisodeMap | None) 
     return arrays
 
 
-def _digest(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def _store(cache_dir: Path, key: str, arrays: dict[str, np.ndarray]) -> None:
     data_path = cache_dir / f"dataset-{key}.npz"
     # A file object: np.savez would append ".npz" to a file name.
     with atomic_path(data_path) as temporary, open(temporary, "wb") as stream:
         np.savez(stream, **arrays)
-    meta = {"key": key, "sha256": _digest(data_path), "samples": int(arrays["parameters"].shape[0])}
+    meta = {"key": key, "sha256": file_sha256(data_path), "samples": int(arrays["parameters"].shape[0])}
     write_atomic(cache_dir / f"dataset-{key}.json", json.dumps(meta))
 
 
@@ -331,7 +327,7 @@ def _load_verified(cache_dir: Path, key: str, world: str) -> dict[str, np.ndarra
     data_path, meta_path = cache_dir / f"dataset-{key}.npz", cache_dir / f"dataset-{key}.json"
     try:
         meta = json.loads(meta_path.read_text())
-        if not isinstance(meta, dict) or meta.get("sha256") != _digest(data_path):
+        if not isinstance(meta, dict) or meta.get("sha256") != file_sha256(data_path):
             return None  # corrupt or partial: rebuild
         with np.load(data_path, allow_pickle=False) as archive:
             arrays = {name: archive[name] for name in archive.files}

@@ -21,7 +21,7 @@ import torch
 from tqdm import tqdm
 
 from dcil_opt import DrivingWorld, RobotWorld, World
-from dcil_opt.atomic import atomic_path, write_atomic
+from dcil_opt.atomic import atomic_path, file_sha256, write_atomic
 from dcil_opt.policy import Policy
 from dcil_opt.training import CHECKPOINT_FORMAT, TrainingConfig, TrainingData, load_checkpoint, save_checkpoint, train
 from sims.datasets import Dataset, DatasetSpec, DatasetSplits, build_dataset, cached_split
@@ -110,7 +110,7 @@ def _stored_images(path: Path, dataset: Dataset) -> np.ndarray | None:
     """The memory-mapped images of ``dataset`` at ``path``; None when missing or not of this split
     (damaged, partial, another shape or type, or content that is not what its digest file says)."""
     try:
-        if _digest_path(path).read_text().strip() != _file_digest(path):
+        if _digest_path(path).read_text().strip() != file_sha256(path):
             return None  # changed since it was rendered (or rendered before digests were kept)
         images = np.load(path, mmap_mode="r")
     except (OSError, ValueError, EOFError, UnicodeDecodeError):
@@ -122,15 +122,6 @@ def _stored_images(path: Path, dataset: Dataset) -> np.ndarray | None:
 
 def _digest_path(path: Path) -> Path:
     return path.with_name(path.name + ".sha256")
-
-
-def _file_digest(path: Path) -> str:
-    """SHA-256 of a file, read in 16 MiB blocks (an image file may be larger than the memory to spare)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as stream:
-        for block in iter(lambda: stream.read(16 * 2**20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 @dataclass(frozen=True)
@@ -184,7 +175,7 @@ def _render_images(dataset: Dataset, path: Path, cache: Path, description: str, 
                 _write_chunk(dataset, temporary, start, min(start + chunk, len(dataset)))
                 bar.update(min(chunk, len(dataset) - start))
             bar.close()
-    write_atomic(_digest_path(path), _file_digest(path) + "\n")
+    write_atomic(_digest_path(path), file_sha256(path) + "\n")
 
 
 def train_job(job: TrainingJob) -> TrainedModel:
