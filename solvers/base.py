@@ -84,7 +84,7 @@ def group_violations(nlp: TrajectoryNLP, g: np.ndarray, h: np.ndarray) -> dict[s
 PlannerFactory = Callable[..., Planner]
 _REGISTRY: dict[str, PlannerFactory] = {}
 # The built-in backends by the module that registers them on import: a name is imported only when
-# asked for, so that ``python -m solvers ipopt`` loads neither torch (learned planners) nor cvxpy (qp).
+# asked for, so that ``python -m solvers ipopt`` loads no torch (learned planners).
 _BUILTIN_MODULES = {
     "ipopt": "solvers.ipopt", "ipopt-soft": "solvers.ipopt",
     **{name: "solvers.learned" for name in ("qp", "il", "sl", "dkm", "dkm-corr", "dcil", "hybrid", "hybrid-soft")},

@@ -5,48 +5,34 @@ Given a plan y_hat (a learned planner's output, the warm start), solve
     min_y ||y - y_hat||^2   s.t.   h(y_l) + J_h(y_l) (y - y_l) = 0,   g(y_l) + J_g(y_l) (y - y_l) <= 0
 
 around the linearisation point y_l = y_hat; ``sqp_iterations > 1`` re-linearises around the last
-answer (the objective stays the distance to y_hat). The cvxpy problem is built once per
-structure with parameters (DPP), so each call only refreshes numbers. Two choices keep OSQP's
-problem small: only the Jacobians' structural non-zeros are parameters, and the objective is
-written as ||y||^2 - 2 y_hat'y (sum_squares(y - y_hat) would add n_y variables and equalities,
-which took OSQP ~10x the iterations on robot plans).
+answer (the objective stays the distance to y_hat). OSQP is called directly, set up once per
+structure and updated in place (:mod:`solvers.qp_backends`); ``QpOptions.backend="cvxpy"`` solves
+the same QP through cvxpy, the reference the direct path is tested against. The objective is
+written as ||y||^2 - 2 y_hat'y: sum_squares(y - y_hat) in cvxpy added n_y variables and
+equalities, which took OSQP ~10x the iterations on robot plans.
 """
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 from typing import Any
 
-import cvxpy as cp
 import numpy as np
-import osqp
-import scipy.sparse as sp
 
 from dcil_opt import Plan, ProblemInstance, SolveStatus, TrajectoryNLP, World
 
 from . import deadline
 from .base import PlannerBase, default_guess, group_violations, plan_vector
-
-# OSQP 1.0 renamed "polish" to "polishing".
-POLISH_OPTION = "polishing" if int(osqp.__version__.split(".")[0]) >= 1 else "polish"
+from .qp_backends import QP_BACKENDS, LinearisedQp, QpAnswer, QpData, QpSettings
 
 # Linearisations with entries beyond this are a numerical error: far from any meaningful geometry
 # (metres, seconds) and near OSQP's own "infinity" (1e30).
 DATA_LIMIT = 1e15
 
-CVXPY_STATUS: dict[str, SolveStatus] = {
-    cp.OPTIMAL: SolveStatus.SOLVED,
-    cp.OPTIMAL_INACCURATE: SolveStatus.SOLVED_INACCURATE,
-    cp.INFEASIBLE: SolveStatus.INFEASIBLE,
-    cp.INFEASIBLE_INACCURATE: SolveStatus.INFEASIBLE,
-    cp.USER_LIMIT: SolveStatus.MAX_ITER,
-}
-
 
 @dataclass(frozen=True)
 class QpOptions:
-    """OSQP settings and the number of linearise-and-solve rounds."""
+    """OSQP settings, the number of linearise-and-solve rounds and the QP backend."""
 
     sqp_iterations: int = 1
     # With polishing OSQP returns the exact active-set solution; tighter tolerances only make
@@ -56,59 +42,19 @@ class QpOptions:
     max_iter: int = 20000
     time_limit_s: float = 5.0
     polish: bool = True
+    backend: str = "osqp"  # a key of solvers.qp_backends.QP_BACKENDS
 
     def __post_init__(self) -> None:
         if self.sqp_iterations < 1:
             raise ValueError(f"QpOptions.sqp_iterations must be >= 1, got {self.sqp_iterations}")
+        if self.backend not in QP_BACKENDS:
+            raise ValueError(f"QpOptions.backend must be one of {sorted(QP_BACKENDS)}, got {self.backend!r}")
 
 
-@dataclass
-class _SparseJacobian:
-    """A Jacobian as a cvxpy parameter holding its structural non-zeros (CasADi's pattern)."""
-
-    rows: np.ndarray
-    columns: np.ndarray
-    values: cp.Parameter
-
-    @classmethod
-    def of(cls, function) -> "_SparseJacobian":
-        rows, columns = function.sparsity_out(0).get_triplet()
-        return cls(np.asarray(rows, int), np.asarray(columns, int), cp.Parameter(len(rows)))
-
-    def times(self, y: cp.Variable, n_rows: int) -> cp.Expression:
-        """J @ y as a DPP expression: the parameter multiplies y elementwise, a constant sums rows."""
-        summation = sp.csr_matrix((np.ones(len(self.rows)), (self.rows, np.arange(len(self.rows)))),
-                                  shape=(n_rows, len(self.rows)))
-        return summation @ cp.multiply(self.values, y[self.columns])
-
-    def product(self, values: np.ndarray, point: np.ndarray, n_rows: int) -> np.ndarray:
-        """J(values) @ point in NumPy."""
-        return np.bincount(self.rows, weights=values * point[self.columns], minlength=n_rows)
-
-
-@dataclass
-class _LinearisedProblem:
-    problem: cp.Problem
-    y: cp.Variable
-    target: cp.Parameter
-    jac_h: _SparseJacobian
-    offset_h: cp.Parameter
-    jac_g: _SparseJacobian
-    offset_g: cp.Parameter
-
-
-def _build(nlp: TrajectoryNLP) -> _LinearisedProblem:
-    y = cp.Variable(nlp.n_y, name="y")
-    target = cp.Parameter(nlp.n_y, name="y_hat")
-    jac_h = _SparseJacobian.of(nlp.casadi.jacobian_equalities)
-    jac_g = _SparseJacobian.of(nlp.casadi.jacobian_inequalities)
-    offset_h = cp.Parameter(nlp.n_h, name="offset_h")
-    offset_g = cp.Parameter(nlp.n_g, name="offset_g")
-    problem = cp.Problem(
-        cp.Minimize(cp.sum_squares(y) - 2 * target @ y),  # ||y - y_hat||^2 less a constant
-        [jac_h.times(y, nlp.n_h) + offset_h == 0, jac_g.times(y, nlp.n_g) + offset_g <= 0],
-    )
-    return _LinearisedProblem(problem, y, target, jac_h, offset_h, jac_g, offset_g)
+def _product(pattern: tuple[np.ndarray, np.ndarray], values: np.ndarray, point: np.ndarray, n_rows: int) -> np.ndarray:
+    """J @ point for J given by its structural non-zeros."""
+    rows, columns = pattern
+    return np.bincount(rows, weights=values * point[columns], minlength=n_rows)
 
 
 class QpSafetyLayer(PlannerBase):
@@ -118,11 +64,11 @@ class QpSafetyLayer(PlannerBase):
 
     def __init__(self, options: QpOptions | None = None):
         self.options = options or QpOptions()
-        self._problems: dict[World, _LinearisedProblem] = {}
+        self._problems: dict[World, LinearisedQp] = {}
 
-    def _problem(self, world: World) -> _LinearisedProblem:
+    def _problem(self, world: World) -> LinearisedQp:
         if world not in self._problems:
-            self._problems[world] = _build(world.nlp())
+            self._problems[world] = QP_BACKENDS[self.options.backend](world.nlp())
         return self._problems[world]
 
     def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
@@ -132,24 +78,23 @@ class QpSafetyLayer(PlannerBase):
         target = plan_vector(nlp, warm_start) if warm_start is not None else default_guess(nlp, instance)
         point, status, iterations, solver_time = target, SolveStatus.SOLVED, 0, 0.0
         rounds: list[str] = []
-        if np.all(np.isfinite(target)):
-            qp.target.value = target
-        else:  # e.g. a diverged learned plan: nothing to linearise around
+        if not np.all(np.isfinite(target)):  # e.g. a diverged learned plan: nothing to linearise around
             status = SolveStatus.NUMERICAL_ERROR
             rounds.append("non-finite plan to correct")
         for _ in range(self.options.sqp_iterations if status.is_success else 0):
-            if not self._linearise(nlp, qp, point, p):
+            data = self._linearise(nlp, qp, target, point, p)
+            if data is None:
                 status = SolveStatus.NUMERICAL_ERROR
                 rounds.append("non-finite or out-of-range linearisation")
                 break
-            status, message = self._solve(qp)
-            rounds.append(message)
-            stats = qp.problem.solver_stats
-            iterations += int(stats.num_iters or 0) if stats is not None else 0
-            solver_time += float(stats.solve_time or 0.0) if stats is not None else 0.0
+            answer = self._solve(qp, data)
+            status = answer.status
+            rounds.append(answer.message)
+            iterations += answer.iterations
+            solver_time += answer.solve_time_s
             if not status.is_success:
                 break
-            point = np.asarray(qp.y.value, float)
+            point = answer.y
         g = np.asarray(nlp.casadi.inequalities(point, p)).ravel()
         h = np.asarray(nlp.casadi.equalities(point, p)).ravel()
         diagnostics: dict[str, Any] = {"qp_statuses": rounds, "solver_time_s": solver_time}
@@ -168,40 +113,25 @@ class QpSafetyLayer(PlannerBase):
         )
 
     @staticmethod
-    def _linearise(nlp: TrajectoryNLP, qp: _LinearisedProblem, point: np.ndarray, p: np.ndarray) -> bool:
-        """Set the QP's data at ``point``; False (nothing set) when any of it is not finite or
-        beyond ``DATA_LIMIT`` (OSQP treats |x| >= 1e30 as infinite, and on such bounds it
-        rejects the problem printing to the process's stdout, which a caller's JSON must not get)."""
+    def _linearise(nlp: TrajectoryNLP, qp: LinearisedQp, target: np.ndarray, point: np.ndarray,
+                   p: np.ndarray) -> QpData | None:
+        """The QP's data at ``point``; None when any of it is not finite or beyond ``DATA_LIMIT``
+        (OSQP treats |x| >= 1e30 as infinite, and on such bounds it rejects the problem printing to
+        the process's stdout, which a caller's JSON must not get)."""
         functions = nlp.casadi
         jac_h = np.asarray(functions.jacobian_equalities(point, p).nonzeros())
         jac_g = np.asarray(functions.jacobian_inequalities(point, p).nonzeros())
-        offset_h = np.asarray(functions.equalities(point, p)).ravel() - qp.jac_h.product(jac_h, point, nlp.n_h)
-        offset_g = np.asarray(functions.inequalities(point, p)).ravel() - qp.jac_g.product(jac_g, point, nlp.n_g)
+        offset_h = np.asarray(functions.equalities(point, p)).ravel() - _product(qp.pattern_h, jac_h, point, nlp.n_h)
+        offset_g = np.asarray(functions.inequalities(point, p)).ravel() - _product(qp.pattern_g, jac_g, point, nlp.n_g)
         if not all(np.all(np.isfinite(a)) and np.all(np.abs(a) < DATA_LIMIT) for a in (jac_h, jac_g, offset_h, offset_g)):
-            return False
-        qp.jac_h.values.value, qp.offset_h.value = jac_h, offset_h
-        qp.jac_g.values.value, qp.offset_g.value = jac_g, offset_g
-        return True
+            return None
+        return QpData(target, jac_h, offset_h, jac_g, offset_g)
 
-    def _solve(self, qp: _LinearisedProblem) -> tuple[SolveStatus, str]:
+    def _solve(self, qp: LinearisedQp, data: QpData) -> QpAnswer:
         options = self.options
         time_limit_s = min(options.time_limit_s, deadline.remaining_s())  # within a CLI call's limit
         if time_limit_s <= 0:
-            return SolveStatus.TIME_LIMIT, "the wall-clock limit passed before the QP"
-        try:
-            with warnings.catch_warnings(), deadline.native_section():
-                # cvxpy warns on inaccurate solutions; here that is the SOLVED_INACCURATE status.
-                warnings.simplefilter("ignore", UserWarning)
-                qp.problem.solve(
-                    solver=cp.OSQP,
-                    warm_start=True,
-                    eps_abs=options.eps_abs,
-                    eps_rel=options.eps_rel,
-                    max_iter=options.max_iter,
-                    time_limit=max(time_limit_s, 1e-3),
-                    **{POLISH_OPTION: options.polish},
-                )
-        except cp.error.SolverError as error:
-            return SolveStatus.NUMERICAL_ERROR, f"solver error: {error}"
-        return CVXPY_STATUS.get(qp.problem.status, SolveStatus.NUMERICAL_ERROR), str(qp.problem.status)
-
+            return QpAnswer(SolveStatus.TIME_LIMIT, "the wall-clock limit passed before the QP", None, 0, 0.0)
+        settings = QpSettings(options.eps_abs, options.eps_rel, options.max_iter, max(time_limit_s, 1e-3), options.polish)
+        with deadline.native_section():
+            return qp.solve(data, settings)

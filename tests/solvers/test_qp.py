@@ -8,7 +8,8 @@ import pytest
 
 from dcil_opt import NUMPY, Plan, SolveStatus
 from solvers import QpOptions, QpSafetyLayer, make_planner
-from solvers.qp import _SparseJacobian
+from solvers.qp import _product
+from solvers.qp_backends import OsqpQp, jacobian_pattern
 
 
 def perturbed(plan: Plan, scale: float, seed: int = 0) -> Plan:
@@ -64,9 +65,10 @@ def test_sqp_rounds_converge_to_the_exact_projection(robot_instance):
 
 
 def test_qp_reports_an_infeasible_linearisation(wrong_lane_instance):
-    plan = QpSafetyLayer().plan(wrong_lane_instance)
-    assert plan.status is SolveStatus.INFEASIBLE
-    assert plan.diagnostics["qp_statuses"] == ["infeasible"]
+    for backend, message in (("osqp", "primal infeasible"), ("cvxpy", "infeasible")):
+        plan = QpSafetyLayer(QpOptions(backend=backend)).plan(wrong_lane_instance)
+        assert plan.status is SolveStatus.INFEASIBLE
+        assert plan.diagnostics["qp_statuses"] == [message]
     np.testing.assert_allclose(plan.states[0], wrong_lane_instance.initial_state)
 
 
@@ -95,18 +97,44 @@ def test_a_non_finite_plan_is_a_status_not_an_exception(robot_instance):
 
 
 @pytest.mark.parametrize("fixture", ["robot_instance", "driving_instance"])
-def test_sparse_jacobian_parameters_reproduce_the_dense_jacobian(fixture, request):
-    """The layer's parameters are CasADi's structural non-zeros; their order must be the pattern's."""
+def test_the_layers_non_zeros_reproduce_the_dense_jacobians(fixture, request):
+    """The QP's data are CasADi's structural non-zeros; their order must be the pattern's, and OSQP's
+    stacked CSC matrix must hold each at its place."""
     instance = request.getfixturevalue(fixture)
     nlp = instance.world.nlp()
     rng = np.random.default_rng(3)
     point, p = rng.normal(size=nlp.n_y), instance.parameter_vector
+    dense_blocks, value_blocks = [], []
     for function, rows in ((nlp.casadi.jacobian_equalities, nlp.n_h), (nlp.casadi.jacobian_inequalities, nlp.n_g)):
-        sparse = _SparseJacobian.of(function)
+        pattern = jacobian_pattern(function)
         values = np.asarray(function(point, p).nonzeros())
         dense = np.asarray(function(point, p))
         rebuilt = np.zeros_like(dense)
-        rebuilt[sparse.rows, sparse.columns] = values
+        rebuilt[pattern] = values
         np.testing.assert_array_equal(rebuilt, dense)
         direction = rng.normal(size=nlp.n_y)
-        np.testing.assert_allclose(sparse.product(values, direction, rows), dense @ direction, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(_product(pattern, values, direction, rows), dense @ direction, rtol=1e-12, atol=1e-12)
+        dense_blocks.append(dense)
+        value_blocks.append(values)
+    qp = OsqpQp(nlp)
+    stacked = qp._a_pattern.copy()
+    stacked.data = np.concatenate(value_blocks)[qp._order]
+    np.testing.assert_array_equal(stacked.toarray(), np.vstack(dense_blocks))
+
+
+@pytest.mark.parametrize("fixture", ["robot_instance", "driving_instance"])
+def test_osqp_called_directly_equals_the_cvxpy_reference(fixture, request):
+    """The same plans to <= 1e-6 over a sequence of calls on one structure (set up, then updated in
+    place), from plans of different distances to the feasible set."""
+    instance = request.getfixturevalue(fixture)
+    nlp = instance.world.nlp()
+    optimum = make_planner("ipopt").plan(instance)
+    direct, reference = QpSafetyLayer(QpOptions(backend="osqp")), QpSafetyLayer(QpOptions(backend="cvxpy"))
+    for seed, scale in enumerate((1e-1, 1e-2, 3e-2, 1e-3)):
+        start = perturbed(optimum, scale, seed=seed)
+        a, b = direct.plan(instance, start), reference.plan(instance, start)
+        assert a.status is b.status is SolveStatus.SOLVED
+        y_a = nlp.variables.join(a.states, a.controls, NUMPY)
+        y_b = nlp.variables.join(b.states, b.controls, NUMPY)
+        assert np.abs(y_a - y_b).max() <= 1e-6
+        assert a.diagnostics["solver_time_s"] > 0

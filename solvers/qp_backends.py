@@ -1,0 +1,192 @@
+"""The QP safety layer's linearised QP, solved by OSQP directly or through cvxpy (the reference).
+
+Both solve, for the data of one linearisation,
+
+    min_y ||y||^2 - 2 y_hat'y   s.t.   J_h y + offset_h = 0,   J_g y + offset_g <= 0
+
+(||y - y_hat||^2 less a constant) with the Jacobians' structural non-zeros in CasADi's order.
+
+- :class:`OsqpQp` sets OSQP up once per structure, with A = [J_h; J_g] in CSC form whose pattern
+  is fixed, and later only updates its values, q and the bounds in place: OSQP's own work is what
+  a call costs.
+- :class:`CvxpyQp` is a DPP cvxpy problem with the same data as parameters; cvxpy's per-call
+  canonicalisation costs several times OSQP's own time. It is kept to check the direct one against.
+"""
+
+from __future__ import annotations
+
+import warnings
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, replace
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from dcil_opt import SolveStatus, TrajectoryNLP
+
+
+@dataclass(frozen=True)
+class QpData:
+    """One linearisation: the target y_hat and the linear constraints' non-zeros and offsets."""
+
+    target: np.ndarray
+    jac_h: np.ndarray
+    offset_h: np.ndarray
+    jac_g: np.ndarray
+    offset_g: np.ndarray
+
+
+@dataclass(frozen=True)
+class QpSettings:
+    eps_abs: float
+    eps_rel: float
+    max_iter: int
+    time_limit_s: float
+    polish: bool
+
+
+@dataclass(frozen=True)
+class QpAnswer:
+    status: SolveStatus
+    message: str
+    y: np.ndarray | None  # None unless the status is a success
+    iterations: int
+    solve_time_s: float  # OSQP's own (setup or update, and solve), s
+
+
+def jacobian_pattern(function) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, columns) of a CasADi Jacobian's structural non-zeros, in the order of ``nonzeros()``."""
+    rows, columns = function.sparsity_out(0).get_triplet()
+    return np.asarray(rows, int), np.asarray(columns, int)
+
+
+class LinearisedQp(ABC):
+    """The QP of one NLP structure; :meth:`solve` takes the data of each linearisation."""
+
+    def __init__(self, nlp: TrajectoryNLP):
+        self.n_y, self.n_h, self.n_g = nlp.n_y, nlp.n_h, nlp.n_g
+        self.pattern_h = jacobian_pattern(nlp.casadi.jacobian_equalities)
+        self.pattern_g = jacobian_pattern(nlp.casadi.jacobian_inequalities)
+
+    @abstractmethod
+    def solve(self, data: QpData, settings: QpSettings) -> QpAnswer:
+        """Solve with ``data``, warm-started from this structure's previous answer."""
+
+
+OSQP_STATUS = {
+    osqp.SolverStatus.OSQP_SOLVED: SolveStatus.SOLVED,
+    osqp.SolverStatus.OSQP_SOLVED_INACCURATE: SolveStatus.SOLVED_INACCURATE,
+    osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE: SolveStatus.INFEASIBLE,
+    osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE: SolveStatus.INFEASIBLE,
+    osqp.SolverStatus.OSQP_MAX_ITER_REACHED: SolveStatus.MAX_ITER,
+    osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED: SolveStatus.TIME_LIMIT,
+}
+
+
+class OsqpQp(LinearisedQp):
+    """OSQP called directly: set up on the first call, values updated in place afterwards."""
+
+    def __init__(self, nlp: TrajectoryNLP):
+        super().__init__(nlp)
+        rows = np.concatenate([self.pattern_h[0], self.pattern_g[0] + self.n_h])
+        columns = np.concatenate([self.pattern_h[1], self.pattern_g[1]])
+        # Label each stacked non-zero by its position (1-based, so none is an explicit zero) and read
+        # where CSC puts it: A's data in CSC order is then values[self._order].
+        labelled = sp.csc_matrix((np.arange(1, len(rows) + 1, dtype=float), (rows, columns)),
+                                 shape=(self.n_h + self.n_g, self.n_y))
+        labelled.sort_indices()
+        self._order = labelled.data.astype(int) - 1
+        self._a_pattern = labelled
+        self._lower_g = np.full(self.n_g, -np.inf)
+        self._solver: osqp.OSQP | None = None
+        self._setup_key: QpSettings | None = None  # the settings it was set up with, but the time limit
+
+    def _bounds(self, data: QpData) -> tuple[np.ndarray, np.ndarray]:
+        return (np.concatenate([-data.offset_h, self._lower_g]), np.concatenate([-data.offset_h, -data.offset_g]))
+
+    def solve(self, data: QpData, settings: QpSettings) -> QpAnswer:
+        values = np.concatenate([data.jac_h, data.jac_g])[self._order]
+        q = -2.0 * data.target
+        lower, upper = self._bounds(data)
+        # A call's time limit is what remains of its caller's deadline: updated, not a reason to set up anew.
+        setup_key = replace(settings, time_limit_s=0.0)
+        if self._solver is None or setup_key != self._setup_key:
+            a = sp.csc_matrix((values, self._a_pattern.indices, self._a_pattern.indptr), shape=self._a_pattern.shape)
+            self._solver = osqp.OSQP()
+            self._solver.setup(sp.identity(self.n_y, format="csc") * 2.0, q, a, lower, upper, verbose=False,
+                               eps_abs=settings.eps_abs, eps_rel=settings.eps_rel, max_iter=settings.max_iter,
+                               time_limit=settings.time_limit_s, polishing=settings.polish, warm_starting=True)
+            self._setup_key = setup_key
+        else:
+            self._solver.update(q=q, l=lower, u=upper, Ax=values)
+            self._solver.update_settings(time_limit=settings.time_limit_s)
+        result = self._solver.solve(raise_error=False)
+        iterations, own_time = result.info.iter, _own_time(result.info)
+        if settings.polish and result.info.status_polish != 1 and result.info.status_val == osqp.SolverStatus.OSQP_SOLVED:
+            # Polishing guessed the active set wrong (ADMM stopped early): go on from here at a
+            # hundredth of the tolerance, so the answer is as exact as a polished one.
+            self._solver.update_settings(eps_abs=settings.eps_abs / 100, eps_rel=settings.eps_rel / 100)
+            result = self._solver.solve(raise_error=False)
+            self._solver.update_settings(eps_abs=settings.eps_abs, eps_rel=settings.eps_rel)
+            iterations, own_time = iterations + result.info.iter, own_time + _own_time(result.info)
+        info = result.info
+        status = OSQP_STATUS.get(osqp.SolverStatus(info.status_val), SolveStatus.NUMERICAL_ERROR)
+        y = np.array(result.x, float) if status.is_success else None
+        return QpAnswer(status, str(info.status), y, int(iterations), own_time)
+
+
+def _own_time(info) -> float:
+    """OSQP's own seconds of one call: setup or update, solve and polish."""
+    return float(info.setup_time + info.update_time + info.solve_time + info.polish_time)
+
+
+class CvxpyQp(LinearisedQp):
+    """The same QP as a DPP cvxpy problem (only the Jacobians' non-zeros are parameters)."""
+
+    def __init__(self, nlp: TrajectoryNLP):
+        super().__init__(nlp)
+        import cvxpy as cp  # imported on use: only this reference path needs cvxpy
+
+        self._cp = cp
+        self.y = cp.Variable(self.n_y, name="y")
+        self.target = cp.Parameter(self.n_y, name="y_hat")
+        self.values_h, self.values_g = cp.Parameter(len(self.pattern_h[0])), cp.Parameter(len(self.pattern_g[0]))
+        self.offset_h, self.offset_g = cp.Parameter(self.n_h), cp.Parameter(self.n_g)
+        self.problem = cp.Problem(
+            cp.Minimize(cp.sum_squares(self.y) - 2 * self.target @ self.y),
+            [self._times(self.values_h, self.pattern_h, self.n_h) + self.offset_h == 0,
+             self._times(self.values_g, self.pattern_g, self.n_g) + self.offset_g <= 0],
+        )
+
+    def _times(self, values, pattern: tuple[np.ndarray, np.ndarray], n_rows: int):
+        """J @ y as a DPP expression: the parameter multiplies y elementwise, a constant sums rows."""
+        rows, columns = pattern
+        summation = sp.csr_matrix((np.ones(len(rows)), (rows, np.arange(len(rows)))), shape=(n_rows, len(rows)))
+        return summation @ self._cp.multiply(values, self.y[columns])
+
+    def solve(self, data: QpData, settings: QpSettings) -> QpAnswer:
+        cp = self._cp
+        self.target.value = data.target
+        self.values_h.value, self.offset_h.value = data.jac_h, data.offset_h
+        self.values_g.value, self.offset_g.value = data.jac_g, data.offset_g
+        try:
+            with warnings.catch_warnings():
+                # cvxpy warns on inaccurate solutions; here that is the SOLVED_INACCURATE status.
+                warnings.simplefilter("ignore", UserWarning)
+                self.problem.solve(solver=cp.OSQP, warm_start=True, eps_abs=settings.eps_abs,
+                                   eps_rel=settings.eps_rel, max_iter=settings.max_iter,
+                                   time_limit=settings.time_limit_s, polishing=settings.polish)
+        except cp.error.SolverError as error:
+            return QpAnswer(SolveStatus.NUMERICAL_ERROR, f"solver error: {error}", None, 0, 0.0)
+        statuses = {cp.OPTIMAL: SolveStatus.SOLVED, cp.OPTIMAL_INACCURATE: SolveStatus.SOLVED_INACCURATE,
+                    cp.INFEASIBLE: SolveStatus.INFEASIBLE, cp.INFEASIBLE_INACCURATE: SolveStatus.INFEASIBLE,
+                    cp.USER_LIMIT: SolveStatus.MAX_ITER}
+        status = statuses.get(self.problem.status, SolveStatus.NUMERICAL_ERROR)
+        stats = self.problem.solver_stats
+        y = np.asarray(self.y.value, float) if status.is_success else None
+        return QpAnswer(status, str(self.problem.status), y, int(stats.num_iters or 0) if stats else 0,
+                        float(stats.solve_time or 0.0) if stats else 0.0)
+
+
+QP_BACKENDS: dict[str, type[LinearisedQp]] = {"osqp": OsqpQp, "cvxpy": CvxpyQp}
