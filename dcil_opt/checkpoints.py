@@ -59,7 +59,8 @@ def policy_config_from_plain(data: Mapping[str, Any]) -> PolicyConfig:
     inputs = data["measurement_inputs"]
     return PolicyConfig(method=data["method"], network=NetworkConfig(**network), loss=SoftLossConfig(**_mapping(data["loss"], "policy_config.loss")),
                         correction=CorrectionConfig(**correction),
-                        measurement_inputs=None if inputs is None else tuple(int(i) for i in inputs))
+                        measurement_inputs=None if inputs is None else tuple(int(i) for i in inputs),
+                        parameter_features=data["parameter_features"])
 
 
 def save_checkpoint(path: str | Path, policy: Policy, world: World, log: list[dict[str, float]],

@@ -40,6 +40,9 @@ class PolicyConfig:
     correction: CorrectionConfig = field(default_factory=CorrectionConfig)
     # Which entries of the (normalised) measurement the network sees; None: all of them.
     measurement_inputs: tuple[int, ...] | None = None
+    # Whether the network also sees the world's parameter features of p (World.parameter_features),
+    # appended to the measurement it sees.
+    parameter_features: bool = False
     # The raster and measurement the model was trained on (stored in its checkpoint); None until
     # the trainer attaches it with Policy.attach_observation.
     observation: ObservationSpec | None = None
@@ -47,6 +50,8 @@ class PolicyConfig:
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"PolicyConfig.method must be one of {METHODS}, got {self.method!r}")
+        if not isinstance(self.parameter_features, bool):
+            raise ValueError(f"PolicyConfig.parameter_features must be true or false, got {self.parameter_features!r}")
 
     @property
     def training_loss(self) -> SoftLossConfig:
@@ -118,11 +123,14 @@ class Policy(nn.Module):
                              f"{self.config.measurement_inputs})")
         self.config = replace(self.config, observation=spec)
 
-    def raw_output(self, image: torch.Tensor, measurement: torch.Tensor) -> torch.Tensor:
+    def raw_output(self, image: torch.Tensor, measurement: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
         image = image.float() / self.image_scale  # 255 for uint8 rasters, so JSON floats match too
         normalised = (measurement.float() - self.measurement_mean) / self.measurement_std
         if self.config.measurement_inputs is not None:
             normalised = normalised[..., list(self.config.measurement_inputs)]
+        if self.config.parameter_features:
+            features = self.world.parameter_features(self.nlp.parameters.unpack(p), TORCH)
+            normalised = torch.cat([normalised, features.to(normalised.dtype)], dim=-1)
         return self.network(image, normalised)
 
     @property
@@ -167,7 +175,7 @@ class Policy(nn.Module):
 
     def forward(self, image, measurement, p, training_step: bool = False) -> torch.Tensor:
         correct_now = self.corrects_in_training() if training_step else self.corrects_at_test()
-        return self.decode(self.raw_output(image, measurement), p, correct_now, create_graph=training_step)
+        return self.decode(self.raw_output(image, measurement, p), p, correct_now, create_graph=training_step)
 
     def loss(self, y_hat: torch.Tensor, y_true: torch.Tensor, p: torch.Tensor):
         return soft_loss(self.nlp, y_hat, y_true, p, self.alpha.to(p.dtype), self.config.training_loss)

@@ -63,6 +63,9 @@ class TrainingConfig:
     device: str = "cpu"
     progress: bool = True
     measurement_inputs: tuple[int, ...] | None = None  # entries of the measurement the network sees; None: all
+    # The network also sees the world's parameter features of p (World.parameter_features: for
+    # driving, the lane centre ahead and the distance to the stop line, in the ego frame).
+    parameter_features: bool = False
     # "cosine": the learning rate falls from learning_rate to learning_rate * final_learning_rate_fraction
     # over the optimiser steps of all `epochs` (one step per batch); "constant": learning_rate throughout.
     # Cosine rather than ReduceLROnPlateau: it depends on the step count only, so every method runs
@@ -95,19 +98,23 @@ class TrainingConfig:
             raise ValueError("TrainingConfig.measurement_inputs must be None or distinct indices, "
                              f"got {self.measurement_inputs!r}")
 
-    def policy_config(self, nlp, data: TrainingData) -> PolicyConfig:
+    def policy_config(self, world: World, data: TrainingData) -> PolicyConfig:
         size = data.measurements.shape[1]
         inputs = self.measurement_inputs
         if inputs is not None and not all(0 <= i < size for i in inputs):
             raise ValueError(f"TrainingConfig.measurement_inputs {inputs!r}: the measurement has {size} entries")
+        features = len(world.parameter_feature_names()) if self.parameter_features else 0
+        if self.parameter_features and not features:
+            raise ValueError(f"TrainingConfig.parameter_features: the {world.name!r} world offers none")
         network = NetworkConfig(
             encoder=self.encoder, image_channels=data.images.shape[1], image_size=data.images.shape[-1],
-            measurement_size=size if inputs is None else len(inputs), output_size=output_size(self.method, nlp),
+            measurement_size=(size if inputs is None else len(inputs)) + features,
+            output_size=output_size(self.method, world.nlp()),
             measurement_hidden=self.measurement_hidden, hidden=self.hidden, dropout=self.dropout,
             resnet_width=self.resnet_width, resnet_blocks=self.resnet_blocks,
         )
         return PolicyConfig(self.method, network, self.loss, self.correction,
-                            None if inputs is None else tuple(int(i) for i in inputs))
+                            None if inputs is None else tuple(int(i) for i in inputs), self.parameter_features)
 
 
 def _tensors(data: TrainingData, index: np.ndarray, device: str) -> tuple[torch.Tensor, ...]:
@@ -170,7 +177,7 @@ def _train(world: World, config: TrainingConfig, train_data: TrainingData,
     nlp = world.nlp()
     normalisation = normalisation_from(nlp, config.method, train_data.images, train_data.measurements,
                                        train_data.targets, train_data.parameters)
-    policy = Policy(world, config.policy_config(nlp, train_data), normalisation).to(config.device)
+    policy = Policy(world, config.policy_config(world, train_data), normalisation).to(config.device)
     optimiser = torch.optim.Adam(policy.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
     size = len(train_data.images)
     steps_per_epoch = size // config.batch_size + (size % config.batch_size >= 2)  # a last batch of one is skipped

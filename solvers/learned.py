@@ -100,7 +100,7 @@ class LearnedPlanner(PlannerBase):
         p = np.stack([i.parameter_vector for i in instances])
         started = time.perf_counter()
         with torch.no_grad():
-            raw = self.policy.raw_output(images, measurements)
+            raw = self.policy.raw_output(images, measurements, torch.as_tensor(p))
             if self._fast is None:
                 y = self.policy.decode(raw, torch.as_tensor(p), correct_now=False, create_graph=False).numpy()
             else:  # the generated function completes (and corrects) the controls itself

@@ -57,6 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="DART perturbation of the executed control, one std per control (clean-expert labels)")
     parser.add_argument("--measurement-inputs", type=_indices, default="profile", metavar="I,J,...|all",
                         help="measurement entries the network sees (default: the profile's)")
+    parser.add_argument("--parameter-features", choices=("on", "off"), default=None,
+                        help="the network also sees the world's features of p (driving: the lane centre ahead and "
+                             "the stop-line distance in the ego frame; default: the profile's)")
     parser.add_argument("--epochs", type=int, help="training epochs (default: the profile's)")
     parser.add_argument("--scenarios", type=int, default=12, help="closed-loop episodes / routes (default 12)")
     parser.add_argument("--eval-route-length", type=float, default=200.0, help="driving: test route length in m")
@@ -85,6 +88,8 @@ def setup_of(args: argparse.Namespace, method: str) -> TrainingSetup:
     training: dict[str, Any] = {}
     if args.epochs is not None:
         training["epochs"] = args.epochs
+    if args.parameter_features is not None:
+        training["parameter_features"] = args.parameter_features == "on"
     if args.measurement_inputs != "profile":
         training["measurement_inputs"] = args.measurement_inputs
     return TrainingSetup(dataclasses.replace(base.dataset, **data), dataclasses.replace(base.training, **training))

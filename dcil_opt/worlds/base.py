@@ -78,6 +78,16 @@ class World(ABC):
     def measurement(self, instance: ProblemInstance) -> np.ndarray:
         """The measurement vector (entries :attr:`measurement_names`) of ``instance``."""
 
+    def parameter_feature_names(self) -> tuple[str, ...]:
+        """Names of :meth:`parameter_features`' entries; empty: this world offers none."""
+        return ()
+
+    def parameter_features(self, params: Mapping[str, Any], ops: Any) -> Any:
+        """A network input read from p itself, in the frame of x_init: ``(..., len(parameter_feature_names))``,
+        O(1) in size. ``params``: the unpacked blocks of p (:meth:`ParameterLayout.unpack`); ``ops``: the
+        backend (:mod:`dcil_opt.ops`)."""
+        raise ValueError(f"the {self.name!r} world offers no parameter features")
+
     def _check_structure(self) -> None:
         check_dataclass_fields(self, integers={"horizon": 1}, positive=("dt",))
 

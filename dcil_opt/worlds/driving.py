@@ -18,7 +18,7 @@ from ..constraints import (
     control_rates,
 )
 from ..dynamics import KinematicBicycle
-from ..geometry import Footprint, signed_distance_to_polyline
+from ..geometry import Footprint, signed_distance_to_line, signed_distance_to_polyline
 from ..limits import DRIVING_LIMITS, check_structure
 from ..ops import ArrayOps
 from ..rendering import corridor_bev
@@ -36,6 +36,10 @@ from ..validation import (
 from .base import COMMON_FIELDS, World, padded_obstacles
 
 DRIVING_FIELDS = {"lane_left", "lane_right", "stop_line", "v_max", "obstacles"}
+# Parameter features (DrivingWorld.parameter_features): lengths are divided by this, and a stop line
+# farther than STOP_LINE_REACH_M ahead (the inactive far line included) reads as that far.
+FEATURE_LENGTH_SCALE_M = 10.0
+STOP_LINE_REACH_M = 60.0
 
 
 @dataclass(frozen=True)
@@ -211,6 +215,23 @@ class DrivingWorld(World):
             common["reference_states"],
             common["observation"],
         )
+
+    def parameter_feature_names(self) -> tuple[str, ...]:
+        points = range(self.n_segments + 1)
+        return (*(f"lane_centre[{i}].x" for i in points), *(f"lane_centre[{i}].y" for i in points), "stop_line_distance")
+
+    def parameter_features(self, params, ops):
+        """The lane centre (midpoints of the boundaries' vertices) in the frame of x_init, and the
+        distance ahead to the stop line p holds (the far, inactive one when no light demands a stop),
+        clipped to [0, STOP_LINE_REACH_M]; lengths over FEATURE_LENGTH_SCALE_M."""
+        state = params["initial_state"]
+        x0, y0, heading = state[..., 0:1], state[..., 1:2], state[..., 2:3]
+        centre = 0.5 * (params["lane_left"] + params["lane_right"])
+        dx, dy = centre[..., 0] - x0, centre[..., 1] - y0
+        cos_h, sin_h = ops.cos(heading), ops.sin(heading)
+        forward, left = cos_h * dx + sin_h * dy, cos_h * dy - sin_h * dx
+        stop = ops.clip(signed_distance_to_line(x0, y0, params["stop_line"], ops), 0.0, STOP_LINE_REACH_M)
+        return ops.concatenate([forward, left, stop], axis=-1) / FEATURE_LENGTH_SCALE_M
 
     def render_image(self, instance: ProblemInstance, points: np.ndarray) -> np.ndarray:
         """RGB BEV (3, S, S) uint8 of the corridor the instance describes: its lane, the lane marking

@@ -75,7 +75,7 @@ def test_a_policy_gets_the_same_parameter_gradients_from_both_backends(world):
     normalisation = normalisation_from(nlp, "dcil", train_data.images, train_data.measurements, train_data.targets,
                                        train_data.parameters)
     torch.manual_seed(0)
-    policy = Policy(WORLDS[world], config.policy_config(nlp, train_data), normalisation)
+    policy = Policy(WORLDS[world], config.policy_config(WORLDS[world], train_data), normalisation)
     policy.train()
     image, p = torch.as_tensor(train_data.images[batch]), torch.as_tensor(train_data.parameters[batch])
     measurement = torch.as_tensor(train_data.measurements[batch], dtype=torch.float32)
@@ -112,7 +112,7 @@ def test_evaluation_without_a_graph_returns_detached_corrected_plans():
     nlp = WORLDS["robot"].nlp()
     normalisation = normalisation_from(nlp, "dcil", train_data.images, train_data.measurements, train_data.targets,
                                        train_data.parameters)
-    policy = Policy(WORLDS["robot"], config.policy_config(nlp, train_data), normalisation)
+    policy = Policy(WORLDS["robot"], config.policy_config(WORLDS["robot"], train_data), normalisation)
     raw = (3 * torch.randn(4, nlp.horizon * nlp.dynamics.n_u, generator=torch.Generator().manual_seed(0)))
     raw.requires_grad_(True)
     p = torch.as_tensor(train_data.parameters[np.arange(4)])

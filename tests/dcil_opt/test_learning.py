@@ -121,7 +121,7 @@ def test_dcil_plans_after_correction_on_held_out_samples():
     with torch.no_grad():
         image, measurement = torch.as_tensor(test.images), torch.as_tensor(test.measurements, dtype=torch.float32)
         p = torch.as_tensor(test.parameters)
-        raw = policy.raw_output(image, measurement)
+        raw = policy.raw_output(image, measurement, p)
         before = policy.decode(raw, p, correct_now=False, create_graph=False)
         after = policy.decode(raw, p, correct_now=True, create_graph=False)
     nlp, alpha = policy.nlp, policy.alpha.double()
@@ -183,18 +183,19 @@ def test_the_network_sees_only_the_chosen_measurement_entries():
     train_data, _, _ = smoke_data("robot")
     image = torch.as_tensor(train_data.images[:3])
     measurement = torch.as_tensor(train_data.measurements[:3], dtype=torch.float32)
+    p = torch.as_tensor(train_data.parameters[:3])
     with torch.no_grad():
-        reference = policy.raw_output(image, measurement)
+        reference = policy.raw_output(image, measurement, p)
         other_control = measurement.clone()
         other_control[:, :2] += 0.5
-        assert torch.equal(policy.raw_output(image, other_control), reference)
+        assert torch.equal(policy.raw_output(image, other_control, p), reference)
         other_goal = measurement.clone()
         other_goal[:, 2] += 2.0
-        assert not torch.equal(policy.raw_output(image, other_goal), reference)
+        assert not torch.equal(policy.raw_output(image, other_goal, p), reference)
 
 
 @pytest.mark.parametrize("inputs", [(), (2, 2), (0, 9)])
 def test_bad_measurement_inputs_are_refused_naming_the_field(inputs):
     train_data, _, _ = smoke_data("robot")
     with pytest.raises(ValueError, match="TrainingConfig.measurement_inputs"):
-        TrainingConfig("dcil", measurement_inputs=inputs).policy_config(RobotWorld().nlp(), train_data)
+        TrainingConfig("dcil", measurement_inputs=inputs).policy_config(RobotWorld(), train_data)
