@@ -48,6 +48,9 @@ class CasadiFunctions:
     inequalities: ca.Function
     jacobian_equalities: ca.Function
     jacobian_inequalities: ca.Function
+    linearisation: ca.Function
+    """``(y, p) -> (h, g, jac_h, jac_g)`` in one call: the subexpressions g and its Jacobian share
+    are evaluated once (the QP layer's linearisation)."""
     completion: ca.Function
     """``(x_init (n_x), controls (H * n_u, row-major)) -> y``: the unrolled trajectory."""
 
@@ -211,11 +214,14 @@ class TrajectoryNLP:
         states = self.unroll(symbolic_to_array(x_init), control_array, CASADI)
         completed = array_to_symbolic(self.variables.join(states, control_array, CASADI))
 
+        jac_h, jac_g = ca.jacobian(h, y), ca.jacobian(g, y)
         return CasadiFunctions(
             objective=function("objective", objective),
             equalities=function("h", h),
             inequalities=function("g", g),
-            jacobian_equalities=function("jac_h", ca.jacobian(h, y)),
-            jacobian_inequalities=function("jac_g", ca.jacobian(g, y)),
+            jacobian_equalities=function("jac_h", jac_h),
+            jacobian_inequalities=function("jac_g", jac_g),
+            linearisation=ca.Function("linearisation", [y, p], [h, g, jac_h, jac_g], ["y", "p"],
+                                      ["h", "g", "jac_h", "jac_g"]),
             completion=ca.Function("completion", [x_init, controls], [completed], ["x_init", "controls"], ["y"]),
         )

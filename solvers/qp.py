@@ -118,11 +118,10 @@ class QpSafetyLayer(PlannerBase):
         """The QP's data at ``point``; None when any of it is not finite or beyond ``DATA_LIMIT``
         (OSQP treats |x| >= 1e30 as infinite, and on such bounds it rejects the problem printing to
         the process's stdout, which a caller's JSON must not get)."""
-        functions = nlp.casadi
-        jac_h = np.asarray(functions.jacobian_equalities(point, p).nonzeros())
-        jac_g = np.asarray(functions.jacobian_inequalities(point, p).nonzeros())
-        offset_h = np.asarray(functions.equalities(point, p)).ravel() - _product(qp.pattern_h, jac_h, point, nlp.n_h)
-        offset_g = np.asarray(functions.inequalities(point, p)).ravel() - _product(qp.pattern_g, jac_g, point, nlp.n_g)
+        h, g, jac_h, jac_g = nlp.casadi.linearisation(point, p)
+        jac_h, jac_g = np.asarray(jac_h.nonzeros()), np.asarray(jac_g.nonzeros())
+        offset_h = np.asarray(h).ravel() - _product(qp.pattern_h, jac_h, point, nlp.n_h)
+        offset_g = np.asarray(g).ravel() - _product(qp.pattern_g, jac_g, point, nlp.n_g)
         if not all(np.all(np.isfinite(a)) and np.all(np.abs(a) < DATA_LIMIT) for a in (jac_h, jac_g, offset_h, offset_g)):
             return None
         return QpData(target, jac_h, offset_h, jac_g, offset_g)

@@ -1,0 +1,133 @@
+"""Where a direct solver's step goes, and the QP layer's backends: ``python -m studies.solver_benchmark``.
+
+Needs no trained model. On the first steps of unseen robot episodes and test-town routes it prints,
+measured, never asserted:
+
+- for ``ipopt``: the wall time per step (p50, p95) and its breakdown per solve (means): each NLP
+  function CasADi evaluates for IPOPT (objective, constraints, their derivatives, the Lagrangian's
+  Hessian), the rest of IPOPT's own time (the linear solver and IPOPT's iterations), and the Python
+  around the call (the wall time beyond IPOPT's own);
+- for the QP safety layer: its own wall time per step (linearisation and QP) with OSQP called directly
+  and through the cvxpy reference, on the same plans, against the target of 1 ms
+  (docs/design.md §8), and the largest difference between the two backends' plans. The plans to
+  correct are the IPOPT optimum with seeded Gaussian noise on every state and control (standing in
+  for a learned plan; ``--noise``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from typing import Sequence
+
+import numpy as np
+
+from dcil_opt import NUMPY, Plan, ProblemInstance, SolveStatus
+from solvers import QpOptions, QpSafetyLayer, make_planner
+
+from .episodes import STUDY_IPOPT, STUDY_QP, Scenario, environment
+
+QP_TARGET_S = 1e-3  # the layer's own time per step, p50 (docs/design.md §8)
+# CasADi's timers of the functions nlpsol evaluates for IPOPT, by what they compute.
+FUNCTIONS = {"objective": "t_wall_nlp_f", "constraints": "t_wall_nlp_g", "objective gradient": "t_wall_nlp_grad_f",
+             "constraint Jacobian": "t_wall_nlp_jac_g", "Lagrangian Hessian": "t_wall_nlp_hess_l"}
+
+
+def first_steps(world: str, count: int) -> list[ProblemInstance]:
+    """The first planning step of ``count`` unseen robot episodes or 100 m test-town routes."""
+    result = []
+    for k in range(count):
+        scenario = (Scenario("robot", k) if world == "robot"
+                    else Scenario("driving", k, town_seed=k % 2, route_length_m=100.0))
+        env = environment(scenario)
+        result.append(env.instance(env.initial_state(), env.initial_control(), 0.0))
+    return result
+
+
+def _ms(seconds) -> str:
+    values = 1e3 * np.asarray(seconds, float)
+    return f"p50 {np.median(values):8.3f} ms  p95 {np.percentile(values, 95):8.3f} ms"
+
+
+def ipopt_breakdown(batch: Sequence[ProblemInstance]) -> list[Plan]:
+    """Time ``ipopt`` on ``batch`` and print where a solve's time goes; returns the plans."""
+    planner = make_planner("ipopt", options=STUDY_IPOPT)
+    planner.plan(batch[0])  # builds the structure's solver outside the timing
+    solver = planner.program(batch[0].world).solver
+    walls, plans, parts = [], [], {name: [] for name in (*FUNCTIONS, "IPOPT total")}
+    for instance in batch:
+        started = time.perf_counter()
+        plans.append(planner.plan(instance))
+        walls.append(time.perf_counter() - started)
+        stats = solver.stats()
+        for name, key in FUNCTIONS.items():
+            parts[name].append(stats.get(key, 0.0))
+        parts["IPOPT total"].append(stats["t_wall_total"])
+    mean = {name: float(np.mean(values)) for name, values in parts.items()}
+    wall = float(np.mean(walls))
+    functions = sum(mean[name] for name in FUNCTIONS)
+    print(f"  ipopt wall per step: {_ms(walls)}   (mean {1e3 * wall:.2f} ms, "
+          f"{np.mean([p.iterations for p in plans]):.1f} iterations, "
+          f"{sum(p.status is SolveStatus.SOLVED for p in plans)}/{len(plans)} solved)")
+    rows = [(name, mean[name]) for name in FUNCTIONS]
+    rows += [("the rest of IPOPT (linear solver, iterations)", mean["IPOPT total"] - functions),
+             ("Python around the call", wall - mean["IPOPT total"])]
+    for name, seconds in rows:
+        print(f"    {name:<46} {1e3 * seconds:8.3f} ms  {100 * seconds / wall:5.1f} %")
+    print(f"    {'NLP function evaluations, all':<46} {1e3 * functions:8.3f} ms  {100 * functions / wall:5.1f} %")
+    return plans
+
+
+def qp_backends(batch: Sequence[ProblemInstance], optima: Sequence[Plan], noise: float, seed: int) -> None:
+    """The QP layer's own time with each backend on the same noisy plans, and their difference."""
+    rng = np.random.default_rng(seed)
+    starts = [Plan(p.states + noise * rng.normal(size=p.states.shape),
+                   p.controls + noise * rng.normal(size=p.controls.shape), SolveStatus.SOLVED) for p in optima]
+    walls, answers = {}, {}
+    for backend in ("osqp", "cvxpy"):
+        layer = QpSafetyLayer(QpOptions(**{**STUDY_QP.__dict__, "backend": backend}))
+        layer.plan(batch[0], starts[0])  # sets the structure's QP up outside the timing
+        walls[backend], answers[backend] = [], []
+        for instance, start in zip(batch, starts):
+            started = time.perf_counter()
+            answers[backend].append(layer.plan(instance, start))
+            walls[backend].append(time.perf_counter() - started)
+    nlp = batch[0].world.nlp()
+    difference = max(float(np.abs(nlp.variables.join(a.states, a.controls, NUMPY)
+                                  - nlp.variables.join(b.states, b.controls, NUMPY)).max())
+                     for a, b in zip(answers["osqp"], answers["cvxpy"]))
+    for backend in walls:
+        solved = sum(a.status.is_success for a in answers[backend])
+        osqp_own = np.median([a.diagnostics["solver_time_s"] for a in answers[backend]])
+        print(f"  qp layer, {backend:<6} {_ms(walls[backend])}   (OSQP's own p50 {1e3 * osqp_own:.3f} ms, "
+              f"{np.median([a.iterations for a in answers[backend]]):g} iterations median, {solved}/{len(batch)} solved)")
+    p50 = float(np.median(walls["osqp"]))
+    verdict = "meets" if p50 <= QP_TARGET_S else f"misses by {p50 / QP_TARGET_S:.1f}x"
+    print(f"  qp layer p50 {1e3 * p50:.3f} ms against the target of {1e3 * QP_TARGET_S:g} ms: {verdict}; "
+          f"direct / cvxpy p50 {p50 / np.median(walls['cvxpy']):.3f}; largest plan difference {difference:.1e}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m studies.solver_benchmark", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--steps", type=int, default=40, help="first steps per world (default 40)")
+    parser.add_argument("--noise", type=float, default=0.05, help="std of the noise on the plans the QP corrects")
+    parser.add_argument("--seed", type=int, default=0)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.steps < 2:
+        print("error: --steps: must be >= 2", file=sys.stderr)
+        return 2
+    for world in ("robot", "driving"):
+        print(f"{world}: the first steps of {args.steps} unseen {'episodes' if world == 'robot' else 'routes'}")
+        batch = first_steps(world, args.steps)
+        optima = ipopt_breakdown(batch)
+        qp_backends(batch, optima, args.noise, args.seed)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
