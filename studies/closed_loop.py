@@ -60,7 +60,7 @@ def episode_tasks(run: StudyRun, starts: Sequence[Scenario], methods: Sequence[s
 
 
 def run(run: StudyRun) -> list[str]:
-    starts = closed_loop_scenarios(run.options.profile)
+    starts = run.options.in_worlds(closed_loop_scenarios(run.options.profile))
     tasks, trained = episode_tasks(run, starts, ALL_METHODS, TRAINED, with_expert=True)
     results = run.episodes(tasks)
     _add_time_percent(results)

@@ -50,7 +50,7 @@ def scenarios(profile: str) -> list[Scenario]:
 
 def run(run: StudyRun) -> list[str]:
     options = run.options
-    starts = scenarios(options.profile)
+    starts = options.in_worlds(scenarios(options.profile))
     worlds = sorted({s.world for s in starts})
     setups = [run.setup(world, method, seed) for world in worlds for seed in options.seeds for method in TRAINED]
     models = run.train(setups)

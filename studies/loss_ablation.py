@@ -32,7 +32,7 @@ KEY_METRICS = {"robot": ("goal_reached", "collision", "kcv_percent", "duration_s
 
 
 def run(run: StudyRun) -> list[str]:
-    starts = closed_loop_scenarios(run.options.profile)
+    starts = run.options.in_worlds(closed_loop_scenarios(run.options.profile))
     tasks, trained = [], []
     for norm in NORMS:
         more_tasks, more_trained = episode_tasks(run, starts, METHODS, METHODS, with_expert=False, norm=norm)

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
+from dcil_opt import WORLDS
 from dcil_opt.atomic import write_atomic
 from dcil_opt.validation import one_line
 from reports import Report
@@ -35,6 +36,9 @@ from .profiles import PROFILES, TrainingSetup, training_setup, with_norm
 from .results import SCHEMA_VERSION, git_commit, plain, software_versions, validate
 
 EXIT_USAGE = 2
+
+
+ALL_WORLDS = tuple(WORLDS)  # the worlds a study runs unless --worlds narrows them
 
 
 class UsageError(Exception):
@@ -63,9 +67,15 @@ class StudyOptions:
     progress: bool
     animate: int = 0  # the first N episodes are also written as GIFs under OUT/animations/
     dry_run: bool = False  # estimate the training time of every model instead of training and running
+    worlds: tuple[str, ...] = ALL_WORLDS  # the worlds whose scenarios the study runs
+
+    def in_worlds(self, scenarios: Sequence[Any]) -> list[Any]:
+        """The scenarios of the chosen worlds, in their order."""
+        return [scenario for scenario in scenarios if scenario.world in self.worlds]
 
 
-def build_parser(study: str, description: str, default_seeds: Mapping[str, int]) -> argparse.ArgumentParser:
+def build_parser(study: str, description: str, default_seeds: Mapping[str, int],
+                 selectable_worlds: bool = True) -> argparse.ArgumentParser:
     parser = OneLineParser(prog=f"python -m studies.{study}", description=description,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--profile", choices=PROFILES, default="default",
@@ -77,6 +87,10 @@ def build_parser(study: str, description: str, default_seeds: Mapping[str, int])
     seeds = ", ".join(f"{k} {v}" for k, v in default_seeds.items())
     parser.add_argument("--seeds", type=int, default=None,
                         help=f"number of training seeds, 0..N-1 (default per profile: {seeds})")
+    if selectable_worlds:
+        parser.add_argument("--worlds", nargs="+", choices=ALL_WORLDS, default=list(ALL_WORLDS),
+                            help="run the scenarios of these worlds only (default: both); only their models are "
+                                 "trained")
     parser.add_argument("--executor", choices=EXECUTORS, default="process",
                         help="serial: this process; process: a pool on local cores (default); dask: a "
                              "dask.distributed cluster. Results are identical either way")
@@ -103,8 +117,8 @@ def build_parser(study: str, description: str, default_seeds: Mapping[str, int])
 
 
 def parse_options(study: str, description: str, argv: Sequence[str] | None,
-                  default_seeds: Mapping[str, int]) -> StudyOptions:
-    args = build_parser(study, description, default_seeds).parse_args(argv)
+                  default_seeds: Mapping[str, int], selectable_worlds: bool = True) -> StudyOptions:
+    args = build_parser(study, description, default_seeds, selectable_worlds).parse_args(argv)
     seeds = args.seeds if args.seeds is not None else default_seeds[args.profile]
     if seeds < 1:
         raise UsageError(f"--seeds: must be >= 1, got {seeds}")
@@ -124,8 +138,9 @@ def parse_options(study: str, description: str, argv: Sequence[str] | None,
         raise UsageError(f"--out: {str(out)!r} exists and is not a folder")
     if args.cache.exists() and not args.cache.is_dir():
         raise UsageError(f"--cache: {str(args.cache)!r} exists and is not a folder")
+    worlds = tuple(world for world in ALL_WORLDS if world in getattr(args, "worlds", ALL_WORLDS))
     return StudyOptions(study, args.profile, out, tuple(range(seeds)), args.executor, args.scheduler, args.workers,
-                        args.device, args.cache, not args.quiet, args.animate, args.dry_run)
+                        args.device, args.cache, not args.quiet, args.animate, args.dry_run, worlds)
 
 
 @dataclass
@@ -265,10 +280,12 @@ def _write_json(path: Path, data: Any) -> Path:
 
 
 def main(study: str, description: str, default_seeds: Mapping[str, int],
-         run_study: Callable[[StudyRun], list[str]], argv: Sequence[str] | None = None) -> int:
-    """Parse the flags, run the study and print its summary; user errors exit 2 with one line."""
+         run_study: Callable[[StudyRun], list[str]], argv: Sequence[str] | None = None,
+         selectable_worlds: bool = True) -> int:
+    """Parse the flags, run the study and print its summary; user errors exit 2 with one line.
+    ``selectable_worlds``: whether the study takes ``--worlds`` (a study that needs both does not)."""
     try:
-        options = parse_options(study, description, argv, default_seeds)
+        options = parse_options(study, description, argv, default_seeds, selectable_worlds)
     except UsageError as error:
         print(f"error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE

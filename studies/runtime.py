@@ -279,7 +279,7 @@ def _verdict_text(ratio: dict) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return run_main(STUDY, __doc__.split("\n\n")[0], DEFAULT_SEEDS, run, argv)
+    return run_main(STUDY, __doc__.split("\n\n")[0], DEFAULT_SEEDS, run, argv, selectable_worlds=False)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ import sys
 import pypdf
 import pytest
 
-from studies import infeasible_start, loss_ablation, runtime
+from studies import closed_loop, infeasible_start, loss_ablation, runtime
 from studies.results import validate
 
 from .conftest import STUDIES
@@ -77,6 +77,22 @@ def test_runtime_prints_every_ratio(smoke_runs):
     ratios = result["comparisons"]["timing"]["ratios"]
     assert set(ratios) == set(runtime.TARGETS) | {"episodes with 2 worker processes: speed-up over 1"}
     assert all(r["verdict"] == "meets" or r["verdict"].startswith("misses") for r in ratios.values())
+
+
+def test_worlds_narrows_a_study_to_one_world(smoke_runs, study_cache, tmp_path):
+    """``--worlds robot``: the robot rows of the full run (its models are cached), no driving at all;
+    runtime, which needs both worlds, has no such flag."""
+    code = closed_loop.main(["--profile", "smoke", "--out", str(tmp_path), "--cache", str(study_cache), "--quiet",
+                             "--executor", "serial", "--worlds", "robot"])
+    assert code == 0
+    narrowed = json.loads((tmp_path / "results.json").read_text())
+    full = json.loads((smoke_runs["closed_loop"] / "results.json").read_text())
+    assert set(narrowed["worlds"]) == {"robot"}
+    assert all(s["world"] == "robot" for s in narrowed["config"]["scenarios"])
+    assert narrowed["worlds"]["robot"]["methods"].keys() == full["worlds"]["robot"]["methods"].keys()
+    for method, entry in narrowed["worlds"]["robot"]["methods"].items():
+        assert entry["metrics"] == full["worlds"]["robot"]["methods"][method]["metrics"]
+    assert runtime.main(["--worlds", "robot"]) == 2
 
 
 @pytest.mark.parametrize("arguments, field", [
