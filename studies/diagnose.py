@@ -126,8 +126,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace, setups: Sequence[TrainingSetup]) -> int:
+    with Executor("process", args.workers, progress=False) as executor:
+        return _run_on(args, setups, executor)
+
+
+def _run_on(args: argparse.Namespace, setups: Sequence[TrainingSetup], executor: Executor) -> int:
     cache = Path(args.cache)
-    executor = Executor("process", args.workers, progress=False)
     started = time.perf_counter()
     splits = prepare_training_data(setups[0].dataset, cache, executor=executor)
     data_s = time.perf_counter() - started

@@ -28,8 +28,10 @@ EXECUTORS = ("serial", "process", "dask")
 class Executor:
     """Maps a picklable function over tasks, with a progress bar, keeping the task order.
 
-    ``process``: a pool of local worker processes; a pool whose worker died is replaced and the
-    unfinished tasks run again (``retries`` times). ``dask``: the dask.distributed cluster at
+    ``process``: a pool of local worker processes, started on the first map and kept for the
+    next ones until :meth:`close` (a study uses one pool for all its phases, and a worker builds
+    each structure's solvers once); a pool whose worker died is replaced and the unfinished tasks
+    run again (``retries`` times). ``dask``: the dask.distributed cluster at
     ``scheduler`` (its workers need this package installed), or a LocalCluster of ``workers``
     processes; dask retries a task whose worker died.
     """
@@ -43,6 +45,26 @@ class Executor:
         self.kind, self.scheduler, self.retries = kind, scheduler, retries
         self.workers = max(1, workers or os.cpu_count() or 1)
         self.progress = progress
+        self._pool: concurrent.futures.ProcessPoolExecutor | None = None
+
+    def __enter__(self) -> "Executor":
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Shut the worker processes down (a later map starts new ones)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def _worker_pool(self) -> concurrent.futures.ProcessPoolExecutor:
+        if self._pool is None:
+            context = multiprocessing.get_context("spawn")  # no torch/CasADi state forked into workers
+            self._pool = concurrent.futures.ProcessPoolExecutor(self.workers, mp_context=context,
+                                                                initializer=_one_thread)
+        return self._pool
 
     def map(self, function: Callable[[Task], Result], tasks: Sequence[Task], description: str) -> list[Result]:
         bar = tqdm(total=len(tasks), desc=description, disable=not self.progress, leave=False)
@@ -62,20 +84,22 @@ class Executor:
 
     def _processes(self, function, tasks, bar) -> list:
         done: dict[int, Any] = {}
-        context = multiprocessing.get_context("spawn")  # no torch/CasADi state forked into workers
         for attempt in range(self.retries + 1):
             pending = [i for i in range(len(tasks)) if i not in done]
             try:
-                with concurrent.futures.ProcessPoolExecutor(min(self.workers, len(pending)), mp_context=context,
-                                                            initializer=_one_thread) as pool:
-                    futures = {pool.submit(function, tasks[i]): i for i in pending}
-                    for future in concurrent.futures.as_completed(futures):
-                        done[futures[future]] = future.result()
-                        bar.update()
+                pool = self._worker_pool()
+                futures = {pool.submit(function, tasks[i]): i for i in pending}
+                for future in concurrent.futures.as_completed(futures):
+                    done[futures[future]] = future.result()
+                    bar.update()
                 break
             except concurrent.futures.process.BrokenProcessPool:
+                self._pool = None  # a worker died: the pool cannot run anything more; the next try starts anew
                 if attempt == self.retries:
                     raise
+            except BaseException:
+                self.close()  # e.g. a task raised or Ctrl-C: leave no worker running
+                raise
         return [done[i] for i in range(len(tasks))]
 
     def _dask(self, function, tasks, bar) -> list:

@@ -151,8 +151,9 @@ class StudyRun:
     timing: dict[str, float] = field(default_factory=dict)
     estimates: list[ModelEstimate] = field(default_factory=list)  # of every train() call of a dry run
 
-    @property
+    @functools.cached_property
     def executor(self) -> Executor:
+        """The study's executor: one worker pool for all its phases (closed by :func:`main`)."""
         return Executor(self.options.executor, self.options.workers, self.options.progress, self.options.scheduler)
 
     @contextlib.contextmanager
@@ -292,7 +293,8 @@ def main(study: str, description: str, default_seeds: Mapping[str, int],
     run = StudyRun(options)
     started = time.perf_counter()
     try:
-        summary = run_study(run)
+        with run.executor:
+            summary = run_study(run)
     except UsageError as error:
         print(f"error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE

@@ -249,7 +249,8 @@ def _parallel_speedup(profile: str) -> dict:
     walls = {}
     for workers in (1, 2):
         started = time.perf_counter()
-        Executor("process", workers=workers, progress=False).map(run_episode_task, tasks, "process")
+        with Executor("process", workers=workers, progress=False) as executor:
+            executor.map(run_episode_task, tasks, "process")
         walls[workers] = time.perf_counter() - started
     return _verdict(walls[1] / walls[2], PARALLEL_TARGET, higher_is_better=True)
 

@@ -28,18 +28,35 @@ def die_once(task: tuple[str, int]) -> int:
     return value * 10
 
 
+def worker_pid(_: int) -> int:
+    return os.getpid()
+
+
 @pytest.mark.parametrize("kind", ["serial", "process", "dask"])
 def test_every_executor_keeps_the_task_order(kind):
-    executor = Executor(kind, workers=2, progress=False)
-    assert executor.map(square, list(range(7)), "squares") == [x * x for x in range(7)]
+    with Executor(kind, workers=2, progress=False) as executor:
+        assert executor.map(square, list(range(7)), "squares") == [x * x for x in range(7)]
+
+
+def test_one_process_pool_serves_every_map_until_closed():
+    """A study's phases share the workers (each builds its solvers once); close ends them."""
+    with Executor("process", workers=2, progress=False) as executor:
+        first = set(executor.map(worker_pid, list(range(8)), "first"))
+        second = set(executor.map(worker_pid, list(range(8)), "second"))
+        assert second <= first and os.getpid() not in first
+    assert executor._pool is None
+    with executor:  # a closed executor starts a new pool when asked again
+        assert set(executor.map(worker_pid, list(range(4)), "third")).isdisjoint(first)
 
 
 @pytest.mark.parametrize("kind", ["process", "dask"])
 def test_a_dead_worker_is_replaced_and_its_task_rerun(kind, tmp_path):
     marker = str(tmp_path / "marker")
-    results = Executor(kind, workers=2, progress=False).map(die_once, [(marker, i) for i in range(6)], "tasks")
-    assert results == [i * 10 for i in range(6)]
-    assert Path(marker).exists()  # the worker really died once
+    with Executor(kind, workers=2, progress=False) as executor:
+        results = executor.map(die_once, [(marker, i) for i in range(6)], "tasks")
+        assert results == [i * 10 for i in range(6)]
+        assert Path(marker).exists()  # the worker really died once
+        assert executor.map(square, [1, 2, 3], "after") == [1, 4, 9]  # the replaced pool goes on
 
 
 def test_unknown_executor_and_stray_scheduler_are_errors():

@@ -79,7 +79,8 @@ def test_episodes_and_image_chunks_on_a_process_pool_give_the_serial_data(splits
     spec = SPECS["robot"]
     serial = splits["robot"]
     monkeypatch.setattr(models, "PARALLEL_RENDER_MIN", 1)  # render even this small split on the pool
-    parallel = models.prepare_training_data(spec, tmp_path, executor=Executor("process", workers=2, progress=False))
+    with Executor("process", workers=2, progress=False) as executor:
+        parallel = models.prepare_training_data(spec, tmp_path, executor=executor)
     for name in ("train", "validation", "test"):
         a, b = getattr(serial, name), getattr(parallel, name)
         for field in ("parameters", "measurements", "targets", "episodes"):
