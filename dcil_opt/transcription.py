@@ -51,6 +51,8 @@ class CasadiFunctions:
     linearisation: ca.Function
     """``(y, p) -> (h, g, jac_h, jac_g)`` in one call: the subexpressions g and its Jacobian share
     are evaluated once (the QP layer's linearisation)."""
+    objective_derivatives: ca.Function
+    """``(y, p) -> (gradient, Hessian)`` of the objective in y."""
     completion: ca.Function
     """``(x_init (n_x), controls (H * n_u, row-major)) -> y``: the unrolled trajectory."""
 
@@ -215,6 +217,7 @@ class TrajectoryNLP:
         completed = array_to_symbolic(self.variables.join(states, control_array, CASADI))
 
         jac_h, jac_g = ca.jacobian(h, y), ca.jacobian(g, y)
+        hessian, gradient = ca.hessian(objective, y)
         return CasadiFunctions(
             objective=function("objective", objective),
             equalities=function("h", h),
@@ -223,5 +226,7 @@ class TrajectoryNLP:
             jacobian_inequalities=function("jac_g", jac_g),
             linearisation=ca.Function("linearisation", [y, p], [h, g, jac_h, jac_g], ["y", "p"],
                                       ["h", "g", "jac_h", "jac_g"]),
+            objective_derivatives=ca.Function("objective_derivatives", [y, p], [gradient, hessian], ["y", "p"],
+                                              ["gradient", "hessian"]),
             completion=ca.Function("completion", [x_init, controls], [completed], ["x_init", "controls"], ["y"]),
         )

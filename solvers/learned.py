@@ -30,6 +30,7 @@ from dcil_opt.training import load_checkpoint
 
 from .base import PlannerBase, group_violations, register
 from .ipopt import IpoptOptions, IpoptPlanner, SoftConstraints
+from .multipliers import sqp_multipliers
 from .qp import QpOptions, QpSafetyLayer
 
 # Warm-start settings for IPOPT handed primal and dual values of a near-solution (docs/design.md §5, "Hybrid").
@@ -131,16 +132,20 @@ class LearnedPlanner(PlannerBase):
 class HybridPlanner(PlannerBase):
     """DCIL's plan warm-starts IPOPT (hard, or soft for ``hybrid-soft``) on min d(y_DCIL, y).
 
-    DCIL gives a primal point only, so ``ipopt`` starts from it with its own multiplier
-    initialisation; when the caller's warm start carries multipliers (the previous step's IPOPT
-    solution), ``ipopt_with_duals`` (IPOPT's warm-start options) takes them.
+    DCIL gives a primal point only. When the caller's warm start carries multipliers (the previous
+    step's IPOPT solution), ``ipopt_with_duals`` (IPOPT's warm-start options) takes them. Without
+    them (an episode's first step) the hard hybrid with ``estimate_multipliers`` estimates them at
+    DCIL's plan (:func:`solvers.multipliers.sqp_multipliers`); otherwise ``ipopt`` starts from the
+    primal point with its own multiplier initialisation. ``diagnostics["multipliers"]`` says which.
     """
 
     def __init__(self, learned: LearnedPlanner, ipopt: IpoptPlanner, ipopt_with_duals: IpoptPlanner | None = None,
-                 task_weight: float = 0.0):
+                 task_weight: float = 0.0, estimate_multipliers: bool = True):
         if learned.name != "dcil":
             raise ValueError(f"the hybrid needs a DCIL planner, got {learned.name!r}")
         self.learned, self.ipopt, self.task_weight = learned, ipopt, float(task_weight)
+        # The soft hybrid's IPOPT also has the slacks' bound multipliers, which the estimate lacks.
+        self.estimate_multipliers = estimate_multipliers and ipopt.soft is None
         self.ipopt_with_duals = ipopt_with_duals or ipopt
         self.name = "hybrid-soft" if ipopt.soft is not None else "hybrid"
         self.observation_spec = learned.observation_spec
@@ -154,11 +159,15 @@ class HybridPlanner(PlannerBase):
         parameters["objective_weights"] = np.array([1.0, self.task_weight])
         reference_instance = ProblemInstance(instance.world, parameters)  # IPOPT reads p only
         dual = warm_start.dual if warm_start is not None else None
+        source = "none" if dual is None else "previous step"
+        if dual is None and self.estimate_multipliers:
+            dual = sqp_multipliers(reference_instance, proposal)
+            source = "none" if dual is None else "estimated"
         start = Plan(proposal.states, proposal.controls, proposal.status, dual=dual)
         solver = self.ipopt if dual is None else self.ipopt_with_duals
         refined = solver.plan(reference_instance, start)
         diagnostics = {**refined.diagnostics, "dcil_violations": dict(proposal.violations),
-                       "dcil_time_s": proposal.solve_time_s}
+                       "dcil_time_s": proposal.solve_time_s, "multipliers": source}
         if refined.status.is_success:
             return replace(refined, diagnostics=diagnostics)
         return replace(proposal, status=SolveStatus.FALLBACK, fallback_used=True,
@@ -210,10 +219,11 @@ for _method in ("il", "sl", "dkm", "dkm-corr", "dcil"):
 
 @register("hybrid")
 def _make_hybrid(model: str | Path | None = None, policy: Policy | None = None,
-                 options: IpoptOptions | None = None) -> HybridPlanner:
-    """DCIL + IPOPT with hard constraints."""
+                 options: IpoptOptions | None = None, estimate_multipliers: bool = True) -> HybridPlanner:
+    """DCIL + IPOPT with hard constraints; without the previous step's multipliers they are
+    estimated at DCIL's plan (``estimate_multipliers``)."""
     return HybridPlanner(_learned_factory("dcil")(model, policy), IpoptPlanner(options),
-                         IpoptPlanner(_with_warm_start(options)))
+                         IpoptPlanner(_with_warm_start(options)), estimate_multipliers=estimate_multipliers)
 
 
 @register("hybrid-soft")

@@ -4,9 +4,9 @@ Each backend plans the first step of the same unseen episodes (robot) and test-t
 (driving), with images for the learned ones, torch on one thread (docs/design.md §8: one core). Reported:
 wall time per plan() call (p50, p95), iterations, statuses, and the ratios of docs/design.md §8 with their
 targets; a missed target is printed with its gap, never hidden. The hybrid is measured twice: on
-those first steps, where it has DCIL's primal plan only, and on the steps of closed-loop episodes,
-where the previous step's multipliers warm-start IPOPT too (docs/design.md §5), each against a cold IPOPT
-solve of the same instance.
+those first steps, where it has DCIL's primal plan and the multipliers estimated there
+(solvers.multipliers), and on the steps of closed-loop episodes, where the previous step's
+multipliers warm-start IPOPT (docs/design.md §5), each against a cold IPOPT solve of the same instance.
 """
 
 from __future__ import annotations
@@ -41,8 +41,8 @@ TARGETS = {  # docs/design.md §8
     "completion + correction / network forward (robot, batch 1)": 0.3,
     "DCIL step / cold IPOPT step (robot)": 0.5,
     "per-sample time at batch 256 / batch 1 (robot DCIL)": 0.05,
-    "hybrid IPOPT iterations / cold (robot first steps: DCIL's plan only, median)": 0.35,
-    "hybrid IPOPT wall / cold (robot first steps: DCIL's plan only, median)": 0.5,
+    "hybrid IPOPT iterations / cold (robot first steps: DCIL's plan, estimated multipliers, median)": 0.35,
+    "hybrid IPOPT wall / cold (robot first steps: DCIL's plan, estimated multipliers, median)": 0.5,
     "hybrid IPOPT iterations / cold (robot closed loop: plus previous multipliers, median)": 0.35,
     "hybrid IPOPT wall / cold (robot closed loop: plus previous multipliers, median)": 0.5,
     "QP safety layer p50 (robot) [ms]": 1.0,
@@ -155,9 +155,9 @@ def _ratios(plans_of, paths, observe, profile: str) -> dict:
         "completion + correction / network forward (robot, batch 1)": float(completion / network),
         "DCIL step / cold IPOPT step (robot)": batch_one / float(np.median(walls)),
         "per-sample time at batch 256 / batch 1 (robot DCIL)": per_sample / batch_one,
-        "hybrid IPOPT iterations / cold (robot first steps: DCIL's plan only, median)": float(
+        "hybrid IPOPT iterations / cold (robot first steps: DCIL's plan, estimated multipliers, median)": float(
             np.median([p.iterations for p in hybrid_plans]) / max(np.median([p.iterations for p in plans]), 1)),
-        "hybrid IPOPT wall / cold (robot first steps: DCIL's plan only, median)": float(
+        "hybrid IPOPT wall / cold (robot first steps: DCIL's plan, estimated multipliers, median)": float(
             np.median([_ipopt_time(p) for p in hybrid_plans]) / np.median(walls)),
         "hybrid IPOPT iterations / cold (robot closed loop: plus previous multipliers, median)": hybrid_loop[0],
         "hybrid IPOPT wall / cold (robot closed loop: plus previous multipliers, median)": hybrid_loop[1],
@@ -169,7 +169,7 @@ def _ratios(plans_of, paths, observe, profile: str) -> dict:
     notes = {batch_name: f"the network's forward alone is {floor:.2f} x the batch-1 step per sample at batch 256"
              + (": one core is compute-bound on its convolutions, so no faster correction reaches the target"
                 if floor > TARGETS[batch_name] else ""),
-             "hybrid IPOPT iterations / cold (robot first steps: DCIL's plan only, median)":
+             "hybrid IPOPT iterations / cold (robot first steps: DCIL's plan, estimated multipliers, median)":
              f"{len(hybrid_plans)} first steps: median {np.median([p.iterations for p in hybrid_plans]):g} against "
              f"{np.median([p.iterations for p in plans]):g} cold iterations",
              "hybrid IPOPT iterations / cold (robot closed loop: plus previous multipliers, median)": hybrid_loop[2]}

@@ -141,13 +141,34 @@ def test_studies_train_writes_a_checkpoint_the_cli_uses(tmp_path):
 
 def test_hybrid_uses_the_multipliers_of_a_previous_solution():
     policy, _ = trained("robot", "dcil")
-    hybrid = make_planner("hybrid", policy=policy)
+    hybrid = make_planner("hybrid", policy=policy, estimate_multipliers=False)
     _, instance = robot_step(1)
     first = hybrid.plan(instance)
     second = hybrid.plan(instance, warm_start=first)  # carries IPOPT's multipliers
     assert first.dual is not None and second.status.is_success
+    assert (first.diagnostics["multipliers"], second.diagnostics["multipliers"]) == ("none", "previous step")
     assert second.iterations < first.iterations
     np.testing.assert_allclose(second.states, first.states, atol=1e-5)
+
+
+def test_hybrid_first_steps_with_estimated_multipliers_reach_the_same_plans_in_fewer_iterations():
+    """Without a previous step, multipliers estimated at DCIL's plan: the same IPOPT solutions, and
+    fewer iterations over these first steps than from DCIL's primal point alone."""
+    policy, _ = trained("robot", "dcil")
+    plain = make_planner("hybrid", policy=policy, estimate_multipliers=False)
+    estimated = make_planner("hybrid", policy=policy)
+    iterations = {"none": 0, "estimated": 0}
+    for seed in range(6):
+        _, instance = robot_step(seed)
+        a, b = plain.plan(instance), estimated.plan(instance)
+        assert a.status is b.status is SolveStatus.SOLVED and b.diagnostics["multipliers"] == "estimated"
+        np.testing.assert_allclose(b.states, a.states, atol=1e-5)
+        np.testing.assert_allclose(b.controls, a.controls, atol=1e-5)
+        iterations["none"] += a.iterations
+        iterations["estimated"] += b.iterations
+    assert iterations["estimated"] < iterations["none"]
+    soft = make_planner("hybrid-soft", policy=policy).plan(instance)  # slacks' multipliers: not estimated
+    assert soft.diagnostics["multipliers"] == "none"
 
 
 def test_qp_with_a_model_projects_that_models_plan():
