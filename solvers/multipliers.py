@@ -15,37 +15,64 @@ hybrid's imitation distance is at its own reference: otherwise no estimate is ma
 
 from __future__ import annotations
 
+import functools
+from dataclasses import dataclass
+
 import clarabel
 import numpy as np
-import scipy.sparse as sp
 
-from dcil_opt import DualSolution, Plan, ProblemInstance
+from dcil_opt import DualSolution, Plan, ProblemInstance, World
 
 from .base import plan_vector
+from .qp_backends import SparseAssembly, jacobian_pattern
 
 REGULARISATION = 1e-6  # eps: makes the Hessian definite on the variables f does not weigh (controls)
+
+
+@dataclass(frozen=True)
+class _Structure:
+    """The QP's fixed sparsity for one NLP: A = [J_h; J_g] and P = triu(hess f) + eps I."""
+
+    constraints: SparseAssembly
+    hessian: SparseAssembly
+    upper: np.ndarray  # which of the Hessian's structural non-zeros are on or above the diagonal
+
+
+@functools.lru_cache(maxsize=16)
+def _structure(world: World) -> _Structure:
+    nlp = world.nlp()
+    rows_h, columns_h = jacobian_pattern(nlp.casadi.jacobian_equalities)
+    rows_g, columns_g = jacobian_pattern(nlp.casadi.jacobian_inequalities)
+    rows, columns = (np.asarray(a, int) for a in nlp.casadi.objective_derivatives.sparsity_out(1).get_triplet())
+    upper = rows <= columns
+    diagonal = np.arange(nlp.n_y)
+    return _Structure(
+        SparseAssembly.of(np.concatenate([rows_h, rows_g + nlp.n_h]), np.concatenate([columns_h, columns_g]),
+                          (nlp.n_h + nlp.n_g, nlp.n_y)),
+        SparseAssembly.of(np.concatenate([rows[upper], diagonal]), np.concatenate([columns[upper], diagonal]),
+                          (nlp.n_y, nlp.n_y)),
+        upper)
 
 
 def sqp_multipliers(instance: ProblemInstance, plan: Plan, regularisation: float = REGULARISATION) -> DualSolution | None:
     """Estimated multipliers of ``instance``'s h and g rows at ``plan`` (variables' bounds: zero), or
     None when the QP has no solution (infeasible linearisation, non-convex objective, non-finite data)."""
     nlp = instance.world.nlp()
+    structure = _structure(instance.world)
     p, y = instance.parameter_vector, plan_vector(nlp, plan)
     h, g, jac_h, jac_g = nlp.casadi.linearisation(y, p)
     gradient, hessian = nlp.casadi.objective_derivatives(y, p)
-    data = [np.asarray(a).ravel() for a in (h, g, gradient)]
-    if not all(np.all(np.isfinite(a)) for a in data) or not np.all(np.isfinite(hessian.nonzeros())):
+    h, g, gradient = (np.asarray(a).ravel() for a in (h, g, gradient))
+    constraint_values = np.concatenate([np.asarray(jac_h.nonzeros()), np.asarray(jac_g.nonzeros())])
+    hessian_values = np.concatenate([np.asarray(hessian.nonzeros())[structure.upper], np.full(nlp.n_y, regularisation)])
+    if not all(np.all(np.isfinite(a)) for a in (h, g, gradient, constraint_values, hessian_values)):
         return None
-    h, g, gradient = data
-    a = sp.vstack([jac_h.sparse(), jac_g.sparse()], format="csc")
-    if not np.all(np.isfinite(a.data)):
-        return None
-    p_matrix = sp.triu(hessian.sparse() + regularisation * sp.identity(nlp.n_y), format="csc")
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     # Rows J_h d + s = -h with s = 0 and J_g d + s = -g with s >= 0; the duals z then satisfy
     # P d + q + A' z = 0 with z >= 0 on the inequalities: IPOPT's lam_g.
-    solver = clarabel.DefaultSolver(p_matrix, gradient, a, np.concatenate([-h, -g]),
+    solver = clarabel.DefaultSolver(structure.hessian.matrix(hessian_values), gradient,
+                                    structure.constraints.matrix(constraint_values), np.concatenate([-h, -g]),
                                     [clarabel.ZeroConeT(nlp.n_h), clarabel.NonnegativeConeT(nlp.n_g)], settings)
     solution = solver.solve()
     if solution.status != clarabel.SolverStatus.Solved:

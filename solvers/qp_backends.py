@@ -61,6 +61,35 @@ def jacobian_pattern(function) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(rows, int), np.asarray(columns, int)
 
 
+@dataclass(frozen=True)
+class SparseAssembly:
+    """A CSC matrix of fixed pattern whose non-zeros are sums of a value vector's entries: entry j of
+    the values sits at (rows[j], columns[j]); entries at the same place add up."""
+
+    template: sp.csc_matrix  # the pattern (its data unused)
+    summation: sp.csr_matrix  # (non-zeros, values): CSC data = summation @ values
+
+    @classmethod
+    def of(cls, rows: np.ndarray, columns: np.ndarray, shape: tuple[int, int]) -> "SparseAssembly":
+        rows, columns = np.asarray(rows, int), np.asarray(columns, int)
+        template = sp.csc_matrix((np.ones(len(rows)), (rows, columns)), shape=shape)
+        template.sum_duplicates()
+        template.sort_indices()
+        # Where each value lands in the CSC data: its column's slice of indices, searched for its row.
+        position = np.array([template.indptr[c] + np.searchsorted(template.indices[template.indptr[c]:template.indptr[c + 1]], r)
+                             for r, c in zip(rows, columns)], dtype=int)
+        summation = sp.csr_matrix((np.ones(len(rows)), (position, np.arange(len(rows)))),
+                                  shape=(template.nnz, len(rows)))
+        return cls(template, summation)
+
+    def data(self, values: np.ndarray) -> np.ndarray:
+        """The CSC data of the matrix with these values."""
+        return self.summation @ values
+
+    def matrix(self, values: np.ndarray) -> sp.csc_matrix:
+        return sp.csc_matrix((self.data(values), self.template.indices, self.template.indptr), shape=self.template.shape)
+
+
 class LinearisedQp(ABC):
     """The QP of one NLP structure; :meth:`solve` takes the data of each linearisation."""
 
@@ -89,15 +118,9 @@ class OsqpQp(LinearisedQp):
 
     def __init__(self, nlp: TrajectoryNLP):
         super().__init__(nlp)
-        rows = np.concatenate([self.pattern_h[0], self.pattern_g[0] + self.n_h])
-        columns = np.concatenate([self.pattern_h[1], self.pattern_g[1]])
-        # Label each stacked non-zero by its position (1-based, so none is an explicit zero) and read
-        # where CSC puts it: A's data in CSC order is then values[self._order].
-        labelled = sp.csc_matrix((np.arange(1, len(rows) + 1, dtype=float), (rows, columns)),
-                                 shape=(self.n_h + self.n_g, self.n_y))
-        labelled.sort_indices()
-        self._order = labelled.data.astype(int) - 1
-        self._a_pattern = labelled
+        self.constraints = SparseAssembly.of(np.concatenate([self.pattern_h[0], self.pattern_g[0] + self.n_h]),
+                                             np.concatenate([self.pattern_h[1], self.pattern_g[1]]),
+                                             (self.n_h + self.n_g, self.n_y))  # A = [J_h; J_g]
         self._lower_g = np.full(self.n_g, -np.inf)
         self._solver: osqp.OSQP | None = None
         self._setup_key: QpSettings | None = None  # the settings it was set up with, but the time limit
@@ -106,20 +129,20 @@ class OsqpQp(LinearisedQp):
         return (np.concatenate([-data.offset_h, self._lower_g]), np.concatenate([-data.offset_h, -data.offset_g]))
 
     def solve(self, data: QpData, settings: QpSettings) -> QpAnswer:
-        values = np.concatenate([data.jac_h, data.jac_g])[self._order]
+        values = np.concatenate([data.jac_h, data.jac_g])
         q = -2.0 * data.target
         lower, upper = self._bounds(data)
         # A call's time limit is what remains of its caller's deadline: updated, not a reason to set up anew.
         setup_key = replace(settings, time_limit_s=0.0)
         if self._solver is None or setup_key != self._setup_key:
-            a = sp.csc_matrix((values, self._a_pattern.indices, self._a_pattern.indptr), shape=self._a_pattern.shape)
+            a = self.constraints.matrix(values)
             self._solver = osqp.OSQP()
             self._solver.setup(sp.identity(self.n_y, format="csc") * 2.0, q, a, lower, upper, verbose=False,
                                eps_abs=settings.eps_abs, eps_rel=settings.eps_rel, max_iter=settings.max_iter,
                                time_limit=settings.time_limit_s, polishing=settings.polish, warm_starting=True)
             self._setup_key = setup_key
         else:
-            self._solver.update(q=q, l=lower, u=upper, Ax=values)
+            self._solver.update(q=q, l=lower, u=upper, Ax=self.constraints.data(values))
             self._solver.update_settings(time_limit=settings.time_limit_s)
         result = self._solver.solve(raise_error=False)
         iterations, own_time = result.info.iter, _own_time(result.info)

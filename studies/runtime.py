@@ -22,7 +22,7 @@ import torch
 from dcil_opt import Plan, ProblemInstance
 from reports import Bar, Report, Table, bar_chart
 from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, run_episode
-from sims.trackers import UnicycleFlatnessTracker
+from sims.trackers import UnicycleFlatnessTracker, VehiclePidTracker
 from solvers import make_planner
 
 from .episodes import (ALL_METHODS, MODEL_OF, STUDY_IPOPT, STUDY_QP, EpisodeTask, Scenario, environment,
@@ -46,7 +46,15 @@ TARGETS = {  # docs/design.md §8
     "hybrid IPOPT iterations / cold (robot closed loop: plus previous multipliers, median)": 0.35,
     "hybrid IPOPT wall / cold (robot closed loop: plus previous multipliers, median)": 0.5,
     "QP safety layer p50 (robot) [ms]": 1.0,
+    "QP safety layer p50 (driving) [ms]": 1.0,
+    # 0.35 x the 60.1 ms p50 that this study measured before the driving work of the speed issue.
+    "driving ipopt p50, first steps [ms]": 21.0,
+    "driving ipopt p50, every step of a closed-loop route [ms]": 50.0,
+    "driving ipopt p95, every step of a closed-loop route [ms]": 100.0,
+    "learned driving step with its BEV rendered p50 (DCIL) [ms]": 5.0,
 }
+# The closed-loop route whose every ipopt step is timed: (route length m, steps at most).
+ROUTE_STEPS = {"smoke": (30.0, 5), "default": (200.0, 2000), "paper": (200.0, 2000)}
 # Closed-loop hybrid steps measured: (episodes, steps per episode).
 CLOSED_LOOP_STEPS = {"smoke": (1, 4), "default": (4, 30), "paper": (10, 50)}
 PARALLEL_TARGET = 1.8  # docs/design.md §8: 2 worker processes >= 1.8 x one
@@ -147,8 +155,10 @@ def _ratios(plans_of, paths, observe, profile: str) -> dict:
     _, hybrid_plans = plans_of[("robot", "hybrid")]
     per_sample, network_per_sample = _batched_dcil(load_policy(paths[("robot", "dcil")]), observe, STEPS[profile])
     hybrid_loop = _closed_loop_hybrid(load_policy(paths[("robot", "dcil")]), *CLOSED_LOOP_STEPS[profile])
-    qp_walls, _ = plans_of[("robot", "qp")]
-    dkm_walls, _ = plans_of[("robot", "dkm")]
+    own_qp = {world: float(1e3 * (np.median(plans_of[(world, "qp")][0]) - np.median(plans_of[(world, "dkm")][0])))
+              for world in ("robot", "driving")}
+    route_walls = _closed_loop_route_ipopt(*ROUTE_STEPS[profile])
+    rendered = _rendered_driving_steps(load_policy(paths[("driving", "dcil")]), STEPS[profile])
     batch_one = float(np.median(dcil_walls))
     measured = {
         "ipopt wall / IPOPT's own time (robot, median)": float(np.median(walls) / np.nanmedian(own)),
@@ -162,7 +172,12 @@ def _ratios(plans_of, paths, observe, profile: str) -> dict:
         "hybrid IPOPT iterations / cold (robot closed loop: plus previous multipliers, median)": hybrid_loop[0],
         "hybrid IPOPT wall / cold (robot closed loop: plus previous multipliers, median)": hybrid_loop[1],
         # The layer's own time: the qp backend's wall minus the DKM plan it corrects.
-        "QP safety layer p50 (robot) [ms]": float(1e3 * (np.median(qp_walls) - np.median(dkm_walls))),
+        "QP safety layer p50 (robot) [ms]": own_qp["robot"],
+        "QP safety layer p50 (driving) [ms]": own_qp["driving"],
+        "driving ipopt p50, first steps [ms]": float(1e3 * np.median(plans_of[("driving", "ipopt")][0])),
+        "driving ipopt p50, every step of a closed-loop route [ms]": float(1e3 * np.median(route_walls)),
+        "driving ipopt p95, every step of a closed-loop route [ms]": float(1e3 * np.percentile(route_walls, 95)),
+        "learned driving step with its BEV rendered p50 (DCIL) [ms]": float(1e3 * np.median(rendered)),
     }
     batch_name = "per-sample time at batch 256 / batch 1 (robot DCIL)"
     floor = network_per_sample / batch_one
@@ -172,7 +187,9 @@ def _ratios(plans_of, paths, observe, profile: str) -> dict:
              "hybrid IPOPT iterations / cold (robot first steps: DCIL's plan, estimated multipliers, median)":
              f"{len(hybrid_plans)} first steps: median {np.median([p.iterations for p in hybrid_plans]):g} against "
              f"{np.median([p.iterations for p in plans]):g} cold iterations",
-             "hybrid IPOPT iterations / cold (robot closed loop: plus previous multipliers, median)": hybrid_loop[2]}
+             "hybrid IPOPT iterations / cold (robot closed loop: plus previous multipliers, median)": hybrid_loop[2],
+             "driving ipopt p50, every step of a closed-loop route [ms]":
+             f"{len(route_walls)} steps of a {ROUTE_STEPS[profile][0]:g} m test-town route"}
     return {name: _verdict(value, TARGETS[name], note=notes.get(name)) for name, value in measured.items()}
 
 
@@ -191,6 +208,31 @@ def _verdict(value: float, target: float, higher_is_better: bool = False, note: 
 def _ipopt_time(plan: Plan) -> float:
     """The hybrid's IPOPT part of a plan's time (its DCIL proposal excluded)."""
     return plan.solve_time_s - plan.diagnostics.get("dcil_time_s", 0.0)
+
+
+def _closed_loop_route_ipopt(route_length_m: float, max_steps: int) -> np.ndarray:
+    """Wall time (s) of every ipopt plan() call while driving a test-town route in the closed loop."""
+    planner = _RecordingPlanner(make_planner("ipopt", options=STUDY_IPOPT))
+    env = environment(Scenario("driving", 0, town_seed=0, route_length_m=route_length_m))
+    run_episode(env, PlannerController(planner, VehiclePidTracker(), FailurePolicy.BRAKE),
+                SimulatorConfig(max_steps=max_steps))
+    return np.array([plan.solve_time_s for _, _, plan in planner.steps])
+
+
+def _rendered_driving_steps(policy, count: int) -> list[float]:
+    """Wall time (s) of a learned driving step that renders its own BEV: the environment's instance
+    with the observation the model declares, then the plan (first steps of ``count`` routes)."""
+    planner = make_planner("dcil", policy=policy)
+    walls = []
+    for k in range(count):
+        env = environment(Scenario("driving", k, town_seed=k % 2, route_length_m=100.0))
+        state = env.initial_state()
+        if k == 0:  # builds the generated functions outside the timing
+            planner.plan(env.instance(state, env.initial_control(), 0.0, observe=planner.observation_spec))
+        started = time.perf_counter()
+        planner.plan(env.instance(state, env.initial_control(), 0.0, observe=planner.observation_spec))
+        walls.append(time.perf_counter() - started)
+    return walls
 
 
 def _batched_dcil(policy, observe, steps: int) -> tuple[float, float]:

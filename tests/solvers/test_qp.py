@@ -9,7 +9,7 @@ import pytest
 from dcil_opt import NUMPY, Plan, SolveStatus
 from solvers import QpOptions, QpSafetyLayer, make_planner
 from solvers.qp import _product
-from solvers.qp_backends import OsqpQp, jacobian_pattern
+from solvers.qp_backends import OsqpQp, SparseAssembly, jacobian_pattern
 
 
 def perturbed(plan: Plan, scale: float, seed: int = 0) -> Plan:
@@ -116,10 +116,14 @@ def test_the_layers_non_zeros_reproduce_the_dense_jacobians(fixture, request):
         np.testing.assert_allclose(_product(pattern, values, direction, rows), dense @ direction, rtol=1e-12, atol=1e-12)
         dense_blocks.append(dense)
         value_blocks.append(values)
-    qp = OsqpQp(nlp)
-    stacked = qp._a_pattern.copy()
-    stacked.data = np.concatenate(value_blocks)[qp._order]
+    stacked = OsqpQp(nlp).constraints.matrix(np.concatenate(value_blocks))
     np.testing.assert_array_equal(stacked.toarray(), np.vstack(dense_blocks))
+
+
+def test_a_sparse_assembly_adds_values_that_share_a_place():
+    assembly = SparseAssembly.of(np.array([2, 0, 2, 1]), np.array([1, 0, 1, 2]), (3, 3))
+    np.testing.assert_array_equal(assembly.matrix(np.array([1.0, 2.0, 3.0, 4.0])).toarray(),
+                                  [[2.0, 0.0, 0.0], [0.0, 0.0, 4.0], [0.0, 4.0, 0.0]])
 
 
 @pytest.mark.parametrize("fixture", ["robot_instance", "driving_instance"])
