@@ -10,7 +10,9 @@ from dataclasses import dataclass
 
 import math
 
-from .ops import Array, ArrayOps
+import numpy as np
+
+from .ops import NUMPY, Array, ArrayOps
 
 # Guards the projection of a point onto a degenerate (zero-length) segment; user polylines with
 # such segments are rejected at validation, this only keeps padded data finite.
@@ -52,6 +54,12 @@ class Footprint:
         centres_x = ops.concatenate([x + offset * cos_h for offset in self.offsets], axis=-1)
         centres_y = ops.concatenate([y + offset * sin_h for offset in self.offsets], axis=-1)
         return centres_x, centres_y
+
+    def centre_points(self, pose) -> np.ndarray:
+        """The circle centres ``(n_circles, 2)`` of one pose [x, y, heading, ...] (NumPy, m)."""
+        pose = np.asarray(pose, float)
+        centres_x, centres_y = self.centres(pose[0:1], pose[1:2], pose[2:3], NUMPY)
+        return np.stack([centres_x, centres_y], axis=-1)
 
 
 def signed_distance_to_line(

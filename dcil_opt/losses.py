@@ -35,8 +35,9 @@ class SoftLossConfig:
                 raise ValueError(f"SoftLossConfig.{name} must be >= 0, got {getattr(self, name)!r}")
 
 
-def imitation_distance(nlp: TrajectoryNLP, y_hat: torch.Tensor, y_true: torch.Tensor) -> torch.Tensor:
-    """d(y_GT, y_hat) of docs/design.md §5 per sample, ``(B,)``."""
+def label_distance(nlp: TrajectoryNLP, y_hat: torch.Tensor, y_true: torch.Tensor) -> torch.Tensor:
+    """d(y_GT, y_hat) of docs/design.md §5 per sample against the labels, ``(B,)`` (:meth:`TrajectoryNLP.imitation_distance`
+    is the same d against the reference states in p)."""
     states_true, _ = nlp.variables.split(y_true)
     return imitation_distance_terms(nlp.trajectory(y_hat), states_true, TORCH)[..., 0]
 
@@ -53,7 +54,7 @@ def displacement_errors(nlp: TrajectoryNLP, y_hat: torch.Tensor, y_true: torch.T
 def soft_loss(nlp: TrajectoryNLP, y_hat: torch.Tensor, y_true: torch.Tensor, p: torch.Tensor,
               alpha: torch.Tensor, config: SoftLossConfig) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """Mean soft loss over the batch and its per-term means (for the training log)."""
-    distance = imitation_distance(nlp, y_hat, y_true)
+    distance = label_distance(nlp, y_hat, y_true)
     violation = torch.relu(alpha * nlp.inequalities(y_hat, p))
     residual = nlp.equalities(y_hat, p)
     if config.norm == "squared":

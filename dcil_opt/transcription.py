@@ -176,9 +176,15 @@ class TrajectoryNLP:
     def violations(self, y: np.ndarray, p: np.ndarray) -> dict[str, float]:
         """Largest violation per group (0 when satisfied) and the equality residual ``dynamics``
         (largest |h|), for one NumPy (y, p)."""
-        values = self.group_values(np.asarray(y, float), np.asarray(p, float))
-        result = {name: float(max(0.0, np.max(v))) if v.size else 0.0 for name, v in values.items()}
-        result["dynamics"] = float(np.max(np.abs(self.equalities(np.asarray(y, float), p))))
+        y, p = np.asarray(y, float), np.asarray(p, float)
+        return self.violations_of(self.inequalities(y, p), self.equalities(y, p))
+
+    def violations_of(self, g: np.ndarray, h: np.ndarray) -> dict[str, float]:
+        """:meth:`violations` from already evaluated g and h of one plan (e.g. a solver's own)."""
+        g, h = np.asarray(g, float), np.asarray(h, float)
+        result = {name: float(max(0.0, g[part].max())) if g[part].size else 0.0
+                  for name, part in self.group_slices.items()}
+        result["dynamics"] = float(np.abs(h).max()) if h.size else 0.0
         return result
 
     # --- CasADi ----------------------------------------------------------------------------

@@ -186,7 +186,7 @@ class DrivingEnvironment(Environment):
         """How far (m) the worst footprint circle reaches over the lane corridor's boundaries
         (the NLP's ``lane_corridor`` rows, measured against the route's lane)."""
         footprint = self.world.footprint
-        centres = state[:2] + np.outer(footprint.offsets, [np.cos(state[2]), np.sin(state[2])])
+        centres = footprint.centre_points(state)
         s = progress_m + self.start_arclength_m
         reach = max(abs(o) for o in footprint.offsets) + footprint.radius + 10.0
         lo = max(int(np.searchsorted(self._arclength, s - reach)) - 1, 0)
@@ -200,7 +200,7 @@ class DrivingEnvironment(Environment):
         lane width from every road centreline and outside every junction area (a disc of the
         junction radius plus half a lane, where the turns run)."""
         footprint = self.world.footprint
-        centres = state[:2] + np.outer(footprint.offsets, [np.cos(state[2]), np.sin(state[2])])
+        centres = footprint.centre_points(state)
         config = self.town.config
         junction_reach = config.junction_radius_m + config.lane_width_m / 2
         near_junction = np.min(np.hypot(*(centres[:, None, :] - self.town.nodes[None]).transpose(2, 0, 1)), axis=1)

@@ -10,7 +10,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from dcil_opt import NUMPY, Plan, Planner, ProblemInstance, TrajectoryNLP
+from dcil_opt import NUMPY, Plan, Planner, ProblemInstance, SolveStatus, TrajectoryNLP
 from dcil_opt.observation import ObservationSpec
 
 
@@ -69,16 +69,6 @@ def held_control_plan(instance: ProblemInstance, status: SolveStatus, diagnostic
     p = instance.parameter_vector
     return Plan(states, controls, status, objective=float(nlp.objective(y, p)),
                 violations=nlp.violations(y, p), diagnostics=dict(diagnostics or {}))
-
-
-def group_violations(nlp: TrajectoryNLP, g: np.ndarray, h: np.ndarray) -> dict[str, float]:
-    """Largest violation per group from g, plus the equality residual as ``dynamics``."""
-    result = {
-        name: float(max(0.0, g[part].max())) if g[part].size else 0.0
-        for name, part in nlp.group_slices.items()
-    }
-    result["dynamics"] = float(np.abs(h).max()) if h.size else 0.0
-    return result
 
 
 PlannerFactory = Callable[..., Planner]

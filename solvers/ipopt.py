@@ -17,7 +17,7 @@ import numpy as np
 from dcil_opt import DualSolution, Plan, ProblemInstance, SolveStatus, TrajectoryNLP, World
 
 from . import deadline
-from .base import PlannerBase, default_guess, group_violations, plan_vector, register
+from .base import PlannerBase, default_guess, plan_vector, register
 
 # IPOPT's return_status (as CasADi reports it) onto the common vocabulary.
 IPOPT_STATUS: dict[str, SolveStatus] = {
@@ -226,7 +226,7 @@ class IpoptPlanner(PlannerBase):
         h, g = constraints[: nlp.n_h], constraints[nlp.n_h :].copy()
         g[program.slack_rows] += slack
         penalty = float(program.slack_weights @ slack)
-        violations = group_violations(nlp, g, h)
+        violations = nlp.violations_of(g, h)
         iterations = stats.get("iterations", {})
         diagnostics: dict[str, Any] = {
             "return_status": stats["return_status"],

@@ -28,7 +28,7 @@ from dcil_opt.observation import ObservationSpec
 from dcil_opt.policy import TRAJECTORY_METHODS, Policy
 from dcil_opt.training import load_checkpoint
 
-from .base import PlannerBase, group_violations, register
+from .base import PlannerBase, register
 from .ipopt import IpoptOptions, IpoptPlanner, SoftConstraints
 from .multipliers import sqp_multipliers
 from .qp import QpOptions, QpSafetyLayer
@@ -123,7 +123,7 @@ class LearnedPlanner(PlannerBase):
             plans.append(Plan(states, controls, status,
                               iterations=self.policy.config.correction.n_steps if self.corrects else 0,
                               objective=float(objectives[k]),
-                              violations=group_violations(nlp, g[k], h[k]),
+                              violations=nlp.violations_of(g[k], h[k]),
                               diagnostics={"network_time_s": network_time / len(instances),
                                            "completion_time_s": completion_time / len(instances)}))
         return plans

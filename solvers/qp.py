@@ -22,7 +22,7 @@ import numpy as np
 from dcil_opt import Plan, ProblemInstance, SolveStatus, TrajectoryNLP, World
 
 from . import deadline
-from .base import PlannerBase, default_guess, group_violations, plan_vector
+from .base import PlannerBase, default_guess, plan_vector
 from .qp_backends import QP_BACKENDS, LinearisedQp, QpAnswer, QpData, QpSettings
 
 # Linearisations with entries beyond this are a numerical error: far from any meaningful geometry
@@ -108,7 +108,7 @@ class QpSafetyLayer(PlannerBase):
             status=status,
             iterations=iterations,
             objective=float(np.sum((point - target) ** 2)),
-            violations=group_violations(nlp, g, h),
+            violations=nlp.violations_of(g, h),
             diagnostics=diagnostics,
         )
 

@@ -153,7 +153,7 @@ def _panels(world: str, env, method: str, result: EpisodeResult) -> list[Traject
         paths = [Path2D(trace.states[:k + 1, :2], "executed", method, "-", 1.4)] if k else []
         if plan is not None:
             paths.append(Path2D(np.asarray(plan)[:, :2], "planned", method, "--", 1.0))
-        centres, radius = _footprint(env, state)
+        centres, radius = env.world.footprint.centre_points(state), env.world.footprint.radius
         # The robot moves about 1 m in the first seconds (0.2 m/s^2): a tighter view than the car's.
         window = _window(trace.states[:k + 1, :2], plan, state, margin=2.5 if world == "robot" else 6.0)
         if world == "driving":
@@ -174,12 +174,6 @@ def _panels(world: str, env, method: str, result: EpisodeResult) -> list[Traject
             panels.append(TrajectoryPanel(f"{method}, {title}", obstacles=obstacles,
                                           footprints=[(centres, radius, method)], paths=paths, window=window))
     return panels
-
-
-def _footprint(env, state: np.ndarray) -> tuple[np.ndarray, float]:
-    footprint = env.world.footprint
-    centres = state[:2] + np.outer(footprint.offsets, [np.cos(state[2]), np.sin(state[2])])
-    return centres, footprint.radius
 
 
 def _circle(obstacle: np.ndarray) -> np.ndarray:
