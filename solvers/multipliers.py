@@ -6,8 +6,8 @@ At a point y0 (e.g. DCIL's plan, the hybrid's first step of an episode) solve
     s.t.   h(y0) + J_h(y0) d = 0,   g(y0) + J_g(y0) d <= 0
 
 with Clarabel's interior-point method (ADMM, as in OSQP, converged too slowly on these duals: 4 000
-iterations did not reach 1e-6 on a robot step whose multipliers reach 85). Its duals are first-order estimates of the NLP's multipliers of h and g, in IPOPT's
-convention (grad f + J_h' lam_h + J_g' lam_g = 0, lam_g >= 0 on active rows), exact when the
+iterations did not reach 1e-6 on a robot step whose multipliers reach 85). Its duals are first-order
+estimates of the NLP's multipliers of h and g, in IPOPT's convention (grad f + J_h' lam_h + J_g' lam_g = 0, lam_g >= 0 on active rows), exact when the
 constraints are linear and f is quadratic. The objective's Hessian alone stands in for the
 Lagrangian's (whose multipliers are what is sought); it must be positive semi-definite, as the
 hybrid's imitation distance is at its own reference: otherwise no estimate is made.
