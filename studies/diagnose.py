@@ -49,6 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--episodes", type=int, help="expert episodes / routes of the data set (default: the profile's)")
     parser.add_argument("--sample-every", type=int, help="simulator steps between samples (default: the profile's)")
     parser.add_argument("--route-length", type=float, help="driving data: route length in m (default: the profile's)")
+    parser.add_argument("--towns", type=int, help="driving data: training towns the routes are spread over "
+                        "(default: the profile's)")
     parser.add_argument("--label-tail", choices=("on", "off"), help="label the last H*dt of each episode "
                         "with the clean expert continued past its end (default: the profile's)")
     parser.add_argument("--driver-noise", type=float, nargs=2, metavar=("ACCEL", "STEER"),
@@ -75,7 +77,7 @@ def setup_of(args: argparse.Namespace, method: str) -> TrainingSetup:
     base = training_setup(args.world, method, "default", args.seed)
     data: dict[str, Any] = {}
     for flag, field in (("episodes", "n_episodes"), ("sample_every", "sample_every"),
-                        ("route_length", "route_length_m")):
+                        ("route_length", "route_length_m"), ("towns", "n_towns")):
         if getattr(args, flag) is not None:
             data[field] = getattr(args, flag)
     if args.label_tail is not None:
