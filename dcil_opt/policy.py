@@ -21,15 +21,17 @@ from torch import nn
 from .constraints import ControlBounds
 from .correction import CorrectionConfig, alpha_vector, complete, correct, generated_completion, generated_correction
 from .losses import SoftLossConfig, soft_loss
+from .methods import METHODS as CATALOGUE, POLICY_METHODS, PolicyOutput
 from .networks import NetworkConfig, PlanningNetwork
 from .observation import ObservationSpec
 from .ops import TORCH
 from .transcription import TrajectoryNLP
 from .worlds.base import World
 
-METHODS = ("il", "sl", "dkm", "dkm-corr", "dcil")
-TRAJECTORY_METHODS = ("il", "sl")
-SOFT_LOSS_METHODS = ("sl", "dcil")
+# The catalogue's learned family, by what the network outputs and how it is trained.
+METHODS = POLICY_METHODS
+TRAJECTORY_METHODS = tuple(m for m in METHODS if CATALOGUE[m].output is PolicyOutput.TRAJECTORY)
+SOFT_LOSS_METHODS = tuple(m for m in METHODS if CATALOGUE[m].soft_loss)
 
 
 @dataclass(frozen=True)
@@ -168,10 +170,12 @@ class Policy(nn.Module):
         return lower + (upper - lower) * torch.sigmoid(raw.reshape(*raw.shape[:-1], self.nlp.horizon, self.nlp.dynamics.n_u))
 
     def corrects_in_training(self) -> bool:
-        return self.method == "dcil"
+        """Trained through the correction (DCIL); DKM<= is a DKM model corrected at test time only."""
+        spec = CATALOGUE[self.method]
+        return spec.corrects and spec.trained_model == spec.name
 
     def corrects_at_test(self) -> bool:
-        return self.method in ("dcil", "dkm-corr")
+        return CATALOGUE[self.method].corrects
 
     def forward(self, image, measurement, p, training_step: bool = False) -> torch.Tensor:
         correct_now = self.corrects_in_training() if training_step else self.corrects_at_test()

@@ -1,7 +1,7 @@
-"""One colour per method in every figure, and the Matplotlib settings of a vector report.
+"""One colour and label per method in every figure, and the Matplotlib settings of a vector report.
 
-Colours are Paul Tol's colour-blind-safe "muted" scheme (plus black for the expert), assigned
-in a fixed order so that a method keeps its colour across figures, studies and papers.
+Colours, labels and the report order come from the method catalogue (:mod:`dcil_opt.methods`),
+so that a method keeps its colour across figures, studies and papers.
 """
 
 from __future__ import annotations
@@ -14,11 +14,11 @@ import matplotlib
 matplotlib.use("Agg")  # reports are files; never open a window
 import matplotlib.pyplot as plt  # noqa: E402
 
-METHOD_ORDER = ("expert", "ipopt", "ipopt-soft", "qp", "il", "sl", "dkm", "dkm-corr", "dcil", "hybrid",
-                "hybrid-soft")
-_PALETTE = ("#000000", "#332288", "#88CCEE", "#DDCC77", "#CC6677", "#AA4499", "#999933", "#44AA99",
-            "#117733", "#882255", "#BBBBBB")
-METHOD_COLOURS = dict(zip(METHOD_ORDER, _PALETTE))
+from dcil_opt.methods import METHODS  # noqa: E402
+
+METHOD_ORDER = tuple(METHODS)
+METHOD_COLOURS = {name: spec.colour for name, spec in METHODS.items()}
+_PALETTE = tuple(METHOD_COLOURS.values())
 # Variants (e.g. the loss ablation's norms) keep the method's colour and differ by line or hatch.
 VARIANT_LINESTYLES = {"unsquared": "-", "squared": "--"}
 VARIANT_HATCHES = {"unsquared": "", "squared": "//"}
@@ -44,6 +44,14 @@ def method_colour(method: str) -> str:
         return METHOD_COLOURS[base]
     # Methods a user adds get a stable colour from the same palette.
     return _PALETTE[sum(map(ord, base)) % len(_PALETTE)]
+
+
+def method_label(method: str) -> str:
+    """The report label of ``method`` (``"dkm-corr"`` is ``"DKM≤"``; a variant keeps its suffix:
+    ``"dcil/squared"`` is ``"DCIL/squared"``); methods a user adds keep their name."""
+    base, _, variant = method.partition("/")
+    label = METHODS[base].label if base in METHODS else base
+    return f"{label}/{variant}" if variant else label
 
 
 def method_sort_key(method: str) -> tuple[int, str]:

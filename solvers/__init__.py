@@ -14,7 +14,7 @@ from .base import MODEL_METHODS, OPTIONAL_MODEL_METHODS, PlannerBase, available_
 _LAZY = {
     "IpoptOptions": "solvers.ipopt", "IpoptPlanner": "solvers.ipopt", "SoftConstraints": "solvers.ipopt",
     "QpOptions": "solvers.qp", "QpSafetyLayer": "solvers.qp",
-    "HybridPlanner": "solvers.learned", "LearnedPlanner": "solvers.learned", "SafetyLayeredPlanner": "solvers.learned",
+    "HybridPlanner": "solvers.learned", "LearnedPlanner": "solvers.learned", "SafetyLayeredPlanner": "solvers.qp",
 }
 
 __all__ = ["PlannerBase", "available_planners", "make_planner", "register", "MODEL_METHODS",

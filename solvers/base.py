@@ -11,6 +11,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from dcil_opt import NUMPY, Plan, Planner, ProblemInstance, SolveStatus, TrajectoryNLP
+from dcil_opt.methods import METHODS
 from dcil_opt.observation import ObservationSpec
 
 
@@ -73,14 +74,12 @@ def held_control_plan(instance: ProblemInstance, status: SolveStatus, diagnostic
 
 PlannerFactory = Callable[..., Planner]
 _REGISTRY: dict[str, PlannerFactory] = {}
-# The built-in backends by the module that registers them on import: a name is imported only when
-# asked for, so that ``python -m solvers ipopt`` loads no torch (learned planners).
-_BUILTIN_MODULES = {
-    "ipopt": "solvers.ipopt", "ipopt-soft": "solvers.ipopt",
-    **{name: "solvers.learned" for name in ("qp", "il", "sl", "dkm", "dkm-corr", "dcil", "hybrid", "hybrid-soft")},
-}
-MODEL_METHODS = ("il", "sl", "dkm", "dkm-corr", "dcil", "hybrid", "hybrid-soft")  # a model is required
-OPTIONAL_MODEL_METHODS = ("qp",)  # a model is optional (the safety layer on that model's plan)
+# The catalogue's backends by the module that registers them on import: a name is imported only
+# when asked for, so that ``python -m solvers ipopt`` loads no torch (learned planners).
+_BUILTIN_MODULES = {name: spec.backend_module for name, spec in METHODS.items() if spec.backend_module}
+MODEL_METHODS = tuple(name for name, spec in METHODS.items() if spec.needs_model)  # a model is required
+# A model is optional (qp: the safety layer on that model's plan, or on the warm start without one).
+OPTIONAL_MODEL_METHODS = tuple(name for name, spec in METHODS.items() if spec.model_optional)
 
 
 def register(name: str) -> Callable[[PlannerFactory], PlannerFactory]:

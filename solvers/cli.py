@@ -24,6 +24,7 @@ import numpy as np
 
 from dcil_opt import InstanceError, Plan, SolveStatus, load_instance
 from dcil_opt.atomic import write_atomic
+from dcil_opt.methods import METHODS, SolverOptions
 from dcil_opt.validation import one_line
 
 from . import deadline
@@ -31,7 +32,7 @@ from .base import MODEL_METHODS, OPTIONAL_MODEL_METHODS, available_planners, hel
 
 EXIT_USAGE = 2
 DEFAULT_TIME_LIMIT_S = 60.0
-IPOPT_METHODS = ("ipopt", "ipopt-soft", "hybrid", "hybrid-soft")  # they take IpoptOptions
+IPOPT_METHODS = tuple(name for name, spec in METHODS.items() if spec.options is SolverOptions.IPOPT)
 
 
 class UsageError(Exception):
@@ -52,8 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("method", help=f"backend: {', '.join(available_planners())}")
     parser.add_argument("--instance", required=True, type=Path, help="instance JSON file (README, 'Solving one instance')")
     parser.add_argument("--out", type=Path, help="write the plan JSON here instead of stdout")
-    parser.add_argument("--model", type=Path, help="checkpoint of python -m studies.train: required by il, sl, dkm, dkm-corr, dcil, hybrid, "
-             "hybrid-soft; optional for qp (the safety layer on that model's plan)")
+    parser.add_argument("--model", type=Path, help=f"checkpoint of python -m studies.train: required by "
+                        f"{', '.join(MODEL_METHODS)}; optional for {', '.join(OPTIONAL_MODEL_METHODS)} (the safety "
+                        "layer on that model's plan)")
     parser.add_argument(
         "--warm-start", type=Path, dest="warm_start",
         help="plan JSON (as this command writes) to start from; the plan 'qp' corrects",

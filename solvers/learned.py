@@ -1,4 +1,5 @@
-"""Learned planners (il, sl, dkm, dkm-corr, dcil) from a checkpoint, and the hybrid.
+"""Learned planners (the catalogue's learned family: il, sl, dkm, dkm-corr, dcil) from a checkpoint, and
+the hybrid.
 
 A learned planner observes what its checkpoint's :class:`~dcil_opt.observation.ObservationSpec`
 says. An instance without an observation gets one rendered from the instance itself
@@ -25,13 +26,13 @@ import torch
 from dcil_opt import Observation, Plan, ProblemInstance, SolveStatus
 from dcil_opt.correction import FastCorrection
 from dcil_opt.observation import ObservationSpec
-from dcil_opt.policy import TRAJECTORY_METHODS, Policy
+from dcil_opt.methods import METHODS, POLICY_METHODS, PolicyOutput
+from dcil_opt.policy import Policy
 from dcil_opt.training import load_checkpoint
 
 from .base import PlannerBase, register
 from .ipopt import IpoptOptions, IpoptPlanner, SoftConstraints
 from .multipliers import sqp_multipliers
-from .qp import QpOptions, QpSafetyLayer
 
 # Warm-start settings for IPOPT handed primal and dual values of a near-solution (docs/design.md §5, "Hybrid").
 HYBRID_IPOPT = IpoptOptions(warm_start_init_point=True, mu_init=1e-4, warm_start_bound_push=1e-6,
@@ -50,15 +51,14 @@ class LearnedPlanner(PlannerBase):
         # LeNet forward runs 1.7-2.1x and the ResNet 1.2-1.6x faster (batch 1: within the noise).
         self.policy = policy.to(memory_format=torch.channels_last)
         self.name = method or policy.method
-        trained = policy.method
-        allowed = {trained} | ({"dkm-corr"} if trained == "dkm" else set())
-        if self.name not in allowed:
-            raise ValueError(f"a {trained!r} checkpoint cannot serve as planner {self.name!r}")
-        self.corrects = self.name in ("dcil", "dkm-corr")
+        spec = METHODS.get(self.name)
+        if spec is None or spec.name not in POLICY_METHODS or spec.trained_model != policy.method:
+            raise ValueError(f"a {policy.method!r} checkpoint cannot serve as planner {self.name!r}")
+        self.corrects = spec.corrects
         # Control methods complete (and correct) through one generated function; n_steps = 0 is
         # the completion alone (DKM).
         correction = policy.config.correction if self.corrects else replace(policy.config.correction, n_steps=0)
-        self._fast = None if trained in TRAJECTORY_METHODS else FastCorrection(policy.nlp, correction)
+        self._fast = None if spec.output is PolicyOutput.TRAJECTORY else FastCorrection(policy.nlp, correction)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, method: str | None = None) -> "LearnedPlanner":
@@ -175,32 +175,6 @@ class HybridPlanner(PlannerBase):
                        diagnostics={**diagnostics, "ipopt_status": refined.status.value})
 
 
-class SafetyLayeredPlanner(PlannerBase):
-    """A learned planner's plan projected by the QP safety layer (``qp`` with a model).
-
-    When the QP fails, the learned plan is returned with status ``fallback`` and
-    ``fallback_used``, as the hybrid does with IPOPT.
-    """
-
-    name = "qp"
-
-    def __init__(self, learned: LearnedPlanner, layer: QpSafetyLayer):
-        self.learned, self.layer = learned, layer
-        self.observation_spec = learned.observation_spec
-
-    def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
-        proposal = self.learned.plan(instance)
-        if not proposal.status.is_success:
-            return proposal  # nothing to project
-        corrected = self.layer.plan(instance, proposal)
-        diagnostics = {**corrected.diagnostics, "learned_violations": dict(proposal.violations),
-                       "learned_time_s": proposal.solve_time_s, "learned_method": self.learned.name}
-        if corrected.status.is_success:
-            return replace(corrected, diagnostics=diagnostics)
-        return replace(proposal, status=SolveStatus.FALLBACK, fallback_used=True, iterations=corrected.iterations,
-                       diagnostics={**diagnostics, "qp_status": corrected.status.value})
-
-
 def _learned_factory(method: str):
     def factory(model: str | Path | None = None, policy: Policy | None = None) -> LearnedPlanner:
         if policy is None:
@@ -213,7 +187,7 @@ def _learned_factory(method: str):
     return factory
 
 
-for _method in ("il", "sl", "dkm", "dkm-corr", "dcil"):
+for _method in POLICY_METHODS:
     register(_method)(_learned_factory(_method))
 
 
@@ -241,17 +215,3 @@ def _with_warm_start(options: IpoptOptions | None) -> IpoptOptions:
         return HYBRID_IPOPT
     warm = ("warm_start_init_point", "mu_init", "warm_start_bound_push", "warm_start_mult_bound_push")
     return replace(options, **{name: getattr(HYBRID_IPOPT, name) for name in warm})
-
-
-@register("qp")
-def _make_qp(options: QpOptions | None = None, model: str | Path | None = None,
-             policy: Policy | None = None) -> PlannerBase:
-    """Linearised QP safety layer (OSQP via cvxpy): on the warm start, or, given a model, on
-    that model's plan (the studies use DKM's)."""
-    layer = QpSafetyLayer(options)
-    if model is None and policy is None:
-        return layer
-    if policy is None:
-        policy, _, _ = load_checkpoint(model)
-    return SafetyLayeredPlanner(LearnedPlanner(policy), layer)
-

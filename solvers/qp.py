@@ -14,7 +14,8 @@ equalities, which took OSQP ~10x the iterations on robot plans.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -22,7 +23,7 @@ import numpy as np
 from dcil_opt import Plan, ProblemInstance, SolveStatus, TrajectoryNLP, World
 
 from . import deadline
-from .base import PlannerBase, default_guess, plan_vector
+from .base import PlannerBase, default_guess, plan_vector, register
 from .qp_backends import QP_BACKENDS, LinearisedQp, QpAnswer, QpData, QpSettings
 
 # Linearisations with entries beyond this are a numerical error: far from any meaningful geometry
@@ -134,3 +135,44 @@ class QpSafetyLayer(PlannerBase):
         settings = QpSettings(options.eps_abs, options.eps_rel, options.max_iter, max(time_limit_s, 1e-3), options.polish)
         with deadline.native_section():
             return qp.solve(data, settings)
+
+
+class SafetyLayeredPlanner(PlannerBase):
+    """Another planner's plan projected by the QP safety layer (``qp`` with a model: the learned one).
+
+    When the QP fails, the proposed plan is returned with status ``fallback`` and
+    ``fallback_used``, as the hybrid does with IPOPT.
+    """
+
+    name = "qp"
+
+    def __init__(self, proposer: PlannerBase, layer: QpSafetyLayer):
+        self.proposer, self.layer = proposer, layer
+        self.observation_spec = proposer.observation_spec
+
+    def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
+        proposal = self.proposer.plan(instance)
+        if not proposal.status.is_success:
+            return proposal  # nothing to project
+        corrected = self.layer.plan(instance, proposal)
+        diagnostics = {**corrected.diagnostics, "learned_violations": dict(proposal.violations),
+                       "learned_time_s": proposal.solve_time_s, "learned_method": self.proposer.name}
+        if corrected.status.is_success:
+            return replace(corrected, diagnostics=diagnostics)
+        return replace(proposal, status=SolveStatus.FALLBACK, fallback_used=True, iterations=corrected.iterations,
+                       diagnostics={**diagnostics, "qp_status": corrected.status.value})
+
+
+@register("qp")
+def _make_qp(options: QpOptions | None = None, model: str | Path | None = None,
+             policy: Any = None) -> PlannerBase:
+    """The linearised QP safety layer on the warm start, or, given a model (a checkpoint path or a
+    loaded ``Policy``), on that model's plan (the studies use DKM's). Only the second loads torch."""
+    layer = QpSafetyLayer(options)
+    if model is None and policy is None:
+        return layer
+    from .learned import LearnedPlanner, load_checkpoint  # torch, only for a model
+
+    if policy is None:
+        policy, _, _ = load_checkpoint(model)
+    return SafetyLayeredPlanner(LearnedPlanner(policy), layer)

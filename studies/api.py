@@ -19,18 +19,19 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from dcil_opt import Plan, ProblemInstance, load_instance, parse_instance
+from dcil_opt.methods import TRAINED_METHODS
 from sims.environment import EpisodeRecord
 from sims.render import write_animation
 from sims.simulator import SimulatorConfig, run_episode
 from solvers import MODEL_METHODS, make_planner
 
 from .episodes import MODEL_OF, EpisodeTask, Scenario, controller, environment, measure
-from .models import DEFAULT_CACHE, load_policy, trained_model
+from .models import DEFAULT_CACHE, trained_model
 from .profiles import PROFILES, training_setup
 from .runner import EXIT_USAGE
 
 STUDIES = ("infeasible_start", "loss_ablation", "closed_loop", "runtime")
-TRAINABLE = ("il", "sl", "dkm", "dcil")  # dkm-corr plans with the dkm model, the hybrids with dcil's
+TRAINABLE = TRAINED_METHODS  # dkm-corr and qp plan with the dkm model, the hybrids with dcil's
 
 
 def solve(instance: ProblemInstance | Mapping[str, Any] | str | Path, method: str,

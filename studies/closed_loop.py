@@ -12,7 +12,8 @@ from __future__ import annotations
 import sys
 from typing import Sequence
 
-from reports import Report, Table, bar_chart
+from dcil_opt.methods import TRAINED_METHODS
+from reports import Report, Table, bar_chart, method_label
 
 from .collect import DRIVING_METRICS, ROBOT_METRICS, cell, error_lines, failure_table, group, metric_bars, per_km, worlds_section
 from .episodes import ALL_METHODS, MODEL_OF, EpisodeTask, Scenario
@@ -20,7 +21,7 @@ from .runner import StudyRun, document, main as run_main, title_facts, write_out
 
 STUDY = "closed_loop"
 DEFAULT_SEEDS = {"smoke": 1, "default": 1, "paper": 3}
-TRAINED = ("il", "sl", "dkm", "dcil")
+TRAINED = TRAINED_METHODS
 
 
 def closed_loop_scenarios(profile: str) -> list[Scenario]:
@@ -110,7 +111,7 @@ def table_one(section) -> Table:
         m = entry["metrics"]
         kcv = m["kcv_percent"]["mean"]
         count = sum(row.get("kcv_count", 0) for row in entry["episodes"])
-        rows.append((method, cell(m["goal_reached"], 100.0), cell(m["collision"], 100.0),
+        rows.append((method_label(method), cell(m["goal_reached"], 100.0), cell(m["collision"], 100.0),
                      cell(m["time_percent_of_expert"]),
                      "–" if kcv is None else f"{kcv:.2f} ({count})"))
     return Table("table1_robot", "Closed loop, robot world (paper Table I): GRR ↑, CR ↓, Time (% of the expert's "
@@ -122,7 +123,7 @@ def table_two(section) -> Table:
     rows = []
     for method, entry in section["methods"].items():
         m, rates = entry["metrics"], entry.get("aggregate", per_km(entry["episodes"]))
-        rows.append((method, cell(m["success"], 100.0), cell(m["driving_score"]), cell(m["route_completion_percent"]),
+        rows.append((method_label(method), cell(m["success"], 100.0), cell(m["driving_score"]), cell(m["route_completion_percent"]),
                      cell(m["infraction_penalty_percent"]), rates["collision_layout_per_km"],
                      rates["red_light_per_km"], rates["blocked_per_km"], rates["outside_lane_per_km"],
                      rates["wrong_lane_per_km"]))

@@ -7,7 +7,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from reports import Bar, MeanStd, Series, Table, method_sort_key
+from reports import Bar, MeanStd, Series, Table, method_label, method_sort_key
 
 from .episodes import EpisodeResult
 from .results import summarise_rows
@@ -54,7 +54,7 @@ def failure_table(world: str, section: Mapping[str, Any], study: str) -> Table:
     methods = section["methods"]
     labels = sorted({label for entry in methods.values() for label in entry["failures"]},
                     key=lambda label: (label != "goal", label))
-    rows = tuple((method, *[entry["failures"].get(label, 0) for label in labels]) for method, entry in methods.items())
+    rows = tuple((method_label(method), *[entry["failures"].get(label, 0) for label in labels]) for method, entry in methods.items())
     caption = (f"How the episodes ended, {world} world: episode counts per circumstance, over all seeds "
                "(goal; otherwise where and how the episode failed, see sims/diagnosis.py).")
     return Table(f"{study}_failures_{world}", caption, ("method", *[label.replace("_", " ") for label in labels]), rows)
@@ -82,7 +82,7 @@ def metric_table(name: str, caption: str, section: Mapping[str, Any],
     methods = section["methods"]
     rows = []
     for method, entry in methods.items():
-        rows.append((method, *[cell(entry["metrics"].get(metric), scale) for _, metric, scale in columns]))
+        rows.append((method_label(method), *[cell(entry["metrics"].get(metric), scale) for _, metric, scale in columns]))
     return Table(name, caption, ("method", *[header for header, _, _ in columns]), tuple(rows))
 
 
@@ -96,14 +96,14 @@ def metric_bars(section: Mapping[str, Any], metric: str, scale: float = 1.0,
         summary = entry["metrics"].get(metric) or {}
         mean = summary.get("mean")
         if mean is None:
-            bars.append(Bar(method, method, float("nan")))
+            bars.append(Bar(method, method_label(method), float("nan")))
             continue
         low, high, std = summary.get("ci95_low"), summary.get("ci95_high"), summary.get("std")
         if error == "ci95":
             lengths = (float("nan"),) * 2 if low is None or high is None else (mean - low, high - mean)
         else:
             lengths = (float("nan") if std is None else std,) * 2
-        bars.append(Bar(method, method, mean * scale, (lengths[0] * scale, lengths[1] * scale)))
+        bars.append(Bar(method, method_label(method), mean * scale, (lengths[0] * scale, lengths[1] * scale)))
     return bars
 
 
@@ -119,7 +119,7 @@ def mean_violation_series(results_by_method: Mapping[str, Sequence[EpisodeResult
         padded = np.array([np.pad(t, (0, length - len(t)), mode="edge") for t in traces])
         dt = _dt(results[0])
         x = np.arange(length) * dt
-        series.append(Series(method, method, x, padded.mean(axis=0), band=(padded.min(axis=0), padded.max(axis=0))))
+        series.append(Series(method, method_label(method), x, padded.mean(axis=0), band=(padded.min(axis=0), padded.max(axis=0))))
     return series
 
 

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from dcil_opt.atomic import write_atomic
+from dcil_opt.methods import TRAINED_METHODS
 from dcil_opt.validation import one_line
 from sims.perturbation import ControlPerturbation, LabelSource
 
@@ -32,7 +33,7 @@ from .profiles import TrainingSetup, training_setup
 from .results import summarise_rows
 from .runner import EXIT_USAGE, OneLineParser, UsageError
 
-METHODS = ("il", "sl", "dkm", "dcil")
+METHODS = TRAINED_METHODS
 SCORE = {"robot": ("goal_reached", "duration_s"), "driving": ("success", "driving_score")}
 
 

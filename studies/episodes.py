@@ -15,6 +15,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from dcil_opt import SolveStatus
+from dcil_opt.methods import METHODS, PLANNER_METHODS, SolverOptions, method_spec
 from sims import RobotEnvironment, generate_robot_episode
 from sims.driver import DriverConfig, RuleBasedDriver
 from sims.driving import DrivingEnvironment, DrivingEpisode
@@ -30,11 +31,9 @@ from solvers import IpoptOptions, QpOptions, make_planner
 
 from .models import load_policy
 
-# Which trained model each learned method plans with (dkm-corr and qp reuse DKM; the hybrids DCIL).
-MODEL_OF = {"il": "il", "sl": "sl", "dkm": "dkm", "dkm-corr": "dkm", "dcil": "dcil", "hybrid": "dcil",
-            "hybrid-soft": "dcil", "qp": "dkm"}
-DIRECT_METHODS = ("ipopt", "ipopt-soft")
-ALL_METHODS = ("ipopt", "ipopt-soft", "qp", "il", "sl", "dkm", "dkm-corr", "dcil", "hybrid", "hybrid-soft")
+# Which trained model each method plans with (dkm-corr and qp reuse DKM's; the hybrids DCIL's).
+MODEL_OF = {name: spec.trained_model for name, spec in METHODS.items() if spec.trained_model}
+ALL_METHODS = PLANNER_METHODS
 # A real-time budget for IPOPT in the closed loop: a warm-started feasible step needs ~10-40
 # iterations (50 at most seen, soft, from the wrong lane), while proving a wrong-lane start
 # infeasible took up to 500 (1.1 s per step). A solve stopped by the cap is reported as max_iter,
@@ -44,6 +43,7 @@ STUDY_IPOPT = IpoptOptions(max_iter=60, max_wall_time_s=2.0)
 # studies it stops at 2000 iterations and 1e-4 tolerances (1e-4 m on a constraint), which about
 # halves the iterations of a solve; a capped solve is a failed status (the layer then falls back).
 STUDY_QP = QpOptions(max_iter=2000, eps_abs=1e-4, eps_rel=1e-4)
+STUDY_OPTIONS = {SolverOptions.IPOPT: STUDY_IPOPT, SolverOptions.QP: STUDY_QP}
 TEST_SEED_OFFSET = 900_000  # robot test episodes never share a seed with the data sets' episodes
 
 
@@ -93,9 +93,9 @@ class EpisodeTask:
     animation: str | None = None  # also write the episode as a top-down animation (.gif / .mp4) here
 
     def __post_init__(self) -> None:
-        if self.method != "expert" and self.method not in DIRECT_METHODS and self.method not in MODEL_OF:
-            raise ValueError(f"EpisodeTask.method: unknown method {self.method!r}; expected expert or one of "
-                             f"{ALL_METHODS}")
+        if self.method not in METHODS:
+            raise ValueError(f"EpisodeTask.method: unknown method {self.method!r}; expected one of "
+                             f"{tuple(METHODS)}")
 
     @property
     def label(self) -> str:
@@ -154,19 +154,23 @@ def controller(task: EpisodeTask):
     world = task.scenario.world
     if task.method == "expert":
         return DwaExpert() if world == "robot" else RuleBasedDriver(DriverConfig())
-    if task.method in DIRECT_METHODS:
-        planner = make_planner(task.method, options=STUDY_IPOPT)
-    else:
-        trained = MODEL_OF.get(task.method)
-        if trained is None:
-            raise ValueError(f"method: unknown method {task.method!r}")
-        if trained not in task.models:
-            raise ValueError(f"method {task.method!r} needs a trained {trained!r} model")
-        options = {"options": STUDY_IPOPT} if task.method.startswith("hybrid") else (
-            {"options": STUDY_QP} if task.method == "qp" else {})
-        planner = make_planner(task.method, policy=load_policy(task.models[trained]), **options)
+    trained = MODEL_OF.get(task.method)
+    if trained is not None and trained not in task.models:
+        raise ValueError(f"method {task.method!r} needs a trained {trained!r} model")
+    planner = study_planner(task.method, None if trained is None else load_policy(task.models[trained]))
     tracker = UnicycleFlatnessTracker() if world == "robot" else VehiclePidTracker()
     return PlannerController(planner, tracker, FailurePolicy.BRAKE)
+
+
+def study_planner(method: str, policy=None):
+    """The planner of ``method`` with the studies' solver options, on ``policy`` (a loaded model)
+    for the methods that plan with one."""
+    options: dict[str, Any] = {}
+    if method_spec(method).options in STUDY_OPTIONS:
+        options["options"] = STUDY_OPTIONS[method_spec(method).options]
+    if policy is not None:
+        options["policy"] = policy
+    return make_planner(method, **options)
 
 
 def run_episode_task(task: EpisodeTask) -> EpisodeResult:

@@ -15,8 +15,9 @@ from typing import Sequence
 
 import numpy as np
 
-from reports import Path2D, Report, Table, TrajectoryPanel, bar_chart, line_plot, trajectory_panels
-from reports.figures import Series
+from dcil_opt.methods import TRAINED_METHODS
+from reports import (Path2D, Report, Series, Table, TrajectoryPanel, bar_chart, line_plot, method_label,
+                     trajectory_panels)
 
 from .collect import (DRIVING_METRICS, ROBOT_METRICS, START_METRICS, error_lines, failure_table, group,
                       mean_violation_series, metric_bars, metric_table, worlds_section)
@@ -25,7 +26,7 @@ from .runner import StudyRun, document, main as run_main, title_facts, write_out
 
 STUDY = "infeasible_start"
 DEFAULT_SEEDS = {"smoke": 1, "default": 1, "paper": 3}
-TRAINED = ("il", "sl", "dkm", "dcil")
+TRAINED = TRAINED_METHODS
 
 
 def scenarios(profile: str) -> list[Scenario]:
@@ -163,7 +164,7 @@ def _panels(world: str, env, method: str, result: EpisodeResult) -> list[Traject
             half = env.town.config.lane_width_m / 2
             boundaries = [route.right_boundary(), route.left_boundary(),
                           offset_polyline(route.centreline, 3 * half)]
-            panels.append(TrajectoryPanel(f"{method}, {title}", boundaries=boundaries,
+            panels.append(TrajectoryPanel(f"{method_label(method)}, {title}", boundaries=boundaries,
                                           footprints=[(centres, radius, method)], paths=paths, window=window))
         else:
             obstacles = env.episode.obstacles
@@ -171,7 +172,7 @@ def _panels(world: str, env, method: str, result: EpisodeResult) -> list[Traject
             margins[:, 2] += env.world.obstacle_margin + env.world.robot_radius
             paths += [Path2D(_circle(o), "safety distance" if i == 0 else "_safety distance", None, ":", 0.6)
                       for i, o in enumerate(margins)]
-            panels.append(TrajectoryPanel(f"{method}, {title}", obstacles=obstacles,
+            panels.append(TrajectoryPanel(f"{method_label(method)}, {title}", obstacles=obstacles,
                                           footprints=[(centres, radius, method)], paths=paths, window=window))
     return panels
 
@@ -197,7 +198,7 @@ def _success_vs_offset(world: str, by_method) -> list[Series]:
         for result in results:
             values.setdefault(round(offset(result.row), 3), []).append(float(result.row["recovered"]))
         x = np.array(sorted(values))
-        series.append(Series(method, method, x, np.array([100.0 * np.mean(values[v]) for v in x]), marker="o"))
+        series.append(Series(method, method_label(method), x, np.array([100.0 * np.mean(values[v]) for v in x]), marker="o"))
     return series
 
 

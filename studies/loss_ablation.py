@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from reports import Interval, Report, Series, Table, line_plot
+from reports import Interval, Report, Series, Table, line_plot, method_label
 
 from .closed_loop import closed_loop_scenarios, episode_tasks
 from .collect import DRIVING_METRICS, ROBOT_METRICS, error_lines, group, metric_table, worlds_section
@@ -94,7 +94,7 @@ def _scaled(value: float | None, scale: float) -> float | None:
 def difference_table(world: str, comparison) -> Table:
     rows = []
     for method, metrics in comparison.items():
-        cells: list = [method]
+        cells: list = [method_label(method)]
         for metric in KEY_METRICS[world]:
             d = metrics[metric]
             scale = 100.0 if metric in ("goal_reached", "collision", "success") else 1.0
@@ -129,7 +129,7 @@ def _curve_figure(curves):
         for label, seeds in curves.items():
             values = np.array([seed[quantity] for seed in seeds.values()])
             epochs = np.array(next(iter(seeds.values()))["epoch"])
-            series.append(Series(label, label, epochs, values.mean(axis=0), band=(values.min(axis=0),
+            series.append(Series(label, method_label(label), epochs, values.mean(axis=0), band=(values.min(axis=0),
                                                                                   values.max(axis=0))))
         panels.append((title, series))
     return line_plot(panels, "epoch", ["validation loss [-]", "mean violation [m, rad, m/s]"], logy=True)

@@ -20,13 +20,14 @@ import numpy as np
 import torch
 
 from dcil_opt import Plan, ProblemInstance
-from reports import Bar, Report, Table, bar_chart
+from dcil_opt.methods import TRAINED_METHODS
+from reports import Bar, Report, Table, bar_chart, method_label
 from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, run_episode
 from sims.trackers import UnicycleFlatnessTracker, VehiclePidTracker
 from solvers import make_planner
 
-from .episodes import (ALL_METHODS, MODEL_OF, STUDY_IPOPT, STUDY_QP, EpisodeTask, Scenario, environment,
-                       run_episode_task)
+from .episodes import (ALL_METHODS, MODEL_OF, STUDY_IPOPT, EpisodeTask, Scenario, environment,
+                       run_episode_task, study_planner)
 from .executors import Executor
 from .models import load_policy
 from .results import summarise
@@ -35,7 +36,7 @@ from .runner import StudyRun, document, main as run_main, title_facts, write_out
 STUDY = "runtime"
 DEFAULT_SEEDS = {"smoke": 1, "default": 1, "paper": 1}
 STEPS = {"smoke": 4, "default": 40, "paper": 200}
-TRAINED = ("il", "sl", "dkm", "dcil")
+TRAINED = TRAINED_METHODS
 TARGETS = {  # docs/design.md §8
     "ipopt wall / IPOPT's own time (robot, median)": 1.2,
     "completion + correction / network forward (robot, batch 1)": 0.3,
@@ -130,7 +131,7 @@ def _run(run: StudyRun) -> list[str]:
     report.add_table(_latency_table(section))
     report.add_table(_ratio_table(ratios))
     report.add_figure("latency", bar_chart(
-        [(world, [Bar(m, m, e["timing"]["p50_ms"], e["timing"]["p95_ms"] - e["timing"]["p50_ms"])
+        [(world, [Bar(m, method_label(m), e["timing"]["p50_ms"], e["timing"]["p95_ms"] - e["timing"]["p50_ms"])
                   for m, e in section[world]["methods"].items()]) for world in section], "wall time per step [ms]"),
         "Wall time of one plan() call per backend: bar p50, whisker up to p95 (one core, first steps of unseen "
         "episodes). Learned methods include the network on the image; the hybrids include DCIL.")
@@ -140,10 +141,8 @@ def _run(run: StudyRun) -> list[str]:
 
 
 def _planner(method: str, paths, world: str):
-    if method in ("ipopt", "ipopt-soft"):
-        return make_planner(method, options=STUDY_IPOPT)
-    extra = {"options": STUDY_IPOPT} if method.startswith("hybrid") else ({"options": STUDY_QP} if method == "qp" else {})
-    return make_planner(method, policy=load_policy(paths[(world, MODEL_OF[method])]), **extra)
+    trained = MODEL_OF.get(method)
+    return study_planner(method, None if trained is None else load_policy(paths[(world, trained)]))
 
 
 def _ratios(plans_of, paths, observe, profile: str) -> dict:
@@ -302,7 +301,7 @@ def _latency_table(section) -> Table:
     for world, entry in section.items():
         for method, data in entry["methods"].items():
             statuses = ", ".join(f"{k} {v}" for k, v in sorted(data["statuses"].items()))
-            rows.append((f"{world}: {method}", data["timing"]["p50_ms"], data["timing"]["p95_ms"],
+            rows.append((f"{world}: {method_label(method)}", data["timing"]["p50_ms"], data["timing"]["p95_ms"],
                          data["metrics"]["iterations"]["mean"], statuses))
     return Table("latency", "Wall time per planning step (p50, p95, ms), mean iterations and statuses per backend, "
                  "torch on one thread.", ("world: method", "p50 [ms]", "p95 [ms]", "iterations", "statuses"),

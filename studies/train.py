@@ -18,6 +18,7 @@ from typing import Sequence
 from tqdm import tqdm
 
 from dcil_opt import DrivingWorld, RobotWorld
+from dcil_opt.methods import TRAINED_METHODS
 from dcil_opt.training import save_checkpoint, train
 from dcil_opt.validation import one_line
 from sims.datasets import build_dataset
@@ -26,7 +27,7 @@ from .models import DEFAULT_CACHE, rendered_data
 from .profiles import PROFILES, observation_spec, training_setup
 from .runner import EXIT_USAGE, OneLineParser, UsageError
 
-TRAINABLE = ("il", "sl", "dkm", "dcil")  # dkm-corr uses the dkm checkpoint
+TRAINABLE = TRAINED_METHODS  # dkm-corr and qp plan with the dkm model, the hybrids with dcil's
 
 
 def build_parser() -> argparse.ArgumentParser:
