@@ -15,8 +15,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .types import Observation
 from .validation import InstanceError
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the learned planners see: an image (C, H, W) and a measurement vector.
+
+    ``px_per_m`` and ``ego_row`` say which raster the image was drawn at (see
+    :class:`ObservationSpec`); a learned planner refuses an image drawn at
+    another one.
+    """
+
+    image: np.ndarray | None = None
+    measurement: np.ndarray | None = None
+    px_per_m: float | None = None
+    ego_row: float | None = None
 
 
 class ObservationError(InstanceError):

@@ -5,13 +5,22 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import TYPE_CHECKING, Any, Mapping, Protocol, Sequence, runtime_checkable
+from typing import Any, Mapping, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .observation import ObservationSpec
-    from .worlds.base import World
+from .observation import Observation, ObservationSpec
+from .transcription import TrajectoryNLP
+
+
+@runtime_checkable
+class Structure(Protocol):
+    """What a problem instance needs of its world: a name and the NLP (``dcil_opt.worlds.World``
+    is the one implementation; a protocol, so that this module does not import the worlds)."""
+
+    name: str
+
+    def nlp(self) -> TrajectoryNLP: ...
 
 
 class SolveStatus(str, enum.Enum):
@@ -30,21 +39,6 @@ class SolveStatus(str, enum.Enum):
         return self in (SolveStatus.SOLVED, SolveStatus.SOLVED_INACCURATE)
 
 
-@dataclass(frozen=True)
-class Observation:
-    """What the learned planners see: an image (C, H, W) and a measurement vector.
-
-    ``px_per_m`` and ``ego_row`` say which raster the image was drawn at (see
-    :class:`~dcil_opt.observation.ObservationSpec`); a learned planner refuses an image drawn at
-    another one.
-    """
-
-    image: np.ndarray | None = None
-    measurement: np.ndarray | None = None
-    px_per_m: float | None = None
-    ego_row: float | None = None
-
-
 @dataclass(frozen=True, eq=False)
 class ProblemInstance:
     """One planning step: the world structure, the named parameter blocks of p, the observation.
@@ -53,14 +47,12 @@ class ProblemInstance:
     it is validated on construction (complete, right shapes, finite).
     """
 
-    world: "World"
+    world: Structure
     parameters: Mapping[str, np.ndarray]
     observation: Observation | None = None
 
     def __post_init__(self) -> None:
-        from .worlds.base import World  # here: the worlds import this module
-
-        if not isinstance(self.world, World):
+        if not isinstance(self.world, Structure):
             raise ValueError(f"ProblemInstance.world must be a World, got {type(self.world).__name__}")
         if not isinstance(self.parameters, Mapping):
             raise ValueError(f"ProblemInstance.parameters must be a mapping of blocks, got "
@@ -182,7 +174,7 @@ class Planner(Protocol):
     """
 
     name: str
-    observation_spec: "ObservationSpec | None"
+    observation_spec: ObservationSpec | None
 
     def plan(self, instance: ProblemInstance, warm_start: Plan | None = None) -> Plan:
         """Plan one step; never raises on a failed solve (the status says it)."""

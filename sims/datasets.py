@@ -32,9 +32,10 @@ from .driving import DrivingEnvironment, DrivingEpisode
 from .dwa import DwaExpert
 from .environment import Environment, Outcome
 from .perturbation import ControlPerturbation, LabelSource, PerturbedExpert, expert_future
-from .raster import DRIVING_RASTER, RasterSpec, bev_raster, occupancy_raster
+from .raster import DRIVING_RASTER, RasterSpec, TownFrame, bev_raster, occupancy_raster
 from .robot import RobotEnvironment, RobotEpisodeConfig, generate_robot_episode
 from .simulator import Decision, SimulatorConfig, run_episode
+from .town import Route
 
 FORMAT_VERSION = 2  # 2: training images stored as uint8 (no data set or image file of format 1 is reused)
 SPLIT_FRACTIONS = (10 / 12, 1 / 12, 1 / 12)  # paper: 83.3 / 8.3 / 8.3 %, by episode
@@ -110,10 +111,14 @@ def _episode(spec: DatasetSpec, i: int) -> tuple[Environment, PerturbedExpert]:
     if spec.world == "robot":
         env, expert = RobotEnvironment(generate_robot_episode(seed, spec.robot_episodes)), DwaExpert()
     else:
-        episode = DrivingEpisode(spec.town_family, spec.seed + i % spec.n_towns, seed, spec.route_length_m)
-        env = DrivingEnvironment(episode)
+        env = DrivingEnvironment(_driving_episode(spec, i))
         expert = RuleBasedDriver(DriverConfig(**{**asdict(spec.driver), "seed": spec.seed * 7919 + i}))
     return env, PerturbedExpert(expert, spec.perturbation, seed=spec.seed * 15_485_863 + i)
+
+
+def _driving_episode(spec: DatasetSpec, i: int) -> DrivingEpisode:
+    """Route ``i`` of a driving data set: its towns in turn, its route seeded from the spec."""
+    return DrivingEpisode(spec.town_family, spec.seed + i % spec.n_towns, spec.seed * 100_003 + i, spec.route_length_m)
 
 
 def _rollout_samples(env: Environment, expert: PerturbedExpert, keep_every: int = 1,
@@ -169,7 +174,7 @@ class Dataset:
         self._arrays = {name: value[mask] for name, value in arrays.items() if value.shape[:1] == mask.shape}
         self._obstacles = arrays.get("obstacles")
         self._obstacle_offsets = arrays.get("obstacle_offsets")
-        self._environments: dict[int, DrivingEnvironment] = {}
+        self._routes: dict[int, Route] = {}  # driving: the route of each episode drawn so far
 
     def __len__(self) -> int:
         return int(self._arrays["parameters"].shape[0])
@@ -207,17 +212,16 @@ class Dataset:
         if spec.world == "robot":
             start, stop = self._obstacle_offsets[episode], self._obstacle_offsets[episode + 1]
             return occupancy_raster(self._obstacles[start:stop], state, spec.raster_spec).astype(np.uint8)
-        env = self._environment(episode)
-        env.place_at(float(self._arrays["arclength"][index]))
-        return bev_raster(env, state, float(self._arrays["time_s"][index]), spec.raster_spec)
+        if episode not in self._routes:
+            self._routes[episode] = _driving_episode(spec, episode).route()
+        route, vehicle = self._routes[episode], world.vehicle
+        frame = TownFrame(route.town, route, float(self._arrays["arclength"][index]), float(self._arrays["time_s"][index]),
+                          state, (vehicle.length, vehicle.width))
+        return bev_raster(frame, spec.raster_spec)
 
     def _world(self):
         return RobotWorld() if self.spec.world == "robot" else DrivingWorld()
 
-    def _environment(self, episode: int) -> DrivingEnvironment:
-        if episode not in self._environments:
-            self._environments[episode] = _episode(self.spec, episode)[0]
-        return self._environments[episode]
 
 
 @dataclass(frozen=True)

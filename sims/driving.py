@@ -11,7 +11,7 @@ from dcil_opt import DrivingWorld, Observation
 
 from .environment import Environment, Outcome, StepRecord, raster_of
 from .geometry import polyline_arclength, project_on_polyline, resample_polyline
-from .raster import DRIVING_RASTER, RasterSpec, bev_raster
+from .raster import DRIVING_RASTER, RasterSpec, TownFrame, bev_raster
 from .town import Route, Town, generate_town, make_route, offset_polyline
 
 
@@ -125,6 +125,13 @@ class DrivingEnvironment(Environment):
         """Set where along the route the car is (m), e.g. to re-render a stored sample."""
         self._s = float(arclength)
 
+    def frame(self, state: np.ndarray, time_s: float) -> TownFrame:
+        """What a bird's-eye view of this environment shows at ``state`` and ``time_s`` (the car's
+        arclength as last judged)."""
+        vehicle = self.world.vehicle
+        return TownFrame(self.town, self.route, self._s, float(time_s), np.asarray(state[:3], float),
+                         (vehicle.length, vehicle.width))
+
     def active_stop_line(self, state: np.ndarray, time_s: float) -> np.ndarray | None:
         """The stop line the NLP gets: the next light's line when it is red and full braking still
         stops the car before it, or yellow and ``yellow_deceleration`` does. A line the car can no
@@ -156,7 +163,7 @@ class DrivingEnvironment(Environment):
             observation = Observation(measurement=measurement)
         else:
             raster = raster_of(observe, self.world)
-            observation = Observation(bev_raster(self, state, time_s, raster), measurement, raster.px_per_m,
+            observation = Observation(bev_raster(self.frame(state, time_s), raster), measurement, raster.px_per_m,
                                       raster.ego_pixel[0])
         return self.world.instance(state, left, right, self.active_stop_line(state, time_s),
                                    self.world.speed_limit, previous_control=previous_control,

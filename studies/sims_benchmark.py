@@ -77,12 +77,13 @@ def _bev_benchmark(frames: int) -> None:
     for size, spec in specs.items():
         env.place_at(places[0][0])
         # The first frame at a resolution draws the town's static layers (once per town).
-        once = _timed(lambda: bev_raster(env, places[0][1], places[0][2], spec))
+        once = _timed(lambda: bev_raster(env.frame(places[0][1], places[0][2]), spec))
         times: dict[str, list[float]] = {"new": [], "old": []}
         for s, state, time_s in places:
             env.place_at(s)
-            times["new"].append(_timed(lambda: bev_raster(env, state, time_s, spec)))
-            times["old"].append(_timed(lambda: reference_bev_raster(env, state, time_s, spec)))
+            frame = env.frame(state, time_s)
+            times["new"].append(_timed(lambda: bev_raster(frame, spec)))
+            times["old"].append(_timed(lambda: reference_bev_raster(frame, spec)))
         label = f"raster: driving BEV {size} x {size} RGB at {spec.px_per_m:g} px/m"
         _line(f"{label}, new renderer", times["new"])
         _line(f"{label}, old Path painter", times["old"])

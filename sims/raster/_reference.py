@@ -4,17 +4,13 @@ used by nothing else."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from matplotlib.path import Path
 
 from ..geometry import polyline_arclength, to_world
 from ..town import offset_polyline
+from .scene import TownFrame
 from .spec import BEV_COLOURS, DRIVING_RASTER, RasterSpec
-
-if TYPE_CHECKING:  # pragma: no cover
-    from ..driving import DrivingEnvironment
 
 
 def _band(polyline: np.ndarray, half_width: float) -> Path:
@@ -22,11 +18,10 @@ def _band(polyline: np.ndarray, half_width: float) -> Path:
     return Path(np.vstack([left, right[::-1], left[:1]]), closed=True)
 
 
-def reference_bev_raster(env: "DrivingEnvironment", state: np.ndarray, time_s: float,
-                         spec: RasterSpec = DRIVING_RASTER) -> np.ndarray:
+def reference_bev_raster(frame: TownFrame, spec: RasterSpec = DRIVING_RASTER) -> np.ndarray:
     """What :func:`sims.raster.bev_raster` draws, painted the slow way (the reference)."""
-    town, route = env.town, env.route
-    pose = np.asarray(state[:3], float)
+    town, route, time_s = frame.town, frame.route, frame.time_s
+    pose = np.asarray(frame.pose[:3], float)
     centres = to_world(spec.pixel_centres(), pose).reshape(-1, 2)
     image = np.zeros((centres.shape[0], 3), dtype=np.uint8)
     reach = np.sqrt(2.0) * spec.size_px / spec.px_per_m
@@ -43,7 +38,7 @@ def reference_bev_raster(env: "DrivingEnvironment", state: np.ndarray, time_s: f
     junction_distance = np.hypot(*(centres[:, None, :] - town.nodes[None]).transpose(2, 0, 1)).min(axis=1)
     road |= junction_distance <= town.config.junction_radius_m
     paint(road, "road")
-    s = env.arclength
+    s = frame.arclength_m
     along = polyline_arclength(route.centreline)
     window = (along > s - reach) & (along < s + reach)
     if np.count_nonzero(window) >= 2:
@@ -57,8 +52,7 @@ def reference_bev_raster(env: "DrivingEnvironment", state: np.ndarray, time_s: f
         if abs(s_line - s) < reach:
             light = town.light_state(line.junction, line.axis, time_s)
             paint(_band(line.points, 0.4).contains_points(centres), f"light_{light}")
-    vehicle = env.world.vehicle
-    half_length, half_width = vehicle.length / 2, vehicle.width / 2
+    half_length, half_width = frame.ego_size[0] / 2, frame.ego_size[1] / 2
     corners = to_world(np.array([[half_length, half_width], [half_length, -half_width],
                                  [-half_length, -half_width], [-half_length, half_width]]), pose)
     paint(Path(np.vstack([corners, corners[:1]]), closed=True).contains_points(centres), "ego")

@@ -10,17 +10,14 @@ painted per frame by scanline fills over each shape's bounding box. Classes are 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, Hashable, Sequence
+from typing import Callable, Hashable, Sequence
 
 import numpy as np
 
 from ..geometry import to_world
 from .paint import fill_disc, fill_polygons
-from .scene import Band, BevScene, Disc, Polygon, Shape, StaticLayers, town_scene
+from .scene import Band, BevScene, Disc, Polygon, Shape, StaticLayers, TownFrame, town_scene
 from .spec import BEV_COLOURS, DRIVING_RASTER, RasterSpec
-
-if TYPE_CHECKING:  # pragma: no cover
-    from ..driving import DrivingEnvironment
 
 # World-raster cells per image pixel (per axis): a looked-up pixel centre is then at most a quarter
 # of a pixel (per axis) from the cell centre that decides its class.
@@ -137,8 +134,6 @@ def render_bev(scene: BevScene, spec: RasterSpec = DRIVING_RASTER) -> np.ndarray
     return _PALETTE_BY_CHANNEL.take(labels, axis=1)
 
 
-def bev_raster(env: "DrivingEnvironment", state: np.ndarray, time_s: float,
-               spec: RasterSpec = DRIVING_RASTER) -> np.ndarray:
-    """Ego-centred RGB bird's-eye view ``(3, size, size)`` uint8 of a driving environment at
-    ``state`` and ``time_s`` (the car's arclength as the environment last judged it)."""
-    return render_bev(town_scene(env, state, time_s, spec.reach_m), spec)
+def bev_raster(frame: TownFrame, spec: RasterSpec = DRIVING_RASTER) -> np.ndarray:
+    """Ego-centred RGB bird's-eye view ``(3, size, size)`` uint8 of a town ``frame``."""
+    return render_bev(town_scene(frame, spec.reach_m), spec)

@@ -2,7 +2,8 @@
 
 A scene holds world-frame shapes per colour class: the static layers (road surface, lane
 markings), the route, the stop lines with their light colour, and the ego's pose and footprint. It
-is built from a driving environment (:func:`town_scene`) or from a lane corridor alone
+is built from a :class:`TownFrame` (a town, the route driven, where along it and when:
+:func:`town_scene`) or from a lane corridor alone
 (:func:`corridor_scene`, e.g. from a single planning instance), and drawn by
 :func:`sims.raster.bev.render_bev`.
 """
@@ -10,15 +11,12 @@ is built from a driving environment (:func:`town_scene`) or from a lane corridor
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, Hashable, Union
+from typing import Callable, Hashable, Union
 
 import numpy as np
 
 from ..geometry import polyline_arclength
 from ..town import Route, Town, offset_polyline
-
-if TYPE_CHECKING:  # pragma: no cover
-    from ..driving import DrivingEnvironment
 
 LANE_MARKING_HALF_WIDTH_M = 0.15
 STOP_LINE_HALF_WIDTH_M = 0.4
@@ -145,11 +143,25 @@ def _build_route_lane(route: Route) -> _RouteLane:
     return _RouteLane(route, polyline_arclength(route.centreline), left, reversed_right[::-1], lines)
 
 
-def town_scene(env: "DrivingEnvironment", state: np.ndarray, time_s: float, reach_m: float) -> BevScene:
-    """The scene of a driving environment at ``state`` and ``time_s``: the town's layers, the
-    route's lane within ``reach_m`` of the car's arclength (routes may pass a place twice: only the
-    stretch being driven shows) and the stop lines within that stretch, coloured by their light."""
-    town, route, s = env.town, env.route, env.arclength
+@dataclass(frozen=True)
+class TownFrame:
+    """Where and when a frame of a town is drawn: the town, the route being driven, the car's
+    arclength along it (m), the time (s; it sets the lights), the ego pose [x, y, phi] (m, rad) and
+    footprint (length, width; m). Plain data: no environment is needed to draw one."""
+
+    town: Town
+    route: Route
+    arclength_m: float
+    time_s: float
+    pose: np.ndarray
+    ego_size: tuple[float, float]
+
+
+def town_scene(frame: TownFrame, reach_m: float) -> BevScene:
+    """The scene of ``frame``: the town's layers, the route's lane within ``reach_m`` of the car's
+    arclength (routes may pass a place twice: only the stretch being driven shows) and the stop
+    lines within that stretch, coloured by their light."""
+    town, route, s, time_s = frame.town, frame.route, frame.arclength_m, frame.time_s
     lane = _route_lane(route)
     # The vertices with s - reach < arclength < s + reach.
     first = int(np.searchsorted(lane.along, s - reach_m, side="right"))
@@ -159,9 +171,8 @@ def town_scene(env: "DrivingEnvironment", state: np.ndarray, time_s: float, reac
     stop_lines = tuple((outline, town.light_state(line.junction, line.axis, time_s))
                        for outline, (s_line, line) in zip(lane.stop_lines, route.stop_lines)
                        if abs(s_line - s) < reach_m)
-    vehicle = env.world.vehicle
-    return BevScene(town_layers(town), stretch, stop_lines, np.asarray(state[:3], float),
-                    (vehicle.length, vehicle.width))
+    return BevScene(town_layers(town), stretch, stop_lines, np.asarray(frame.pose[:3], float),
+                    (float(frame.ego_size[0]), float(frame.ego_size[1])))
 
 
 def corridor_scene(left: np.ndarray, right: np.ndarray, ego_pose: np.ndarray, ego_size: tuple[float, float],

@@ -35,7 +35,7 @@ FRAMES = list(_frames())
 def _bev(frame, spec, painter=bev_raster):
     env, at_m, state, time_s = frame
     env.place_at(at_m)  # the frames share their environment
-    return painter(env, state, time_s, spec)
+    return painter(env.frame(state, time_s), spec)
 
 
 @pytest.mark.parametrize("size", sorted(SPECS))

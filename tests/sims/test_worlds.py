@@ -140,7 +140,7 @@ def test_wrong_lane_spawn_is_outside_the_corridor():
 def test_bev_raster_colours_the_route_lane_and_the_ego():
     env = DrivingEnvironment(DrivingEpisode("train", 0, 3))
     state = env.initial_state()
-    image = bev_raster(env, state, 0.0).transpose(1, 2, 0)
+    image = bev_raster(env.frame(state, 0.0)).transpose(1, 2, 0)
     spec = env.config.raster
     assert image.shape == (192, 192, 3) and image.dtype == np.uint8
     assert tuple(image[int(spec.ego_pixel[0]), int(spec.ego_pixel[1])]) == BEV_COLOURS["ego"]
