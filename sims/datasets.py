@@ -3,8 +3,8 @@
 A sample is one planning step of an expert rollout: the NLP parameters p (the constraints the
 planner sees), the measurement, and the ground-truth future y_GT (the expert's states every
 planner dt for H steps, and its controls at those instants). Images are not stored: they are
-rendered on the fly from the stored scene (robot: the episode's obstacles and the sample's pose;
-driving: the route, the arclength and the time), so a data set stays small.
+rendered on the fly from the stored scene by the world's suite (robot: the episode's obstacles and
+the sample's pose; driving: the route, the arclength and the time), so a data set stays small.
 
 Files are keyed by a SHA-256 of everything that made them (the spec and the format version),
 written atomically, and verified on load by the hash of their content; a corrupt or partial file
@@ -24,18 +24,16 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from dcil_opt import NUMPY, DrivingWorld, RobotWorld
+from dcil_opt import NUMPY
 from dcil_opt.atomic import atomic_path, file_sha256, write_atomic
 
-from .driver import DriverConfig, RuleBasedDriver
-from .driving import DrivingEnvironment, DrivingEpisode
-from .dwa import DwaExpert
+from .driver import DriverConfig
 from .environment import Environment, Outcome
 from .perturbation import ControlPerturbation, LabelSource, PerturbedExpert, expert_future
-from .raster import DRIVING_RASTER, RasterSpec, TownFrame, bev_raster, occupancy_raster
-from .robot import RobotEnvironment, RobotEpisodeConfig, generate_robot_episode
+from .raster import RasterSpec
+from .robot import RobotEpisodeConfig
 from .simulator import Decision, SimulatorConfig, run_episode
-from .town import Route
+from .worlds import SIM_WORLDS
 
 FORMAT_VERSION = 2  # 2: training images stored as uint8 (no data set or image file of format 1 is reused)
 SPLIT_FRACTIONS = (10 / 12, 1 / 12, 1 / 12)  # paper: 83.3 / 8.3 / 8.3 %, by episode
@@ -45,7 +43,7 @@ SPLIT_FRACTIONS = (10 / 12, 1 / 12, 1 / 12)  # paper: 83.3 / 8.3 / 8.3 %, by epi
 class DatasetSpec:
     """Everything that determines a data set (its hash is the cache key)."""
 
-    world: str  # "robot" or "driving"
+    world: str  # a world of sims.worlds.SIM_WORLDS
     n_episodes: int
     seed: int = 0
     sample_every: int = 1  # simulator steps between samples
@@ -61,13 +59,9 @@ class DatasetSpec:
     label_tail: bool = False
 
     def __post_init__(self) -> None:
-        if self.world not in ("robot", "driving"):
-            raise ValueError(f"DatasetSpec.world must be 'robot' or 'driving', got {self.world!r}")
-        noisy_driver = self.driver.acceleration_noise > 0 or self.driver.steering_noise > 0
-        if self.world == "driving" and self.perturbation.active and noisy_driver:
-            # The clean expert of the labels would carry the driver's own noise.
-            raise ValueError("DatasetSpec.perturbation: with a perturbation the driver's own noise must be 0 "
-                             "(the perturbation replaces it)")
+        if self.world not in SIM_WORLDS:
+            raise ValueError(f"DatasetSpec.world must be one of {', '.join(map(repr, SIM_WORLDS))}, got {self.world!r}")
+        SIM_WORLDS[self.world].check_dataset_spec(self)
         for name, minimum in (("n_episodes", 1), ("sample_every", 1), ("n_towns", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
@@ -75,7 +69,7 @@ class DatasetSpec:
 
     @property
     def raster_spec(self) -> RasterSpec:
-        return self.raster or (RasterSpec() if self.world == "robot" else DRIVING_RASTER)
+        return self.raster or SIM_WORLDS[self.world].default_raster
 
     def key(self) -> str:
         text = json.dumps({"format": FORMAT_VERSION, "spec": asdict(self)}, sort_keys=True, default=str)
@@ -107,18 +101,8 @@ class _Recorder:
 
 def _episode(spec: DatasetSpec, i: int) -> tuple[Environment, PerturbedExpert]:
     """(environment, perturbed expert) of episode ``i``, seeded from the spec."""
-    seed = spec.seed * 100_003 + i
-    if spec.world == "robot":
-        env, expert = RobotEnvironment(generate_robot_episode(seed, spec.robot_episodes)), DwaExpert()
-    else:
-        env = DrivingEnvironment(_driving_episode(spec, i))
-        expert = RuleBasedDriver(DriverConfig(**{**asdict(spec.driver), "seed": spec.seed * 7919 + i}))
+    env, expert = SIM_WORLDS[spec.world].data_episode(spec, i)
     return env, PerturbedExpert(expert, spec.perturbation, seed=spec.seed * 15_485_863 + i)
-
-
-def _driving_episode(spec: DatasetSpec, i: int) -> DrivingEpisode:
-    """Route ``i`` of a driving data set: its towns in turn, its route seeded from the spec."""
-    return DrivingEpisode(spec.town_family, spec.seed + i % spec.n_towns, spec.seed * 100_003 + i, spec.route_length_m)
 
 
 def _rollout_samples(env: Environment, expert: PerturbedExpert, keep_every: int = 1,
@@ -172,9 +156,9 @@ class Dataset:
         self.spec, self.key = spec, key
         mask = np.isin(arrays["episode"], episode_ids)
         self._arrays = {name: value[mask] for name, value in arrays.items() if value.shape[:1] == mask.shape}
-        self._obstacles = arrays.get("obstacles")
-        self._obstacle_offsets = arrays.get("obstacle_offsets")
-        self._routes: dict[int, Route] = {}  # driving: the route of each episode drawn so far
+        self._suite = SIM_WORLDS[spec.world]
+        # The world's per-episode scene arrays (e.g. the robot's obstacles), with their offsets.
+        self._scenes = {name: (arrays[name], arrays[offsets]) for name, (offsets, _) in self._suite.scene_arrays.items()}
 
     def __len__(self) -> int:
         return int(self._arrays["parameters"].shape[0])
@@ -199,28 +183,22 @@ class Dataset:
     def image_shape(self) -> tuple[int, int, int]:
         """``(channels, size, size)`` of :meth:`image`: occupancy 1 channel, BEV 3 (RGB)."""
         size = self.spec.raster_spec.size_px
-        return (1 if self.spec.world == "robot" else 3), size, size
+        return self._suite.structure().image_channels, size, size
 
     def image(self, index: int) -> np.ndarray:
         """The sample's raster ``(C, S, S)`` uint8, rendered from the stored scene: occupancy 0/1
         (robot) or RGB 0-255 (driving). uint8 is the training images' storage (a quarter of the
         robot's float32 raster, exactly); they become float32 batch by batch for the network."""
-        spec, world = self.spec, self._world()
         p = self.parameters[index]
-        state = p[world.nlp().parameters.slice("initial_state")]
+        state = p[self._suite.structure().nlp().parameters.slice("initial_state")]
         episode = int(self.episodes[index])
-        if spec.world == "robot":
-            start, stop = self._obstacle_offsets[episode], self._obstacle_offsets[episode + 1]
-            return occupancy_raster(self._obstacles[start:stop], state, spec.raster_spec).astype(np.uint8)
-        if episode not in self._routes:
-            self._routes[episode] = _driving_episode(spec, episode).route()
-        route, vehicle = self._routes[episode], world.vehicle
-        frame = TownFrame(route.town, route, float(self._arrays["arclength"][index]), float(self._arrays["time_s"][index]),
-                          state, (vehicle.length, vehicle.width))
-        return bev_raster(frame, spec.raster_spec)
+        return self._suite.sample_image(self.spec, episode, self.episode_scene(episode),
+                                        float(self._arrays["arclength"][index]), float(self._arrays["time_s"][index]),
+                                        state)
 
-    def _world(self):
-        return RobotWorld() if self.spec.world == "robot" else DrivingWorld()
+    def episode_scene(self, episode: int) -> dict[str, np.ndarray]:
+        """The world's stored scene arrays of ``episode`` (e.g. the robot's obstacles; none for driving)."""
+        return {name: values[offsets[episode]:offsets[episode + 1]] for name, (values, offsets) in self._scenes.items()}
 
 
 
@@ -281,12 +259,12 @@ def _cached_arrays(spec: DatasetSpec, cache_dir: str) -> dict[str, np.ndarray]:
     return arrays
 
 
-def episode_samples(spec: DatasetSpec, i: int) -> tuple[dict[str, np.ndarray] | None, np.ndarray | None]:
+def episode_samples(spec: DatasetSpec, i: int) -> tuple[dict[str, np.ndarray] | None, dict[str, np.ndarray]]:
     """Episode ``i`` of the data set rolled out: its samples (None when the expert did not reach
-    the goal) and, for the robot, its obstacles (None for driving)."""
+    the goal) and the world's scene arrays of it (kept either way)."""
     env, expert = _episode(spec, i)
     samples = _rollout_samples(env, expert, spec.sample_every, spec.label_tail)
-    return samples, (env.episode.obstacles if spec.world == "robot" else None)
+    return samples, SIM_WORLDS[spec.world].episode_scene(env)
 
 
 def _build_arrays(spec: DatasetSpec, progress, map_episodes: EpisodeMap | None) -> dict[str, np.ndarray]:
@@ -299,20 +277,18 @@ def _build_arrays(spec: DatasetSpec, progress, map_episodes: EpisodeMap | None) 
             results.append(run(i))
             if progress is not None:
                 progress(i + 1, spec.n_episodes)
-    chunks, obstacles, offsets = [], [], [0]
-    for i, (chunk, episode_obstacles) in enumerate(results):
-        if episode_obstacles is not None:
-            obstacles.append(episode_obstacles)
-            offsets.append(offsets[-1] + len(episode_obstacles))
+    chunks = []
+    for i, (chunk, _) in enumerate(results):
         if chunk is not None:
             chunk["episode"] = np.full(len(chunk["parameters"]), i)
             chunks.append(chunk)
     if not chunks:
         return {"parameters": np.zeros((0, 0)), "episode": np.zeros(0, int)}
     arrays = {name: np.concatenate([c[name] for c in chunks]) for name in chunks[0]}
-    if spec.world == "robot":
-        arrays["obstacles"] = np.vstack(obstacles) if obstacles else np.zeros((0, 3))
-        arrays["obstacle_offsets"] = np.array(offsets)
+    for name, (offsets_name, width) in SIM_WORLDS[spec.world].scene_arrays.items():
+        parts = [scene[name] for _, scene in results]  # every episode's, the failed ones' too
+        arrays[name] = np.vstack(parts) if parts else np.zeros((0, width))
+        arrays[offsets_name] = np.cumsum([0] + [len(part) for part in parts])
     return arrays
 
 
@@ -347,7 +323,8 @@ def _fits(arrays: dict[str, np.ndarray], world: str) -> bool:
     n = arrays["parameters"].shape[0]
     if n == 0:
         return arrays["episode"].shape == (0,)  # an empty data set (no expert reached its goal)
-    structure = RobotWorld() if world == "robot" else DrivingWorld()
+    suite = SIM_WORLDS[world]
+    structure = suite.structure()
     nlp = structure.nlp()
     widths = {"parameters": nlp.parameters.size, "targets": nlp.variables.size,
               "measurements": len(structure.measurement_names), "arclength": 0, "time_s": 0, "episode": 0}
@@ -355,10 +332,10 @@ def _fits(arrays: dict[str, np.ndarray], world: str) -> bool:
         array = arrays.get(name)
         if array is None or array.dtype.kind not in "fiu" or array.shape != ((n, width) if width else (n,)):
             return False
-    if world == "robot":  # every sample's episode has its obstacles
-        obstacles, offsets = arrays.get("obstacles"), arrays.get("obstacle_offsets")
-        if obstacles is None or offsets is None or obstacles.ndim != 2 or obstacles.shape[1:] != (3,) \
-                or offsets.ndim != 1 or offsets.dtype.kind not in "iu" or offsets[-1] != len(obstacles) \
+    for name, (offsets_name, width) in suite.scene_arrays.items():  # every sample's episode has its scene
+        values, offsets = arrays.get(name), arrays.get(offsets_name)
+        if values is None or offsets is None or values.ndim != 2 or values.shape[1:] != (width,) \
+                or offsets.ndim != 1 or offsets.dtype.kind not in "iu" or offsets[-1] != len(values) \
                 or np.any(np.diff(offsets) < 0) or arrays["episode"].max() >= len(offsets) - 1:
             return False
     return True

@@ -15,7 +15,7 @@ from typing import Sequence
 from dcil_opt.methods import TRAINED_METHODS
 from reports import Report, Table, bar_chart, method_label
 
-from .collect import DRIVING_METRICS, ROBOT_METRICS, cell, error_lines, failure_table, group, metric_bars, per_km, worlds_section
+from .collect import cell, error_lines, failure_table, group, metric_bars, per_km, worlds_section
 from .episodes import ALL_METHODS, MODEL_OF, EpisodeTask, Scenario
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 
@@ -66,8 +66,7 @@ def run(run: StudyRun) -> list[str]:
     results = run.episodes(tasks)
     _add_time_percent(results)
     grouped = group(results)
-    metrics = {"robot": ROBOT_METRICS + ("time_percent_of_expert",), "driving": DRIVING_METRICS}
-    section = worlds_section(grouped, metrics)
+    section = worlds_section(grouped, extra={"robot": ("time_percent_of_expert",)})
     if "driving" in section:
         for method, entry in section["driving"]["methods"].items():
             entry["aggregate"] = per_km(entry["episodes"])

@@ -11,10 +11,8 @@ from reports import Bar, MeanStd, Series, Table, method_label, method_sort_key
 
 from .episodes import EpisodeResult
 from .results import summarise_rows
+from .worlds import STUDY_WORLDS, study_world
 
-ROBOT_METRICS = ("goal_reached", "collision", "duration_s", "kcv_count", "kcv_percent", "planner_error")
-DRIVING_METRICS = ("success", "driving_score", "route_completion_percent", "infraction_penalty_percent",
-                   "collision", "distance_km", "planner_error")
 START_METRICS = ("first_step_failed", "first_step_infeasible", "recovered", "time_to_recover_s", "max_violation_m",
                  "integrated_violation_m_s", "failed_steps")
 
@@ -25,18 +23,20 @@ def group(results: Iterable[EpisodeResult], key: str = "method") -> dict[str, di
     for result in results:
         grouped[result.row["world"]][result.row[key]].append(result)
     return {world: {name: grouped[world][name] for name in sorted(grouped[world], key=method_sort_key)}
-            for world in ("robot", "driving") if world in grouped}
+            for world in STUDY_WORLDS if world in grouped}
 
 
-def worlds_section(grouped: Mapping[str, Mapping[str, Sequence[EpisodeResult]]],
-                   metrics: Mapping[str, Sequence[str]]) -> dict[str, Any]:
-    """``{world: {"methods": {method: {"metrics": summaries, "episodes": rows}}}}``."""
+def worlds_section(grouped: Mapping[str, Mapping[str, Sequence[EpisodeResult]]], before: Sequence[str] = (),
+                   extra: Mapping[str, Sequence[str]] | None = None) -> dict[str, Any]:
+    """``{world: {"methods": {method: {"metrics": summaries, "episodes": rows}}}}``: the summaries
+    of ``before``, the world's own metrics (its suite's) and the study's ``extra`` ones of that world."""
     section: dict[str, Any] = {}
     for world, methods in grouped.items():
+        metrics = (*before, *study_world(world).metrics, *(extra or {}).get(world, ()))
         section[world] = {"methods": {}}
         for method, results in methods.items():
             rows = [r.row for r in results]
-            section[world]["methods"][method] = {"metrics": summarise_rows(rows, metrics[world]),
+            section[world]["methods"][method] = {"metrics": summarise_rows(rows, metrics),
                                                  "failures": failure_counts(rows), "episodes": rows}
     return section
 

@@ -32,9 +32,9 @@ from .models import DEFAULT_CACHE, TrainingJob, prepare_training_data, train_job
 from .profiles import TrainingSetup, training_setup
 from .results import summarise_rows
 from .runner import EXIT_USAGE, OneLineParser, UsageError
+from .worlds import STUDY_WORLDS, study_world
 
 METHODS = TRAINED_METHODS
-SCORE = {"robot": ("goal_reached", "duration_s"), "driving": ("success", "driving_score")}
 
 
 def _indices(text: str) -> tuple[int, ...] | None | str:
@@ -44,7 +44,7 @@ def _indices(text: str) -> tuple[int, ...] | None | str:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="python -m studies.diagnose", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--world", choices=("robot", "driving"), required=True)
+    parser.add_argument("--world", choices=tuple(STUDY_WORLDS), required=True)
     parser.add_argument("--methods", nargs="+", choices=METHODS, default=["sl", "dcil"])
     parser.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
     parser.add_argument("--episodes", type=int, help="expert episodes / routes of the data set (default: the profile's)")
@@ -99,14 +99,12 @@ def setup_of(args: argparse.Namespace, method: str) -> TrainingSetup:
 
 
 def scenarios(args: argparse.Namespace) -> list[Scenario]:
-    if args.world == "robot":
-        return [Scenario("robot", i, time_limit_s=args.time_limit) for i in range(args.scenarios)]
-    return [Scenario("driving", r, town_seed=r % 2, route_length_m=args.eval_route_length,
-                     time_limit_s=args.time_limit) for r in range(args.scenarios)]
+    suite = study_world(args.world)
+    return [suite.test_scenario(i, args.time_limit, args.eval_route_length) for i in range(args.scenarios)]
 
 
 def summary_line(method: str, rows: Sequence[dict[str, Any]], world: str) -> str:
-    rate, score = SCORE[world]
+    rate, score = study_world(world).rate, study_world(world).score
     summary = summarise_rows(rows, (rate, score, "collision"))
     r, s, c = summary[rate], summary[score], summary["collision"]
     interval = "undefined" if r["ci95_low"] is None else f"[{100 * r['ci95_low']:.0f}, {100 * r['ci95_high']:.0f}]"

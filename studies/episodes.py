@@ -1,4 +1,4 @@
-"""Closed-loop episodes of the studies: scenarios, the controller of each method, per-episode rows.
+"""Closed-loop episodes of the studies: a scenario's environment, each method's controller, per-episode rows.
 
 A :class:`EpisodeTask` is self-contained and picklable (a scenario, a method and the cache paths
 of the models it needs), so any executor can run it; :func:`run_episode_task` returns an
@@ -16,20 +16,16 @@ import numpy as np
 
 from dcil_opt import SolveStatus
 from dcil_opt.methods import METHODS, PLANNER_METHODS, SolverOptions, method_spec
-from sims import RobotEnvironment, generate_robot_episode
-from sims.driver import DriverConfig, RuleBasedDriver
-from sims.driving import DrivingEnvironment, DrivingEpisode
-from sims.dwa import DwaExpert
-from sims.diagnosis import driving_failure, robot_failure
 from sims.environment import EpisodeRecord, Outcome
-from sims.metrics import driving_episode_metrics, kinematic_violations, recovery
+from sims.metrics import recovery
 from sims.render import write_animation
-from sims.robot import RobotEpisodeConfig
 from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, run_episode
-from sims.trackers import UnicycleFlatnessTracker, VehiclePidTracker
+from sims.worlds import sim_world
 from solvers import IpoptOptions, QpOptions, make_planner
 
 from .models import load_policy
+from .scenario import Scenario
+from .worlds import study_world
 
 # Which trained model each method plans with (dkm-corr and qp reuse DKM's; the hybrids DCIL's).
 MODEL_OF = {name: spec.trained_model for name, spec in METHODS.items() if spec.trained_model}
@@ -44,43 +40,6 @@ STUDY_IPOPT = IpoptOptions(max_iter=60, max_wall_time_s=2.0)
 # halves the iterations of a solve; a capped solve is a failed status (the layer then falls back).
 STUDY_QP = QpOptions(max_iter=2000, eps_abs=1e-4, eps_rel=1e-4)
 STUDY_OPTIONS = {SolverOptions.IPOPT: STUDY_IPOPT, SolverOptions.QP: STUDY_QP}
-TEST_SEED_OFFSET = 900_000  # robot test episodes never share a seed with the data sets' episodes
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """One closed-loop start (lengths in m, angles in rad, times in s)."""
-
-    world: str  # "robot" or "driving"
-    seed: int  # robot: the episode's seed; driving: the route's seed
-    town_seed: int = 0  # driving: which test town
-    route_length_m: float = 200.0  # driving
-    lateral_offset_m: float = 0.0  # driving: +4 m is the opposite lane's centre
-    heading_offset_rad: float = 0.0  # driving
-    start_speed: float = 0.0  # driving, m/s
-    margin_depth_m: float = 0.0  # robot: start this deep inside an added obstacle's safety margin
-    time_limit_s: float | None = None  # None: the world's own limit
-
-    def __post_init__(self) -> None:
-        if self.world not in ("robot", "driving"):
-            raise ValueError(f"Scenario.world must be 'robot' or 'driving', got {self.world!r}")
-        numbers = {"route_length_m": self.route_length_m, "lateral_offset_m": self.lateral_offset_m,
-                   "heading_offset_rad": self.heading_offset_rad, "start_speed": self.start_speed,
-                   "margin_depth_m": self.margin_depth_m}
-        for name, value in numbers.items():
-            if not np.isfinite(value):
-                raise ValueError(f"Scenario.{name} must be finite, got {value!r}")
-        if self.route_length_m <= 0 or self.start_speed < 0 or self.margin_depth_m < 0:
-            raise ValueError("Scenario: route_length_m must be > 0 m, start_speed and margin_depth_m >= 0")
-        if self.time_limit_s is not None and not (np.isfinite(self.time_limit_s) and self.time_limit_s > 0):
-            raise ValueError(f"Scenario.time_limit_s must be > 0 s or None, got {self.time_limit_s!r}")
-
-    @property
-    def label(self) -> str:
-        if self.world == "robot":
-            return f"robot-{self.seed}" + (f"-margin{self.margin_depth_m:.2f}" if self.margin_depth_m else "")
-        return (f"driving-test{self.town_seed}-route{self.seed}-lat{self.lateral_offset_m:+.1f}"
-                f"-yaw{self.heading_offset_rad:+.2f}")
 
 
 @dataclass(frozen=True)
@@ -123,43 +82,24 @@ class EpisodeResult:
 def environment(scenario: Scenario):
     """The closed-loop environment of a scenario (the robot's added obstacle included). What a
     learned planner observes comes from its checkpoint, not from the environment's config."""
-    if scenario.world == "robot":
-        config = RobotEpisodeConfig(time_limit_s=scenario.time_limit_s or RobotEpisodeConfig().time_limit_s)
-        episode = generate_robot_episode(TEST_SEED_OFFSET + scenario.seed, config)
-        if scenario.margin_depth_m > 0:
-            episode = _with_margin_obstacle(episode, scenario.margin_depth_m)
-        return RobotEnvironment(episode)
-    if scenario.world == "driving":
-        episode = DrivingEpisode("test", scenario.town_seed, scenario.seed, scenario.route_length_m,
-                                 scenario.lateral_offset_m, scenario.heading_offset_rad, scenario.start_speed)
-        return DrivingEnvironment(episode)
-    raise ValueError(f"Scenario.world must be 'robot' or 'driving', got {scenario.world!r}")
+    return study_world(scenario.world).environment(scenario)
 
 
-def _with_margin_obstacle(episode, depth: float):
-    """The episode with a 1 m obstacle ahead-left of the start, the robot ``depth`` m inside its
-    safety distance r_robot + r + margin (but not touching it: depth < margin)."""
-    world = episode.world
-    if not 0 < depth < world.obstacle_margin:
-        raise ValueError(f"Scenario.margin_depth_m must be in (0, {world.obstacle_margin}) m, got {depth}")
-    radius = 1.0
-    bearing = episode.start[2] + np.pi / 4
-    distance = world.robot_radius + radius + world.obstacle_margin - depth
-    centre = episode.start[:2] + distance * np.array([np.cos(bearing), np.sin(bearing)])
-    return dataclasses.replace(episode, obstacles=np.vstack([episode.obstacles, [*centre, radius]]))
+def scenario_label(scenario: Scenario) -> str:
+    """The episode id of ``scenario`` in results (world, episode or route, spawn offsets)."""
+    return study_world(scenario.world).scenario_label(scenario)
 
 
 def controller(task: EpisodeTask):
     """The method's controller: an expert, or its planner with the world's tracker (brake on failure)."""
-    world = task.scenario.world
+    suite = sim_world(task.scenario.world)
     if task.method == "expert":
-        return DwaExpert() if world == "robot" else RuleBasedDriver(DriverConfig())
+        return suite.expert()
     trained = MODEL_OF.get(task.method)
     if trained is not None and trained not in task.models:
         raise ValueError(f"method {task.method!r} needs a trained {trained!r} model")
     planner = study_planner(task.method, None if trained is None else load_policy(task.models[trained]))
-    tracker = UnicycleFlatnessTracker() if world == "robot" else VehiclePidTracker()
-    return PlannerController(planner, tracker, FailurePolicy.BRAKE)
+    return PlannerController(planner, suite.tracker(), FailurePolicy.BRAKE)
 
 
 def study_planner(method: str, policy=None):
@@ -185,13 +125,13 @@ def run_episode_task(task: EpisodeTask) -> EpisodeResult:
         return _error_result(task, env, f"{type(error).__name__}: {error}")
     wall_s = time.perf_counter() - started
     if task.animation is not None:
-        write_animation(env, record, task.animation, view_m=30.0 if task.scenario.world == "robot" else 50.0)
+        write_animation(env, record, task.animation, view_m=sim_world(task.scenario.world).animation_view_m)
     return measure(task, env, record, wall_s)
 
 
 def task_name(task: EpisodeTask) -> str:
     """A file name for a task: method (and variant), seed and scenario."""
-    return f"{task.label.replace('/', '-')}-seed{task.seed}-{task.scenario.label}"
+    return f"{task.label.replace('/', '-')}-seed{task.seed}-{scenario_label(task.scenario)}"
 
 
 def measure(task: EpisodeTask, env, record: EpisodeRecord, wall_s: float) -> EpisodeResult:
@@ -203,7 +143,7 @@ def measure(task: EpisodeTask, env, record: EpisodeRecord, wall_s: float) -> Epi
     statuses = [s.status for s in steps if s.status is not None]
     solve_ms = np.array([1e3 * s.solve_time_s for s in steps if s.status is not None])
     row: dict[str, Any] = {
-        "episode_id": task.scenario.label, "seed": task.seed, "method": task.label, "planner": task.method,
+        "episode_id": scenario_label(task.scenario), "seed": task.seed, "method": task.label, "planner": task.method,
         "world": task.scenario.world, "scenario": dataclasses.asdict(task.scenario), "outcome": record.outcome.value, "steps": len(steps),
         "duration_s": record.duration_s,
         "first_status": statuses[0].value if statuses else "expert",
@@ -219,23 +159,7 @@ def measure(task: EpisodeTask, env, record: EpisodeRecord, wall_s: float) -> Epi
                    "solve_ms_p50": float(np.median(solve_ms)) if solve_ms.size else None,
                    "solve_ms_p95": float(np.percentile(solve_ms, 95)) if solve_ms.size else None},
     }
-    if task.scenario.world == "robot":
-        kcv = kinematic_violations(record)
-        row.update(failure=robot_failure(record, env.episode.goal, env.episode.obstacles, env.world.robot_radius),
-                   goal_reached=record.outcome is Outcome.GOAL,
-                   collision=record.outcome is Outcome.COLLISION or any("collision" in s.events for s in steps),
-                   kcv_count=kcv.count, kcv_checks=kcv.checks, kcv_percent=kcv.percent)
-    else:
-        metrics = driving_episode_metrics(record)
-        row.update(failure=driving_failure(record, env.route.centreline,
-                                           np.array([s_line for s_line, _ in env.route.stop_lines]),
-                                           env.start_arclength_m),
-                   success=metrics.success, driving_score=metrics.driving_score,
-                   route_completion_percent=metrics.route_completion_percent,
-                   infraction_penalty_percent=100.0 * metrics.infraction_penalty, distance_km=metrics.distance_km,
-                   outside_lane_m=metrics.outside_lane_m, wrong_lane_m=metrics.wrong_lane_m,
-                   collision=metrics.infractions["collision_layout"] > 0,
-                   **{f"{name}_count": count for name, count in metrics.infractions.items()})
+    row.update(sim_world(task.scenario.world).episode_metrics(env, record))
     index = None if rec.time_to_recover_s is None else min(int(round(rec.time_to_recover_s / record.sim_dt)),
                                                            len(steps) - 1)
     plans = [s.plan_states for s in steps]
@@ -255,7 +179,7 @@ def _error_result(task: EpisodeTask, env, message: str) -> EpisodeResult:
     state = env.initial_state()
     violation = env.constraint_violation(state, 0.0)
     row: dict[str, Any] = {
-        "episode_id": task.scenario.label, "seed": task.seed, "method": task.label, "planner": task.method,
+        "episode_id": scenario_label(task.scenario), "seed": task.seed, "method": task.label, "planner": task.method,
         "world": task.scenario.world, "scenario": dataclasses.asdict(task.scenario),
         "outcome": Outcome.PLANNER_ERROR.value, "failure": "planner_error", "steps": 0,
         "duration_s": 0.0, "first_status": "error", "first_step_infeasible": False, "first_step_failed": True, "failed_steps": 0,
@@ -263,10 +187,6 @@ def _error_result(task: EpisodeTask, env, message: str) -> EpisodeResult:
         "integrated_violation_m_s": 0.0, "recovered": False, "time_to_recover_s": None, "error": message,
         "collision": False, "timing": {"wall_s": 0.0, "solve_ms_p50": None, "solve_ms_p95": None},
     }
-    if task.scenario.world == "robot":
-        row.update(goal_reached=False, kcv_count=0, kcv_checks=0, kcv_percent=0.0)
-    else:
-        row.update(success=False, driving_score=0.0, route_completion_percent=0.0, infraction_penalty_percent=100.0,
-                   distance_km=0.0, outside_lane_m=0.0, wrong_lane_m=0.0)
+    row.update(sim_world(task.scenario.world).failed_episode_metrics())
     trace = EpisodeTrace(np.zeros(1), state[None], np.array([violation]), None, None, None)
     return EpisodeResult(row, trace)

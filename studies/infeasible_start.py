@@ -19,9 +19,9 @@ from dcil_opt.methods import TRAINED_METHODS
 from reports import (Path2D, Report, Series, Table, TrajectoryPanel, bar_chart, line_plot, method_label,
                      trajectory_panels)
 
-from .collect import (DRIVING_METRICS, ROBOT_METRICS, START_METRICS, error_lines, failure_table, group,
+from .collect import (START_METRICS, error_lines, failure_table, group,
                       mean_violation_series, metric_bars, metric_table, worlds_section)
-from .episodes import ALL_METHODS, MODEL_OF, EpisodeResult, EpisodeTask, Scenario, environment
+from .episodes import ALL_METHODS, MODEL_OF, EpisodeResult, EpisodeTask, Scenario, environment, scenario_label
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 
 STUDY = "infeasible_start"
@@ -65,8 +65,7 @@ def run(run: StudyRun) -> list[str]:
                 tasks.append(EpisodeTask(scenario, method, chosen, seed))
     results = run.episodes(tasks)
     grouped = group(results)
-    metrics = {"robot": START_METRICS + ROBOT_METRICS, "driving": START_METRICS + DRIVING_METRICS}
-    section = worlds_section(grouped, metrics)
+    section = worlds_section(grouped, before=START_METRICS)
     config = {"scenarios": starts, "methods": ALL_METHODS, "trained": TRAINED,
               "models": {f"{w}/seed{s}/{m}": p for (w, s, m), p in paths.items()},
               "training": {f"{s.dataset.world}/{s.training.method}": s.training for s in setups[:len(TRAINED) * 2]},
@@ -136,7 +135,7 @@ def _robustness_figure(world: str, by_method, starts: Sequence[Scenario]):
     env = environment(scenario)
     panels = []
     for method in [m for m in FIGURE_METHODS if m in by_method]:
-        result = next(r for r in by_method[method] if r.row["episode_id"] == scenario.label)
+        result = next(r for r in by_method[method] if r.row["episode_id"] == scenario_label(scenario))
         panels += _panels(world, env, method, result)
     return trajectory_panels(panels, rows=max(1, len(panels) // 2))
 

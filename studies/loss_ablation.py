@@ -18,7 +18,7 @@ import numpy as np
 from reports import Interval, Report, Series, Table, line_plot, method_label
 
 from .closed_loop import closed_loop_scenarios, episode_tasks
-from .collect import DRIVING_METRICS, ROBOT_METRICS, error_lines, group, metric_table, worlds_section
+from .collect import error_lines, group, metric_table, worlds_section
 from .results import paired_difference
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 
@@ -40,7 +40,7 @@ def run(run: StudyRun) -> list[str]:
         trained += [(setup, model, norm) for setup, model in more_trained]
     results = run.episodes(tasks)
     grouped = group(results)
-    section = worlds_section(grouped, {"robot": ROBOT_METRICS, "driving": DRIVING_METRICS})
+    section = worlds_section(grouped)
     comparisons = paired_comparisons(section)
     curves = training_curves(trained)
     config = {"scenarios": starts, "methods": METHODS, "norms": NORMS,

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from dcil_opt import DrivingWorld, RobotWorld, World
+from dcil_opt import WORLDS, World
 from dcil_opt.atomic import atomic_path, file_sha256, write_atomic
 from dcil_opt.policy import Policy
 from dcil_opt.training import CHECKPOINT_FORMAT, TrainingConfig, TrainingData, load_checkpoint, save_checkpoint, train
@@ -40,11 +40,10 @@ DEFAULT_CACHE = Path(os.environ.get("DCIL_OPT_CACHE", ".dcil-cache"))  # shared 
 
 
 def world_of(name: str) -> World:
-    if name == "robot":
-        return RobotWorld()
-    if name == "driving":
-        return DrivingWorld()
-    raise ValueError(f"world: expected 'robot' or 'driving', got {name!r}")
+    """The NLP structure of world ``name`` (``dcil_opt.WORLDS``)."""
+    if name not in WORLDS:
+        raise ValueError(f"world: unknown world {name!r}; expected one of {', '.join(WORLDS)}")
+    return WORLDS[name]()
 
 
 def model_key(dataset_key: str, training: TrainingConfig) -> str:

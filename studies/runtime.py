@@ -32,6 +32,7 @@ from .executors import Executor
 from .models import load_policy
 from .results import summarise
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
+from .worlds import study_world
 
 STUDY = "runtime"
 DEFAULT_SEEDS = {"smoke": 1, "default": 1, "paper": 1}
@@ -66,9 +67,7 @@ def instances(world: str, count: int, observe) -> list[ProblemInstance]:
     of spec ``observe`` sees."""
     result = []
     for k in range(count):
-        scenario = Scenario("robot", k) if world == "robot" else Scenario("driving", k, town_seed=k % 2,
-                                                                           route_length_m=100.0)
-        env = environment(scenario)
+        env = environment(study_world(world).test_scenario(k, length_m=100.0))
         state = env.initial_state()
         result.append(env.instance(state, env.initial_control(), 0.0, observe=observe))
     return result

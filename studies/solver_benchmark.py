@@ -26,7 +26,8 @@ import numpy as np
 from dcil_opt import NUMPY, Plan, ProblemInstance, SolveStatus
 from solvers import QpOptions, QpSafetyLayer, make_planner
 
-from .episodes import STUDY_IPOPT, STUDY_QP, Scenario, environment
+from .episodes import STUDY_IPOPT, STUDY_QP, environment
+from .worlds import study_world
 
 QP_TARGET_S = 1e-3  # the layer's own time per step, p50 (docs/design.md §8)
 # CasADi's timers of the functions nlpsol evaluates for IPOPT, by what they compute.
@@ -38,9 +39,7 @@ def first_steps(world: str, count: int) -> list[ProblemInstance]:
     """The first planning step of ``count`` unseen robot episodes or 100 m test-town routes."""
     result = []
     for k in range(count):
-        scenario = (Scenario("robot", k) if world == "robot"
-                    else Scenario("driving", k, town_seed=k % 2, route_length_m=100.0))
-        env = environment(scenario)
+        env = environment(study_world(world).test_scenario(k, length_m=100.0))
         result.append(env.instance(env.initial_state(), env.initial_control(), 0.0))
     return result
 

@@ -17,22 +17,22 @@ from typing import Sequence
 
 from tqdm import tqdm
 
-from dcil_opt import DrivingWorld, RobotWorld
 from dcil_opt.methods import TRAINED_METHODS
 from dcil_opt.training import save_checkpoint, train
 from dcil_opt.validation import one_line
 from sims.datasets import build_dataset
 
-from .models import DEFAULT_CACHE, rendered_data
+from .models import DEFAULT_CACHE, rendered_data, world_of
 from .profiles import PROFILES, observation_spec, training_setup
 from .runner import EXIT_USAGE, OneLineParser, UsageError
+from .worlds import STUDY_WORLDS
 
 TRAINABLE = TRAINED_METHODS  # dkm-corr and qp plan with the dkm model, the hybrids with dcil's
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="python -m studies.train", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--world", choices=("robot", "driving"), required=True)
+    parser.add_argument("--world", choices=tuple(STUDY_WORLDS), required=True)
     parser.add_argument("--method", choices=TRAINABLE, required=True)
     parser.add_argument("--profile", choices=PROFILES, default="default")
     parser.add_argument("--out", type=Path, required=True, help="folder for METHOD.pt and its log")
@@ -63,7 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if len(splits.train) < 2 or len(splits.validation) < 1:
         print(f"error: --profile: data set {splits.key} is too small to train on", file=sys.stderr)
         return EXIT_USAGE
-    world = RobotWorld() if args.world == "robot" else DrivingWorld()
+    world = world_of(args.world)
     training = replace(setup.training, progress=progress)
     policy, log = train(world, training, rendered_data(splits.train, "train", args.cache, progress),
                         rendered_data(splits.validation, "validation", args.cache, progress))

@@ -24,12 +24,12 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from dcil_opt import DrivingWorld, RobotWorld, World
+from dcil_opt import World
 from dcil_opt.correction import generated_correction
 from dcil_opt.training import TrainingConfig, TrainingData, train
 from sims.datasets import build_dataset
 
-from .models import DEFAULT_CACHE
+from .models import DEFAULT_CACHE, world_of
 from .profiles import training_setup
 
 METHODS = ("il", "sl", "dkm", "dcil")
@@ -72,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
 def benchmark_world(name: str, samples: int, epochs: int, cache: Path) -> dict[str, float]:
     """Samples/s of every method in world ``name``, printed as they come; DCIL's under "dcil"
     (the backend auto picks) and under "dcil/autograd" and "dcil/generated"."""
-    world = RobotWorld() if name == "robot" else DrivingWorld()
+    world = world_of(name)
     data = benchmark_data(name, samples, cache)
     validation = benchmark_data(name, min(samples, 64), cache, seed=1)
     dcil = training_setup(name, "dcil", "default").training

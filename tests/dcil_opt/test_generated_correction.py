@@ -14,7 +14,8 @@ from dcil_opt.correction import (CorrectionConfig, FastCorrection, complete, cor
                                  generated_correction)
 from dcil_opt.policy import Policy, normalisation_from
 
-from studies.profiles import CORRECTION_STEP, training_setup
+from studies.profiles import training_setup
+from studies.worlds import study_world
 
 from ..learned_fixtures import smoke_data
 
@@ -39,7 +40,7 @@ def reference_completion(nlp, controls: torch.Tensor, p: torch.Tensor, config: C
 @pytest.mark.parametrize("world", ["robot", "driving"])
 def test_generated_forward_and_gradient_equal_autograd(world):
     nlp, p, controls = perturbed_batch(world, 8)
-    config = CorrectionConfig(step_size=CORRECTION_STEP[world], n_steps=5)
+    config = CorrectionConfig(step_size=study_world(world).correction_step, n_steps=5)
     weights = torch.randn(8, nlp.n_y, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
     results = []
     for completion in (lambda u: reference_completion(nlp, u, p, config),
@@ -59,7 +60,7 @@ def test_generated_forward_and_gradient_equal_autograd(world):
 def test_gradcheck_of_the_generated_function(world):
     nlp, p, controls = perturbed_batch(world, 2)
     p.requires_grad_(True)  # p is data: no gradient, and none computed
-    fast = FastCorrection(nlp, CorrectionConfig(step_size=CORRECTION_STEP[world], n_steps=3))
+    fast = FastCorrection(nlp, CorrectionConfig(step_size=study_world(world).correction_step, n_steps=3))
     u = controls.clone().requires_grad_(True)
     assert torch.autograd.gradcheck(lambda v: generated_completion(fast, v, p.detach()), (u,), eps=1e-6, atol=1e-5)
     generated_completion(fast, u, p).sum().backward()

@@ -12,7 +12,7 @@ from dcil_opt.losses import SoftLossConfig, displacement_errors, soft_loss
 from dcil_opt.ops import TORCH
 from dcil_opt.training import TrainingConfig, load_checkpoint, save_checkpoint, train
 
-from studies.profiles import CORRECTION_STEP
+from studies.worlds import study_world
 
 from ..conftest import straight_lane
 from ..learned_fixtures import smoke_data, trained
@@ -172,7 +172,7 @@ def test_driving_correction_step_is_stable():
         penalty = lambda v: inequality_penalty(nlp, complete(nlp, x0, v[None]), p, alpha).sum()  # noqa: E731
         hessian = torch.autograd.functional.hessian(penalty, u).reshape(u.numel(), u.numel())
         largest = max(largest, float(torch.linalg.eigvalsh(hessian).abs().max()))
-    assert CORRECTION_STEP["driving"] * largest < 2.0
+    assert study_world("driving").correction_step * largest < 2.0
     assert 1e-3 * largest > 2.0  # the paper's gamma would be unstable here, which is why it differs
 
 

@@ -10,7 +10,7 @@ import pytest
 
 import studies.episodes
 from studies import infeasible_start
-from studies.collect import ROBOT_METRICS, error_lines, group, worlds_section
+from studies.collect import error_lines, group, worlds_section
 from studies.executors import Executor, PersistedTask, run_persisted
 from studies.results import without_timing
 
@@ -131,7 +131,7 @@ def test_a_planner_that_raises_is_a_counted_failure_not_a_crash(monkeypatch):
     result = studies.episodes.run_episode_task(studies.episodes.EpisodeTask(scenario, "ipopt"))
     assert result.row["outcome"] == "planner_error" and result.row["planner_error"]
     assert "solver blew up" in result.row["error"] and result.row["goal_reached"] is False
-    section = worlds_section(group([result]), {"robot": ROBOT_METRICS})
+    section = worlds_section(group([result]))
     assert section["robot"]["methods"]["ipopt"]["metrics"]["planner_error"]["mean"] == 1.0
     assert "planner error" in error_lines(section)[0]
 

@@ -57,8 +57,8 @@ def test_the_robot_network_sees_the_values_of_float_occupancy_and_the_driving_ne
     split = splits["robot"].train
     nlp = RobotWorld().nlp()
     state = nlp.parameters.slice("initial_state")
-    floats = np.stack([occupancy_raster(split._obstacles[split._obstacle_offsets[e]:split._obstacle_offsets[e + 1]],
-                                        split.parameters[i, state], split.spec.raster_spec)
+    floats = np.stack([occupancy_raster(split.episode_scene(e)["obstacles"], split.parameters[i, state],
+                                        split.spec.raster_spec)
                        for i, e in enumerate(split.episodes)])
     np.testing.assert_array_equal(robot.images, floats)  # 0/1 either way
     float_data = TrainingData(floats, robot.measurements, robot.parameters, robot.targets)

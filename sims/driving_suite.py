@@ -1,0 +1,77 @@
+"""The driving world's suite: rule-based driver routes through the training towns, the PID
+tracker, CARLA-style route metrics (paper Table II)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from functools import lru_cache
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+
+from .diagnosis import driving_failure
+from .driver import DriverConfig, RuleBasedDriver
+from .driving import DrivingEnvironment, DrivingEpisode
+from .environment import Environment, EpisodeRecord
+from .metrics import driving_episode_metrics
+from .raster import DRIVING_RASTER, RasterSpec, TownFrame, bev_raster
+from .simulator import Controller
+from .town import Route
+from .trackers import Tracker, VehiclePidTracker
+from .world_suite import DataSpec, SimWorld
+
+
+class DrivingSim(SimWorld):
+    name = "driving"
+    default_raster: ClassVar[RasterSpec] = DRIVING_RASTER
+    animation_view_m = 50.0
+
+    def check_dataset_spec(self, spec: DataSpec) -> None:
+        noisy_driver = spec.driver.acceleration_noise > 0 or spec.driver.steering_noise > 0
+        if spec.perturbation.active and noisy_driver:
+            # The clean expert of the labels would carry the driver's own noise.
+            raise ValueError("DatasetSpec.perturbation: with a perturbation the driver's own noise must be 0 "
+                             "(the perturbation replaces it)")
+
+    def data_episode(self, spec: DataSpec, index: int) -> tuple[Environment, Controller]:
+        driver = RuleBasedDriver(DriverConfig(**{**asdict(spec.driver), "seed": spec.seed * 7919 + index}))
+        return DrivingEnvironment(data_route(spec, index)), driver
+
+    def sample_image(self, spec: DataSpec, episode: int, scene: Mapping[str, np.ndarray], arclength_m: float,
+                     time_s: float, state: np.ndarray) -> np.ndarray:
+        route, vehicle = _route(spec, episode), self.structure().vehicle
+        frame = TownFrame(route.town, route, arclength_m, time_s, state, (vehicle.length, vehicle.width))
+        return bev_raster(frame, spec.raster_spec)
+
+    def expert(self) -> Controller:
+        return RuleBasedDriver(DriverConfig())
+
+    def tracker(self) -> Tracker:
+        return VehiclePidTracker()
+
+    def episode_metrics(self, env: Environment, record: EpisodeRecord) -> dict[str, Any]:
+        metrics = driving_episode_metrics(record)
+        stop_lines = np.array([s_line for s_line, _ in env.route.stop_lines])
+        return {"failure": driving_failure(record, env.route.centreline, stop_lines, env.start_arclength_m),
+                "success": metrics.success, "driving_score": metrics.driving_score,
+                "route_completion_percent": metrics.route_completion_percent,
+                "infraction_penalty_percent": 100.0 * metrics.infraction_penalty, "distance_km": metrics.distance_km,
+                "outside_lane_m": metrics.outside_lane_m, "wrong_lane_m": metrics.wrong_lane_m,
+                "collision": metrics.infractions["collision_layout"] > 0,
+                **{f"{name}_count": count for name, count in metrics.infractions.items()}}
+
+    def failed_episode_metrics(self) -> dict[str, Any]:
+        return {"success": False, "driving_score": 0.0, "route_completion_percent": 0.0,
+                "infraction_penalty_percent": 100.0, "distance_km": 0.0, "outside_lane_m": 0.0, "wrong_lane_m": 0.0}
+
+
+def data_route(spec: DataSpec, index: int) -> DrivingEpisode:
+    """Route ``index`` of a driving data set: the spec's towns in turn, the route seeded from the spec."""
+    return DrivingEpisode(spec.town_family, spec.seed + index % spec.n_towns, spec.seed * 100_003 + index,
+                          spec.route_length_m)
+
+
+@lru_cache(maxsize=64)
+def _route(spec: DataSpec, index: int) -> Route:
+    """The route of a data-set episode, built once per process (a data set redraws many frames of each)."""
+    return data_route(spec, index).route()

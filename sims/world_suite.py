@@ -1,0 +1,74 @@
+"""What a world brings to the simulator layer: one :class:`SimWorld` per world, registered in
+:data:`sims.worlds.SIM_WORLDS` beside ``dcil_opt.WORLDS``.
+
+Data sets, the studies' closed loop and the reports ask a world's suite; they never branch on the
+world's name. A suite builds the expert episodes of a data set, redraws a stored sample's image,
+and gives the closed loop its expert, its tracker and its per-episode metrics.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+
+from dcil_opt import WORLDS, World
+
+from .environment import Environment, EpisodeRecord
+from .raster import RasterSpec
+from .simulator import Controller
+from .trackers import Tracker
+
+# A data set's spec (sims.datasets.DatasetSpec), typed loosely: the data sets import this module.
+DataSpec = Any
+
+
+class SimWorld(ABC):
+    """One world in the simulator layer (stateless; one instance per world is registered)."""
+
+    name: ClassVar[str]
+    default_raster: ClassVar[RasterSpec]  # what the world's environment renders when not told otherwise
+    animation_view_m: ClassVar[float]  # side of an animation's view around the ego, m
+    # Per-episode arrays a data set stores to redraw its samples' images: name -> (name of the
+    # offsets array, width). Stored concatenated over the episodes, with offsets per episode.
+    scene_arrays: ClassVar[Mapping[str, tuple[str, int]]] = {}
+
+    def structure(self) -> World:
+        """The world's NLP structure (``dcil_opt.WORLDS``)."""
+        return WORLDS[self.name]()
+
+    def check_dataset_spec(self, spec: DataSpec) -> None:
+        """Raise ``ValueError`` naming the field when ``spec`` is inconsistent for this world."""
+
+    @abstractmethod
+    def data_episode(self, spec: DataSpec, index: int) -> tuple[Environment, Controller]:
+        """Expert episode ``index`` of a data set: its environment and its (unperturbed) expert,
+        seeded from the spec and the index alone."""
+
+    def episode_scene(self, env: Environment) -> dict[str, np.ndarray]:
+        """The :attr:`scene_arrays` of one finished data-set episode."""
+        return {}
+
+    @abstractmethod
+    def sample_image(self, spec: DataSpec, episode: int, scene: Mapping[str, np.ndarray], arclength_m: float,
+                     time_s: float, state: np.ndarray) -> np.ndarray:
+        """A stored sample's image ``(C, S, S)`` uint8, redrawn at ``spec.raster_spec``: the sample
+        of episode ``episode`` (its :meth:`episode_scene` arrays ``scene``) at ``state``, where the
+        environment had it ``arclength_m`` along its task and ``time_s`` into the episode."""
+
+    @abstractmethod
+    def expert(self) -> Controller:
+        """The closed loop's expert."""
+
+    @abstractmethod
+    def tracker(self) -> Tracker:
+        """What turns a plan into the control of one simulator step."""
+
+    @abstractmethod
+    def episode_metrics(self, env: Environment, record: EpisodeRecord) -> dict[str, Any]:
+        """The world's entries of an episode's result row (its failure label among them)."""
+
+    @abstractmethod
+    def failed_episode_metrics(self) -> dict[str, Any]:
+        """The same entries for an episode that ended in a planner error before it began."""
