@@ -12,7 +12,7 @@ import csv
 import io
 import math
 from dataclasses import dataclass
-from typing import Union
+from typing import Any, Mapping, Union
 
 import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
@@ -28,6 +28,15 @@ class MeanStd:
 
     mean: float
     std: float | None
+
+    @classmethod
+    def of(cls, summary: Mapping[str, Any] | None, scale: float = 1.0) -> "MeanStd | None":
+        """``mean ± std`` of a summary dict (``mean``, ``std``), scaled; None where the mean is
+        undefined, and the std stays undefined (None) over one sample."""
+        if summary is None or summary.get("mean") is None:
+            return None
+        std = summary.get("std")
+        return cls(summary["mean"] * scale, None if std is None else std * scale)
 
 
 @dataclass(frozen=True)

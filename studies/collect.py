@@ -60,29 +60,14 @@ def failure_table(world: str, section: Mapping[str, Any], study: str) -> Table:
     return Table(f"{study}_failures_{world}", caption, ("method", *[label.replace("_", " ") for label in labels]), rows)
 
 
-def per_km(rows: Sequence[Mapping[str, Any]]) -> dict[str, float]:
-    """Infractions per km driven over all of a method's routes (the paper's Table II rates)."""
-    km = sum(r.get("distance_km", 0.0) for r in rows)
-    names = ("collision_layout", "red_light", "blocked", "outside_lane", "wrong_lane")
-    return {f"{name}_per_km": (sum(r.get(f"{name}_count", 0) for r in rows) / km if km > 0 else float("nan"))
-            for name in names}
-
-
-def cell(summary: Mapping[str, Any] | None, scale: float = 1.0) -> MeanStd | None:
-    """``mean ± std`` of a summary, scaled; the std stays undefined (None) over one sample."""
-    if summary is None or summary.get("mean") is None:
-        return None
-    std = summary.get("std")
-    return MeanStd(summary["mean"] * scale, None if std is None else std * scale)
-
-
 def metric_table(name: str, caption: str, section: Mapping[str, Any],
                  columns: Sequence[tuple[str, str, float]]) -> Table:
     """Methods as rows; ``columns`` are ``(header, metric, scale)`` (scale 100 turns a rate into %)."""
     methods = section["methods"]
     rows = []
     for method, entry in methods.items():
-        rows.append((method_label(method), *[cell(entry["metrics"].get(metric), scale) for _, metric, scale in columns]))
+        rows.append((method_label(method), *[MeanStd.of(entry["metrics"].get(metric), scale)
+                                             for _, metric, scale in columns]))
     return Table(name, caption, ("method", *[header for header, _, _ in columns]), tuple(rows))
 
 

@@ -23,6 +23,7 @@ from .collect import (START_METRICS, error_lines, failure_table, group,
                       mean_violation_series, metric_bars, metric_table, worlds_section)
 from .episodes import ALL_METHODS, MODEL_OF, EpisodeResult, EpisodeTask, Scenario, environment, scenario_label
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
+from .worlds import STUDY_WORLDS, study_world
 
 STUDY = "infeasible_start"
 DEFAULT_SEEDS = {"smoke": 1, "default": 1, "paper": 3}
@@ -30,23 +31,8 @@ TRAINED = TRAINED_METHODS
 
 
 def scenarios(profile: str) -> list[Scenario]:
-    """The infeasible starts of a profile (the same for every method)."""
-    if profile == "smoke":
-        return [Scenario("robot", 0, margin_depth_m=0.05, time_limit_s=1.5),
-                Scenario("driving", 0, route_length_m=40.0, lateral_offset_m=4.0, time_limit_s=1.0)]
-    robot_episodes, depths, robot_time = (6, (0.03, 0.06, 0.09), 15.0) if profile == "default" else (
-        76, (0.03, 0.06, 0.09), 40.0)
-    robot = [Scenario("robot", i, margin_depth_m=depths[i % len(depths)], time_limit_s=robot_time)
-             for i in range(robot_episodes)]
-    if profile == "default":
-        starts = [(0, 1.0, 0.0), (0, 2.0, 0.0), (0, 3.0, 0.0), (0, 4.0, 0.0), (1, 2.5, 0.3), (1, 4.0, -0.3)]
-        driving_time, route = 8.0, 60.0
-    else:
-        starts = [(r, lat, yaw) for r in range(25) for lat in (1.0, 2.0, 3.0, 4.0) for yaw in (-0.3, 0.0, 0.3)]
-        driving_time, route = 12.0, 100.0
-    driving = [Scenario("driving", r, route_length_m=route, lateral_offset_m=lat, heading_offset_rad=yaw,
-                        time_limit_s=driving_time) for r, lat, yaw in starts]
-    return robot + driving
+    """The infeasible starts of a profile, every world's (the same for every method)."""
+    return [scenario for suite in STUDY_WORLDS.values() for scenario in suite.infeasible_starts(profile)]
 
 
 def run(run: StudyRun) -> list[str]:
@@ -92,7 +78,7 @@ def run(run: StudyRun) -> list[str]:
         "worst footprint circle reaches over the lane boundaries; robot: depth inside the safety margin.")
     report.add_figure("success_vs_offset", line_plot(
         [(world, _success_vs_offset(world, grouped[world])) for world in section],
-        [{"robot": "depth inside the safety margin [m]", "driving": "lateral offset [m]"}[w] for w in section],
+        [study_world(world).start_offset_label for world in section],
         "recovery rate [%]", ylim=(-5, 105)),
         "Recovery rate against how far outside the feasible set the start is.")
     write_outputs(run, result, config, report)
@@ -104,10 +90,7 @@ def _table(world: str, section) -> Table:
                ("recovered [%]", "recovered", 100.0), ("t recover [s]", "time_to_recover_s", 1.0),
                ("max viol. [m]", "max_violation_m", 1.0), ("int. viol. [m s]", "integrated_violation_m_s", 1.0),
                ("collision [%]", "collision", 100.0)]
-    if world == "driving":
-        columns.append(("route compl. [%]", "route_completion_percent", 1.0))
-    else:
-        columns.append(("goal [%]", "goal_reached", 100.0))
+    columns.append(study_world(world).task_column)
     return metric_table(f"infeasible_start_{world}",
                         f"Infeasible starts, {world} world: first-step solver failures (any failed status) and "
                         "infeasible reports, recovery, violation and task metrics, mean ± std over starts "
@@ -116,11 +99,9 @@ def _table(world: str, section) -> Table:
 
 
 def _robustness_caption(world: str) -> str:
-    what = ("the car spawned on the opposite lane" if world == "driving"
-            else "the robot spawned inside an obstacle's safety margin (grey: obstacles, dotted: margins)")
-    return (f"Robustness ({world}): {what}. Left: t = 0 s, with the first plan (dashed) and the footprint "
-            "circles; right: when the method recovered (or at the end), with the executed path (solid) and the "
-            "plan of that moment. One row per method.")
+    return (f"Robustness ({world}): {study_world(world).robustness_caption}. Left: t = 0 s, with the first plan "
+            "(dashed) and the footprint circles; right: when the method recovered (or at the end), with the "
+            "executed path (solid) and the plan of that moment. One row per method.")
 
 
 FIGURE_METHODS = ("ipopt", "ipopt-soft", "dcil")
@@ -129,9 +110,8 @@ FIGURE_METHODS = ("ipopt", "ipopt-soft", "dcil")
 def _robustness_figure(world: str, by_method, starts: Sequence[Scenario]):
     """Paper-style panels for the start with the largest offset: t = 0 and after recovery."""
     candidates = [s for s in starts if s.world == world]
-    key = (lambda s: (abs(s.lateral_offset_m), -abs(s.heading_offset_rad))) if world == "driving" else (
-        lambda s: s.margin_depth_m)
-    scenario = max(candidates, key=key)
+    # The start farthest outside; of equally far ones, the least turned.
+    scenario = max(candidates, key=lambda s: (study_world(world).start_offset(s), -abs(s.heading_offset_rad)))
     env = environment(scenario)
     panels = []
     for method in [m for m in FIGURE_METHODS if m in by_method]:
@@ -147,38 +127,18 @@ def _panels(world: str, env, method: str, result: EpisodeResult) -> list[Traject
     moments = [(0, trace.first_plan, "t = 0 s"),
                (index, trace.recovery_plan, f"t = {index * 0.1:.1f} s" + (" (recovered)" if trace.recovery_index
                                                                            is not None else " (end)"))]
-    panels = []
+    panels, suite = [], study_world(world)
     for k, plan, title in moments:
         state = trace.states[k]
         paths = [Path2D(trace.states[:k + 1, :2], "executed", method, "-", 1.4)] if k else []
         if plan is not None:
             paths.append(Path2D(np.asarray(plan)[:, :2], "planned", method, "--", 1.0))
         centres, radius = env.world.footprint.centre_points(state), env.world.footprint.radius
-        # The robot moves about 1 m in the first seconds (0.2 m/s^2): a tighter view than the car's.
-        window = _window(trace.states[:k + 1, :2], plan, state, margin=2.5 if world == "robot" else 6.0)
-        if world == "driving":
-            route = env.route
-            from sims.town import offset_polyline
-
-            half = env.town.config.lane_width_m / 2
-            boundaries = [route.right_boundary(), route.left_boundary(),
-                          offset_polyline(route.centreline, 3 * half)]
-            panels.append(TrajectoryPanel(f"{method_label(method)}, {title}", boundaries=boundaries,
-                                          footprints=[(centres, radius, method)], paths=paths, window=window))
-        else:
-            obstacles = env.episode.obstacles
-            margins = obstacles.copy()
-            margins[:, 2] += env.world.obstacle_margin + env.world.robot_radius
-            paths += [Path2D(_circle(o), "safety distance" if i == 0 else "_safety distance", None, ":", 0.6)
-                      for i, o in enumerate(margins)]
-            panels.append(TrajectoryPanel(f"{method_label(method)}, {title}", obstacles=obstacles,
-                                          footprints=[(centres, radius, method)], paths=paths, window=window))
+        window = _window(trace.states[:k + 1, :2], plan, state, margin=suite.view_margin_m)
+        scene = suite.panel_scene(env)
+        panels.append(TrajectoryPanel(f"{method_label(method)}, {title}", footprints=[(centres, radius, method)],
+                                      paths=paths + scene.pop("paths", []), window=window, **scene))
     return panels
-
-
-def _circle(obstacle: np.ndarray) -> np.ndarray:
-    angle = np.linspace(0, 2 * np.pi, 60)
-    return np.c_[obstacle[0] + obstacle[2] * np.cos(angle), obstacle[1] + obstacle[2] * np.sin(angle)]
 
 
 def _window(executed: np.ndarray, plan, state: np.ndarray, margin: float = 6.0):
@@ -189,8 +149,7 @@ def _window(executed: np.ndarray, plan, state: np.ndarray, margin: float = 6.0):
 
 
 def _success_vs_offset(world: str, by_method) -> list[Series]:
-    offset = (lambda row: abs(row["scenario"]["lateral_offset_m"])) if world == "driving" else (
-        lambda row: row["scenario"]["margin_depth_m"])
+    offset = lambda row: study_world(world).start_offset(Scenario(**row["scenario"]))  # noqa: E731
     series = []
     for method, results in by_method.items():
         values: dict[float, list[float]] = {}

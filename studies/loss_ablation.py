@@ -21,14 +21,18 @@ from .closed_loop import closed_loop_scenarios, episode_tasks
 from .collect import error_lines, group, metric_table, worlds_section
 from .results import paired_difference
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
+from .worlds import study_world
 
 STUDY = "loss_ablation"
 DEFAULT_SEEDS = {"smoke": 1, "default": 2, "paper": 5}
 METHODS = ("sl", "dcil")
 NORMS = ("unsquared", "squared")
-# The metric each world's paired difference is taken on (and the others reported beside it).
-KEY_METRICS = {"robot": ("goal_reached", "collision", "kcv_percent", "duration_s"),
-               "driving": ("driving_score", "route_completion_percent", "success", "collision")}
+RATE_METRICS = ("goal_reached", "collision", "success")  # booleans: reported in %
+
+
+def _key_metrics(world: str) -> tuple[str, ...]:
+    """The metrics each world's paired difference is taken on, its headline first (the world's suite's)."""
+    return tuple(metric for _, metric in study_world(world).key_metrics)
 
 
 def run(run: StudyRun) -> list[str]:
@@ -49,8 +53,8 @@ def run(run: StudyRun) -> list[str]:
     result = document(run, section, config, {"squared_minus_unsquared": comparisons, "training_curves": curves})
     report = Report("Soft-loss norm: unsquared vs squared", title_facts(result))
     for world in section:
-        columns = [(name, metric, 100.0 if metric in ("goal_reached", "collision", "success") else 1.0)
-                   for name, metric in zip(_headers(world), KEY_METRICS[world])]
+        columns = [(name, metric, 100.0 if metric in RATE_METRICS else 1.0)
+                   for name, metric in study_world(world).key_metrics]
         report.add_table(metric_table(f"loss_ablation_{world}", f"Loss ablation, {world} world: closed-loop metrics "
                                       "per method and norm, mean ± std over episodes and seeds.", section[world],
                                       columns))
@@ -64,9 +68,7 @@ def run(run: StudyRun) -> list[str]:
 
 
 def _headers(world: str) -> tuple[str, ...]:
-    if world == "robot":
-        return ("GRR [%]", "CR [%]", "KCV [%]", "time [s]")
-    return ("DS [%]", "RC [%]", "success [%]", "collision [%]")
+    return tuple(header for header, _ in study_world(world).key_metrics)
 
 
 def paired_comparisons(section) -> dict:
@@ -83,7 +85,7 @@ def paired_comparisons(section) -> dict:
             comparisons[world][method] = {
                 metric: paired_difference([rows["squared"][k].get(metric) for k in keys],
                                           [rows["unsquared"][k].get(metric) for k in keys])
-                for metric in KEY_METRICS[world]}
+                for metric in _key_metrics(world)}
     return comparisons
 
 
@@ -95,12 +97,12 @@ def difference_table(world: str, comparison) -> Table:
     rows = []
     for method, metrics in comparison.items():
         cells: list = [method_label(method)]
-        for metric in KEY_METRICS[world]:
+        for metric in _key_metrics(world):
             d = metrics[metric]
-            scale = 100.0 if metric in ("goal_reached", "collision", "success") else 1.0
+            scale = 100.0 if metric in RATE_METRICS else 1.0
             cells.append(None if d["mean"] is None else
                          Interval(d["mean"] * scale, _scaled(d["ci95_low"], scale), _scaled(d["ci95_high"], scale)))
-        cells.append(metrics[KEY_METRICS[world][0]]["n"])
+        cells.append(metrics[_key_metrics(world)[0]]["n"])
         rows.append(tuple(cells))
     return Table(f"loss_ablation_{world}_difference",
                  f"Paired difference squared - unsquared, {world} world (same seed and episode): mean and 95 % "
@@ -138,7 +140,7 @@ def _curve_figure(curves):
 def _summary(comparisons) -> list[str]:
     lines = ["squared - unsquared (mean [95 % CI], paired by seed and episode):"]
     for world, methods in comparisons.items():
-        metric = KEY_METRICS[world][0]
+        metric = _key_metrics(world)[0]
         for method, metrics in methods.items():
             d = metrics[metric]
             if d["mean"] is None:

@@ -58,15 +58,26 @@ def image_instance(side: int) -> dict[str, Any]:
             "measurement": [0.0, 0.0, 8.0, 0.0]}
 
 
-def unchecked_instance(data: dict[str, Any]) -> ProblemInstance:
-    """The instance of ``data`` built through the world constructors, which apply no size limit."""
-    obstacles = np.array(data.get("obstacles", []), float).reshape(-1, 3)
-    if data["world"] == "robot":
-        world = RobotWorld(horizon=data["horizon"], n_obstacles=max(3, len(obstacles)))
-        return world.instance(data["state"], data["goal"], obstacles)
+def _robot_unchecked(data: dict[str, Any], obstacles: np.ndarray) -> ProblemInstance:
+    world = RobotWorld(horizon=data["horizon"], n_obstacles=max(3, len(obstacles)))
+    return world.instance(data["state"], data["goal"], obstacles)
+
+
+def _driving_unchecked(data: dict[str, Any], obstacles: np.ndarray) -> ProblemInstance:
     left, right = np.array(data["lane_left"]), np.array(data["lane_right"])
     world = DrivingWorld(horizon=data["horizon"], n_segments=max(10, len(left) - 1), n_obstacles=len(obstacles))
     return world.instance(data["state"], left, right, obstacles=obstacles)
+
+
+# The limits swept here are the built-in worlds' own (dcil_opt.limits), on their instance schemas.
+UNCHECKED_BUILDERS: dict[str, Callable[[dict[str, Any], np.ndarray], ProblemInstance]] = {
+    "robot": _robot_unchecked, "driving": _driving_unchecked}
+
+
+def unchecked_instance(data: dict[str, Any]) -> ProblemInstance:
+    """The instance of ``data`` built through the world constructors, which apply no size limit."""
+    obstacles = np.array(data.get("obstacles", []), float).reshape(-1, 3)
+    return UNCHECKED_BUILDERS[data["world"]](data, obstacles)
 
 
 def refusal_s(data: dict[str, Any]) -> float | None:

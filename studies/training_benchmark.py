@@ -38,16 +38,15 @@ TARGET = 0.8  # DCIL samples/s over IL's, one core
 
 def benchmark_data(world: str, samples: int, cache: Path, seed: int = 0, image_px: int | None = None) -> TrainingData:
     """``samples`` training samples of ``world``: smoke labels, random images of ``image_px`` pixels
-    a side (None: the default profile's size)."""
+    a side (None: the default profile's size), uniform over the world's image values."""
     splits = build_dataset(training_setup(world, "dcil", "smoke", seed).dataset, cache)
     source = splits.train
     index = np.arange(samples) % len(source)
     size = image_px if image_px is not None else training_setup(world, "dcil", "default").dataset.raster_spec.size_px
     rng = np.random.default_rng(seed)
-    if world == "robot":  # occupancy 0/1, about a fifth occupied
-        images = (rng.random((samples, 1, size, size)) < 0.2).astype(np.uint8)
-    else:
-        images = rng.integers(0, 256, (samples, 3, size, size), dtype=np.uint8)
+    structure = world_of(world)  # uniform over the world's image values (occupancy 0/1, RGB 0-255)
+    low, high = structure.image_value_range
+    images = rng.integers(int(low), int(high) + 1, (samples, structure.image_channels, size, size), dtype=np.uint8)
     return TrainingData(images, source.measurements[index], source.parameters[index], source.targets[index])
 
 

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Mapping, Sequence
 
 from dcil_opt.losses import SoftLossConfig
+from reports import Table
 from sims.environment import Environment
 from sims.raster import RasterSpec
 from sims.world_suite import SimWorld
@@ -30,6 +31,11 @@ class ProfileSizes:
     epochs: int
 
 
+def mean_line(summary: Mapping[str, Any], scale: float = 1.0) -> str:
+    """A summary's mean for the printed summaries (n/a where undefined)."""
+    return "   n/a" if summary["mean"] is None else f"{summary['mean'] * scale:6.1f}"
+
+
 class StudyWorld(ABC):
     """One world in the studies (stateless; one instance per world is registered)."""
 
@@ -41,6 +47,19 @@ class StudyWorld(ABC):
     metrics: ClassVar[tuple[str, ...]]
     rate: ClassVar[str]
     score: ClassVar[str]
+    # The loss ablation's paired metrics, (table header, metric), the first one its headline.
+    key_metrics: ClassVar[tuple[tuple[str, str], ...]]
+    # The infeasible starts' task column (header, metric, scale), how far outside the feasible set a
+    # start is (its axis label), and what the robustness figure shows.
+    task_column: ClassVar[tuple[str, str, float]]
+    start_offset_label: ClassVar[str]
+    robustness_caption: ClassVar[str]
+    view_margin_m: ClassVar[float]  # space around a trajectory panel's paths
+    # The closed-loop study's bar chart: (panel title, metric, scale).
+    headline: ClassVar[tuple[str, str, float]]
+    # Closed-loop metrics taken as % of the expert's on the same episode: name -> metric (the
+    # robot's Time: its duration).
+    expert_relative: ClassVar[dict[str, str]] = {}
 
     @property
     def sim(self) -> SimWorld:
@@ -65,6 +84,36 @@ class StudyWorld(ABC):
     @abstractmethod
     def scenario_label(self, scenario: Scenario) -> str:
         """The episode id of ``scenario`` in results."""
+
+    @abstractmethod
+    def closed_loop_scenarios(self, profile: str) -> list[Scenario]:
+        """The closed-loop study's (feasible) starts of this world at ``profile``."""
+
+    @abstractmethod
+    def infeasible_starts(self, profile: str) -> list[Scenario]:
+        """The infeasible-start study's starts of this world at ``profile``."""
+
+    @abstractmethod
+    def start_offset(self, scenario: Scenario) -> float:
+        """How far outside the feasible set ``scenario`` starts (units of :attr:`start_offset_label`)."""
+
+    @abstractmethod
+    def panel_scene(self, env: Environment) -> dict[str, Any]:
+        """What a trajectory panel draws of ``env`` besides the ego: ``boundaries`` (polylines),
+        ``obstacles`` ((n, 3) discs) and ``paths`` (``reports.Path2D``), as keyword arguments of
+        ``reports.TrajectoryPanel``."""
+
+    def aggregate(self, rows: Sequence[Mapping[str, Any]]) -> dict[str, float] | None:
+        """Rates over all of a method's episodes together (e.g. infractions per km), or None."""
+        return None
+
+    @abstractmethod
+    def closed_loop_table(self, section: Mapping[str, Any]) -> Table:
+        """The closed-loop study's table of this world (paper Table I or II) from its results section."""
+
+    @abstractmethod
+    def summary_lines(self, section: Mapping[str, Any]) -> list[str]:
+        """The closed-loop study's printed summary of this world."""
 
     @abstractmethod
     def test_scenario(self, index: int, time_limit_s: float | None = None,

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Mapping, Sequence
 
 from dcil_opt.losses import SoftLossConfig
+from reports import MeanStd, Table, method_label
 from sims.driving import DrivingEnvironment, DrivingEpisode
 from sims.environment import Environment
 from sims.raster import RasterSpec
+from sims.town import offset_polyline
 
 from ..scenario import Scenario
-from .base import ProfileSizes, StudyWorld
+from .base import ProfileSizes, StudyWorld, mean_line
 
 
 class DrivingStudy(StudyWorld):
@@ -27,6 +29,13 @@ class DrivingStudy(StudyWorld):
     metrics = ("success", "driving_score", "route_completion_percent", "infraction_penalty_percent",
                "collision", "distance_km", "planner_error")
     rate, score = "success", "driving_score"
+    key_metrics = (("DS [%]", "driving_score"), ("RC [%]", "route_completion_percent"), ("success [%]", "success"),
+                   ("collision [%]", "collision"))
+    task_column = ("route compl. [%]", "route_completion_percent", 1.0)
+    start_offset_label = "lateral offset [m]"
+    robustness_caption = "the car spawned on the opposite lane"
+    view_margin_m = 6.0
+    headline = ("driving: driving score", "driving_score", 1.0)
 
     def raster(self, size_px: int) -> RasterSpec:
         # The paper's 38.4 m field of view, the ego 40/192 of the side above the bottom edge.
@@ -46,6 +55,59 @@ class DrivingStudy(StudyWorld):
                                  scenario.lateral_offset_m, scenario.heading_offset_rad, scenario.start_speed)
         return DrivingEnvironment(episode)
 
+    def closed_loop_scenarios(self, profile: str) -> list[Scenario]:
+        # About twice the expert's time (15-31 s per 100 m, with the lights): a stuck car ends by
+        # timeout instead of idling through the world's own blocked window (45 s).
+        if profile == "smoke":
+            return [Scenario("driving", 0, route_length_m=30.0, time_limit_s=1.5)]
+        routes, length, limit = (4, 80.0, 35.0) if profile == "default" else (25, 300.0, None)
+        return [Scenario("driving", r, town_seed=r % 2, route_length_m=length, time_limit_s=limit)
+                for r in range(routes)]
+
+    def infeasible_starts(self, profile: str) -> list[Scenario]:
+        if profile == "smoke":
+            return [Scenario("driving", 0, route_length_m=40.0, lateral_offset_m=4.0, time_limit_s=1.0)]
+        if profile == "default":
+            starts = [(0, 1.0, 0.0), (0, 2.0, 0.0), (0, 3.0, 0.0), (0, 4.0, 0.0), (1, 2.5, 0.3), (1, 4.0, -0.3)]
+            limit, route = 8.0, 60.0
+        else:
+            starts = [(r, lat, yaw) for r in range(25) for lat in (1.0, 2.0, 3.0, 4.0) for yaw in (-0.3, 0.0, 0.3)]
+            limit, route = 12.0, 100.0
+        return [Scenario("driving", r, route_length_m=route, lateral_offset_m=lat, heading_offset_rad=yaw,
+                         time_limit_s=limit) for r, lat, yaw in starts]
+
+    def start_offset(self, scenario: Scenario) -> float:
+        return abs(scenario.lateral_offset_m)
+
+    def panel_scene(self, env: Environment) -> dict[str, Any]:
+        route, half = env.route, env.town.config.lane_width_m / 2
+        return {"boundaries": [route.right_boundary(), route.left_boundary(),
+                               offset_polyline(route.centreline, 3 * half)]}
+
+    def aggregate(self, rows: Sequence[Mapping[str, Any]]) -> dict[str, float]:
+        return per_km(rows)
+
+    def closed_loop_table(self, section: Mapping[str, Any]) -> Table:
+        rows = []
+        for method, entry in section["methods"].items():
+            m, rates = entry["metrics"], entry.get("aggregate") or per_km(entry["episodes"])
+            rows.append((method_label(method), MeanStd.of(m["success"], 100.0), MeanStd.of(m["driving_score"]),
+                         MeanStd.of(m["route_completion_percent"]), MeanStd.of(m["infraction_penalty_percent"]),
+                         *[rates[f"{name}_per_km"] for name in INFRACTIONS]))
+        return Table("table2_driving", "Closed loop, driving world on the unseen test town (paper Table II): success, "
+                     "driving score, route completion, infraction penalty (%, ↑; mean ± std over routes and seeds) "
+                     "and infractions per km driven (↓).",
+                     ("method", "success [%]", "DS [%]", "RC [%]", "IP [%]", "coll. [/km]", "red [/km]",
+                      "blocked [/km]", "outside [/km]", "wrong [/km]"), tuple(rows))
+
+    def summary_lines(self, section: Mapping[str, Any]) -> list[str]:
+        lines = ["driving: method  success  DS  RC"]
+        for method, entry in section["methods"].items():
+            m = entry["metrics"]
+            lines.append(f"  {method:<16} {mean_line(m['success'], 100)} {mean_line(m['driving_score'])} "
+                         f"{mean_line(m['route_completion_percent'])}")
+        return lines
+
     def scenario_label(self, scenario: Scenario) -> str:
         return (f"driving-test{scenario.town_seed}-route{scenario.seed}-lat{scenario.lateral_offset_m:+.1f}"
                 f"-yaw{scenario.heading_offset_rad:+.2f}")
@@ -53,3 +115,13 @@ class DrivingStudy(StudyWorld):
     def test_scenario(self, index: int, time_limit_s: float | None = None, length_m: float | None = None) -> Scenario:
         return Scenario("driving", index, town_seed=index % 2, route_length_m=200.0 if length_m is None else length_m,
                         time_limit_s=time_limit_s)
+
+
+INFRACTIONS = ("collision_layout", "red_light", "blocked", "outside_lane", "wrong_lane")  # Table II's order
+
+
+def per_km(rows: Sequence[Mapping[str, Any]]) -> dict[str, float]:
+    """Infractions per km driven over all of a method's routes (the paper's Table II rates)."""
+    km = sum(r.get("distance_km", 0.0) for r in rows)
+    return {f"{name}_per_km": (sum(r.get(f"{name}_count", 0) for r in rows) / km if km > 0 else float("nan"))
+            for name in INFRACTIONS}

@@ -3,18 +3,19 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
 from dcil_opt.losses import SoftLossConfig
+from reports import MeanStd, Path2D, Table, method_label
 from sims import RobotEnvironment, generate_robot_episode
 from sims.environment import Environment
 from sims.raster import RasterSpec
 from sims.robot import RobotEpisode, RobotEpisodeConfig
 
 from ..scenario import Scenario
-from .base import ProfileSizes, StudyWorld
+from .base import ProfileSizes, StudyWorld, mean_line
 
 TEST_SEED_OFFSET = 900_000  # robot test episodes never share a seed with the data sets' episodes
 
@@ -41,6 +42,14 @@ class RobotStudy(StudyWorld):
                                                 "paper": ProfileSizes(838, 1, 128, 100)}
     metrics = ("goal_reached", "collision", "duration_s", "kcv_count", "kcv_percent", "planner_error")
     rate, score = "goal_reached", "duration_s"
+    key_metrics = (("GRR [%]", "goal_reached"), ("CR [%]", "collision"), ("KCV [%]", "kcv_percent"),
+                   ("time [s]", "duration_s"))
+    task_column = ("goal [%]", "goal_reached", 100.0)
+    start_offset_label = "depth inside the safety margin [m]"
+    robustness_caption = "the robot spawned inside an obstacle's safety margin (grey: obstacles, dotted: margins)"
+    view_margin_m = 2.5  # the robot moves about 1 m in the first seconds (0.2 m/s^2)
+    expert_relative: ClassVar[dict[str, str]] = {"time_percent_of_expert": "duration_s"}
+    headline = ("robot: goal reaching rate", "goal_reached", 100.0)
 
     def raster(self, size_px: int) -> RasterSpec:
         return RasterSpec(size_px=size_px, px_per_m=size_px / 12.8)  # the paper's 12.8 m robot-centred
@@ -60,11 +69,62 @@ class RobotStudy(StudyWorld):
             episode = _with_margin_obstacle(episode, scenario.margin_depth_m)
         return RobotEnvironment(episode)
 
+    def closed_loop_scenarios(self, profile: str) -> list[Scenario]:
+        # About twice the expert's time (26 s on average): a stuck method ends by timeout instead
+        # of idling through the world's own blocked window (20 s).
+        if profile == "smoke":
+            return [Scenario("robot", 0, time_limit_s=2.0)]
+        count, limit = (30, 50.0) if profile == "default" else (76, 90.0)
+        return [Scenario("robot", i, time_limit_s=limit) for i in range(count)]
+
+    def infeasible_starts(self, profile: str) -> list[Scenario]:
+        if profile == "smoke":
+            return [Scenario("robot", 0, margin_depth_m=0.05, time_limit_s=1.5)]
+        count, depths, limit = (6, (0.03, 0.06, 0.09), 15.0) if profile == "default" else (76, (0.03, 0.06, 0.09), 40.0)
+        return [Scenario("robot", i, margin_depth_m=depths[i % len(depths)], time_limit_s=limit) for i in range(count)]
+
+    def start_offset(self, scenario: Scenario) -> float:
+        return scenario.margin_depth_m
+
+    def panel_scene(self, env: Environment) -> dict[str, Any]:
+        obstacles = env.episode.obstacles
+        margins = obstacles.copy()
+        margins[:, 2] += env.world.obstacle_margin + env.world.robot_radius
+        paths = [Path2D(_circle(o), "safety distance" if i == 0 else "_safety distance", None, ":", 0.6)
+                 for i, o in enumerate(margins)]
+        return {"obstacles": obstacles, "paths": paths}
+
+    def closed_loop_table(self, section: Mapping[str, Any]) -> Table:
+        rows = []
+        for method, entry in section["methods"].items():
+            m = entry["metrics"]
+            kcv = m["kcv_percent"]["mean"]
+            count = sum(row.get("kcv_count", 0) for row in entry["episodes"])
+            rows.append((method_label(method), MeanStd.of(m["goal_reached"], 100.0), MeanStd.of(m["collision"], 100.0),
+                         MeanStd.of(m["time_percent_of_expert"]), "–" if kcv is None else f"{kcv:.2f} ({count})"))
+        return Table("table1_robot", "Closed loop, robot world (paper Table I): GRR ↑, CR ↓, Time (% of the expert's "
+                     "time on the episodes both finished) ↓, KCV (% of checks, tolerance 1e-4; total count) ↓. Mean "
+                     "± std over episodes and seeds.", ("method", "GRR [%]", "CR [%]", "Time [%]", "KCV [% (#)]"),
+                     tuple(rows))
+
+    def summary_lines(self, section: Mapping[str, Any]) -> list[str]:
+        lines = ["robot: method  GRR  CR  Time  KCV%"]
+        for method, entry in section["methods"].items():
+            m = entry["metrics"]
+            lines.append(f"  {method:<16} {mean_line(m['goal_reached'], 100)} {mean_line(m['collision'], 100)} "
+                         f"{mean_line(m['time_percent_of_expert'])} {mean_line(m['kcv_percent'])}")
+        return lines
+
     def scenario_label(self, scenario: Scenario) -> str:
         return f"robot-{scenario.seed}" + (f"-margin{scenario.margin_depth_m:.2f}" if scenario.margin_depth_m else "")
 
     def test_scenario(self, index: int, time_limit_s: float | None = None, length_m: float | None = None) -> Scenario:
         return Scenario("robot", index, time_limit_s=time_limit_s)
+
+
+def _circle(disc: np.ndarray) -> np.ndarray:
+    angle = np.linspace(0, 2 * np.pi, 60)
+    return np.c_[disc[0] + disc[2] * np.cos(angle), disc[1] + disc[2] * np.sin(angle)]
 
 
 def _with_margin_obstacle(episode: RobotEpisode, depth: float) -> RobotEpisode:
