@@ -72,7 +72,11 @@ class DatasetSpec:
         return self.raster or SIM_WORLDS[self.world].default_raster
 
     def key(self) -> str:
-        text = json.dumps({"format": FORMAT_VERSION, "spec": asdict(self)}, sort_keys=True, default=str)
+        content = {"format": FORMAT_VERSION, "spec": asdict(self)}
+        extras = SIM_WORLDS[self.world].dataset_key_extras(self)
+        if extras:  # e.g. the driving towns' layout parameters
+            content["world"] = extras
+        text = json.dumps(content, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 

@@ -16,7 +16,7 @@ from .environment import Environment, EpisodeRecord
 from .metrics import driving_episode_metrics
 from .raster import DRIVING_RASTER, RasterSpec, TownFrame, bev_raster
 from .simulator import Controller
-from .town import Route
+from .town import TOWN_FAMILIES, Route
 from .trackers import Tracker, VehiclePidTracker
 from .world_suite import DataSpec, SimWorld
 
@@ -32,6 +32,10 @@ class DrivingSim(SimWorld):
             # The clean expert of the labels would carry the driver's own noise.
             raise ValueError("DatasetSpec.perturbation: with a perturbation the driver's own noise must be 0 "
                              "(the perturbation replaces it)")
+
+    def dataset_key_extras(self, spec: DataSpec) -> dict[str, Any]:
+        # The spec names its town family; the family's layout parameters make the towns.
+        return {"town_family": asdict(TOWN_FAMILIES[spec.town_family])}
 
     def data_episode(self, spec: DataSpec, index: int) -> tuple[Environment, Controller]:
         driver = RuleBasedDriver(DriverConfig(**{**asdict(spec.driver), "seed": spec.seed * 7919 + index}))

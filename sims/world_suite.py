@@ -41,6 +41,11 @@ class SimWorld(ABC):
     def check_dataset_spec(self, spec: DataSpec) -> None:
         """Raise ``ValueError`` naming the field when ``spec`` is inconsistent for this world."""
 
+    def dataset_key_extras(self, spec: DataSpec) -> dict[str, Any]:
+        """What else determines this world's data sets besides the spec's fields (hashed into the
+        cache key, so that changing it never reuses an old data set)."""
+        return {}
+
     @abstractmethod
     def data_episode(self, spec: DataSpec, index: int) -> tuple[Environment, Controller]:
         """Expert episode ``index`` of a data set: its environment and its (unperturbed) expert,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -10,6 +12,7 @@ from gymnasium.utils.env_checker import check_env
 import sims
 from dcil_opt import DrivingWorld, RobotWorld
 from sims.datasets import DatasetSpec, build_dataset, split_episodes
+from sims.town import TOWN_FAMILIES
 
 SMOKE = {"robot": DatasetSpec("robot", n_episodes=4, seed=1, sample_every=3),
          "driving": DatasetSpec("driving", n_episodes=3, seed=1, sample_every=3, route_length_m=60.0)}
@@ -52,6 +55,15 @@ def test_the_key_changes_with_anything_that_makes_the_data():
     assert DatasetSpec("robot", n_episodes=4, seed=1, sample_every=3).key() == base.key()
     assert DatasetSpec("robot", n_episodes=4, seed=2, sample_every=3).key() != base.key()
     assert DatasetSpec("robot", n_episodes=5, seed=1, sample_every=3).key() != base.key()
+
+
+def test_the_driving_key_covers_the_town_family_layout(monkeypatch):
+    # The spec only names its town family: a change to the family's parameters must not reuse old data.
+    spec = DatasetSpec("driving", n_episodes=3)
+    before = spec.key()
+    curved = dataclasses.replace(TOWN_FAMILIES["train"], curve_amplitude_m=(0.0, 6.0))
+    monkeypatch.setitem(TOWN_FAMILIES, "train", curved)
+    assert spec.key() != before
 
 
 def test_split_is_83_8_8_by_episode():
