@@ -55,6 +55,8 @@ class StudyWorld(ABC):
     start_offset_label: ClassVar[str]
     robustness_caption: ClassVar[str]
     view_margin_m: ClassVar[float]  # space around a trajectory panel's paths
+    # The closed-loop study's printed summary, (header, metric, scale) per column.
+    summary_columns: ClassVar[tuple[tuple[str, str, float], ...]]
     # The closed-loop study's bar chart: (panel title, metric, scale).
     headline: ClassVar[tuple[str, str, float]]
     # Closed-loop metrics taken as % of the expert's on the same episode: name -> metric (the
@@ -111,9 +113,13 @@ class StudyWorld(ABC):
     def closed_loop_table(self, section: Mapping[str, Any]) -> Table:
         """The closed-loop study's table of this world (paper Table I or II) from its results section."""
 
-    @abstractmethod
     def summary_lines(self, section: Mapping[str, Any]) -> list[str]:
-        """The closed-loop study's printed summary of this world."""
+        """The closed-loop study's printed summary of this world: :attr:`summary_columns` per method."""
+        lines = [f"{self.name}: method  " + "  ".join(header for header, _, _ in self.summary_columns)]
+        for method, entry in section["methods"].items():
+            values = " ".join(mean_line(entry["metrics"][metric], scale) for _, metric, scale in self.summary_columns)
+            lines.append(f"  {method:<16} {values}")
+        return lines
 
     @abstractmethod
     def test_scenario(self, index: int, time_limit_s: float | None = None,

@@ -12,7 +12,7 @@ from sims.raster import RasterSpec
 from sims.town import offset_polyline
 
 from ..scenario import Scenario
-from .base import ProfileSizes, StudyWorld, mean_line
+from .base import ProfileSizes, StudyWorld
 
 
 class DrivingStudy(StudyWorld):
@@ -36,6 +36,7 @@ class DrivingStudy(StudyWorld):
     robustness_caption = "the car spawned on the opposite lane"
     view_margin_m = 6.0
     headline = ("driving: driving score", "driving_score", 1.0)
+    summary_columns = (("success", "success", 100.0), ("DS", "driving_score", 1.0), ("RC", "route_completion_percent", 1.0))
 
     def raster(self, size_px: int) -> RasterSpec:
         # The paper's 38.4 m field of view, the ego 40/192 of the side above the bottom edge.
@@ -99,14 +100,6 @@ class DrivingStudy(StudyWorld):
                      "and infractions per km driven (↓).",
                      ("method", "success [%]", "DS [%]", "RC [%]", "IP [%]", "coll. [/km]", "red [/km]",
                       "blocked [/km]", "outside [/km]", "wrong [/km]"), tuple(rows))
-
-    def summary_lines(self, section: Mapping[str, Any]) -> list[str]:
-        lines = ["driving: method  success  DS  RC"]
-        for method, entry in section["methods"].items():
-            m = entry["metrics"]
-            lines.append(f"  {method:<16} {mean_line(m['success'], 100)} {mean_line(m['driving_score'])} "
-                         f"{mean_line(m['route_completion_percent'])}")
-        return lines
 
     def scenario_label(self, scenario: Scenario) -> str:
         return (f"driving-test{scenario.town_seed}-route{scenario.seed}-lat{scenario.lateral_offset_m:+.1f}"

@@ -15,7 +15,7 @@ from sims.raster import RasterSpec
 from sims.robot import RobotEpisode, RobotEpisodeConfig
 
 from ..scenario import Scenario
-from .base import ProfileSizes, StudyWorld, mean_line
+from .base import ProfileSizes, StudyWorld
 
 TEST_SEED_OFFSET = 900_000  # robot test episodes never share a seed with the data sets' episodes
 
@@ -50,6 +50,8 @@ class RobotStudy(StudyWorld):
     view_margin_m = 2.5  # the robot moves about 1 m in the first seconds (0.2 m/s^2)
     expert_relative: ClassVar[dict[str, str]] = {"time_percent_of_expert": "duration_s"}
     headline = ("robot: goal reaching rate", "goal_reached", 100.0)
+    summary_columns = (("GRR", "goal_reached", 100.0), ("CR", "collision", 100.0), ("Time", "time_percent_of_expert", 1.0),
+                       ("KCV%", "kcv_percent", 1.0))
 
     def raster(self, size_px: int) -> RasterSpec:
         return RasterSpec(size_px=size_px, px_per_m=size_px / 12.8)  # the paper's 12.8 m robot-centred
@@ -106,14 +108,6 @@ class RobotStudy(StudyWorld):
                      "time on the episodes both finished) ↓, KCV (% of checks, tolerance 1e-4; total count) ↓. Mean "
                      "± std over episodes and seeds.", ("method", "GRR [%]", "CR [%]", "Time [%]", "KCV [% (#)]"),
                      tuple(rows))
-
-    def summary_lines(self, section: Mapping[str, Any]) -> list[str]:
-        lines = ["robot: method  GRR  CR  Time  KCV%"]
-        for method, entry in section["methods"].items():
-            m = entry["metrics"]
-            lines.append(f"  {method:<16} {mean_line(m['goal_reached'], 100)} {mean_line(m['collision'], 100)} "
-                         f"{mean_line(m['time_percent_of_expert'])} {mean_line(m['kcv_percent'])}")
-        return lines
 
     def scenario_label(self, scenario: Scenario) -> str:
         return f"robot-{scenario.seed}" + (f"-margin{scenario.margin_depth_m:.2f}" if scenario.margin_depth_m else "")
