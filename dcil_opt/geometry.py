@@ -19,6 +19,20 @@ from .ops import NUMPY, Array, ArrayOps
 SEGMENT_LENGTH_EPS = 1e-12
 
 
+def into_frame(dx: Array, dy: Array, heading: Array, ops: ArrayOps = NUMPY) -> tuple[Array, Array]:
+    """A world offset (dx, dy) in the frame of a pose with ``heading``: (forward, left). The one
+    frame rotation of every layer (the policies' outputs, parameter features, measurements, rasters)."""
+    cos, sin = ops.cos(heading), ops.sin(heading)
+    return cos * dx + sin * dy, -sin * dx + cos * dy
+
+
+def out_of_frame(forward: Array, left: Array, x: Array, y: Array, heading: Array,
+                 ops: ArrayOps = NUMPY) -> tuple[Array, Array]:
+    """Inverse of :func:`into_frame` from the pose [x, y, heading]: the world point of (forward, left)."""
+    cos, sin = ops.cos(heading), ops.sin(heading)
+    return x + cos * forward - sin * left, y + sin * forward + cos * left
+
+
 @dataclass(frozen=True)
 class Footprint:
     """Circles that cover a body: centres at ``offsets`` (m) along the heading, common ``radius`` (m)."""

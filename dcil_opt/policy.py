@@ -20,6 +20,7 @@ from torch import nn
 
 from .constraints import ControlBounds
 from .correction import CorrectionConfig, alpha_vector, complete, correct, generated_completion, generated_correction
+from .geometry import into_frame, out_of_frame
 from .losses import SoftLossConfig, soft_loss
 from .methods import METHODS as CATALOGUE, POLICY_METHODS, PolicyOutput
 from .networks import NetworkConfig, PlanningNetwork
@@ -79,10 +80,8 @@ def control_box(nlp: TrajectoryNLP) -> tuple[np.ndarray, np.ndarray]:
 def ego_to_world(local_states: torch.Tensor, initial_state: torch.Tensor) -> torch.Tensor:
     """States predicted in the frame of x_init (x forward, y left, heading relative) to the world."""
     heading = initial_state[..., None, 2:3]
-    cos, sin = torch.cos(heading), torch.sin(heading)
-    dx, dy = local_states[..., 0:1], local_states[..., 1:2]
-    x = initial_state[..., None, 0:1] + cos * dx - sin * dy
-    y = initial_state[..., None, 1:2] + sin * dx + cos * dy
+    x, y = out_of_frame(local_states[..., 0:1], local_states[..., 1:2], initial_state[..., None, 0:1],
+                        initial_state[..., None, 1:2], heading, TORCH)
     rest = local_states[..., 3:]
     return torch.cat([x, y, heading + local_states[..., 2:3], rest], dim=-1)
 
@@ -214,6 +213,5 @@ def world_to_ego(states: np.ndarray, initial_state: np.ndarray) -> np.ndarray:
     heading = initial_state[:, None, 2]
     dx = states[..., 0] - initial_state[:, None, 0]
     dy = states[..., 1] - initial_state[:, None, 1]
-    local = np.stack([np.cos(heading) * dx + np.sin(heading) * dy, -np.sin(heading) * dx + np.cos(heading) * dy,
-                      states[..., 2] - heading], axis=-1)
+    local = np.stack([*into_frame(dx, dy, heading), states[..., 2] - heading], axis=-1)
     return np.concatenate([local, states[..., 3:]], axis=-1)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dcil_opt.geometry import into_frame, out_of_frame
+
 
 def wrap_angle(angle):
     """Angle(s) in rad wrapped to [-pi, pi)."""
@@ -12,16 +14,14 @@ def wrap_angle(angle):
 
 def to_local(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
     """World points ``(..., 2)`` in the frame of ``pose = [x, y, heading]`` (x forward, y left)."""
-    c, s = np.cos(pose[2]), np.sin(pose[2])
     d = np.asarray(points, float) - pose[:2]
-    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
+    return np.stack(into_frame(d[..., 0], d[..., 1], pose[2]), axis=-1)
 
 
 def to_world(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
     """Inverse of :func:`to_local`."""
-    c, s = np.cos(pose[2]), np.sin(pose[2])
     p = np.asarray(points, float)
-    return np.stack([pose[0] + c * p[..., 0] - s * p[..., 1], pose[1] + s * p[..., 0] + c * p[..., 1]], axis=-1)
+    return np.stack(out_of_frame(p[..., 0], p[..., 1], pose[0], pose[1], pose[2]), axis=-1)
 
 
 def polyline_arclength(polyline: np.ndarray) -> np.ndarray:

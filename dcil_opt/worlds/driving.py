@@ -18,7 +18,7 @@ from ..constraints import (
     control_rates,
 )
 from ..dynamics import KinematicBicycle
-from ..geometry import Footprint, signed_distance_to_line, signed_distance_to_polyline
+from ..geometry import Footprint, into_frame, signed_distance_to_line, signed_distance_to_polyline
 from ..limits import DRIVING_LIMITS, check_structure
 from ..ops import ArrayOps
 from ..rendering import corridor_bev
@@ -228,8 +228,7 @@ class DrivingWorld(World):
         x0, y0, heading = state[..., 0:1], state[..., 1:2], state[..., 2:3]
         centre = 0.5 * (params["lane_left"] + params["lane_right"])
         dx, dy = centre[..., 0] - x0, centre[..., 1] - y0
-        cos_h, sin_h = ops.cos(heading), ops.sin(heading)
-        forward, left = cos_h * dx + sin_h * dy, cos_h * dy - sin_h * dx
+        forward, left = into_frame(dx, dy, heading, ops)
         stop = ops.clip(signed_distance_to_line(x0, y0, params["stop_line"], ops), 0.0, STOP_LINE_REACH_M)
         return ops.concatenate([forward, left, stop], axis=-1) / FEATURE_LENGTH_SCALE_M
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..constraints import ControlBounds, ControlRateBounds, ObstacleClearance, Trajectory
 from ..dynamics import Unicycle
-from ..geometry import Footprint
+from ..geometry import Footprint, into_frame
 from ..limits import ROBOT_LIMITS, check_structure
 from ..ops import ArrayOps
 from ..parameters import ParameterBlock
@@ -152,6 +152,5 @@ def measurement_of(state: np.ndarray, control: np.ndarray, goal: np.ndarray) -> 
     """The paper's MRE measurement [v (m/s), omega (rad/s), d_goal (m), theta_goal (rad, robot frame)]
     of a robot at ``state`` that applied ``control``."""
     dx, dy = goal[0] - state[0], goal[1] - state[1]
-    cos, sin = np.cos(state[2]), np.sin(state[2])
-    forward, left = cos * dx + sin * dy, -sin * dx + cos * dy
+    forward, left = into_frame(dx, dy, state[2])
     return np.array([control[0], control[1], float(np.hypot(forward, left)), float(np.arctan2(left, forward))])
