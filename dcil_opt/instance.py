@@ -30,6 +30,8 @@ def load_instance(path: str | Path) -> ProblemInstance:
             raw = stream.read(MAX_INSTANCE_BYTES + 1)  # a larger file is never read whole
     except OSError as error:
         raise InstanceError("--instance", f"cannot read {str(path)!r}: {error.strerror}") from None
+    except ValueError:  # a path the operating system cannot take (a null byte in it)
+        raise InstanceError("--instance", f"cannot read {str(path)!r}: not a valid path") from None
     if len(raw) > MAX_INSTANCE_BYTES:
         raise InstanceError("--instance", f"{str(path)!r} is larger than {MAX_INSTANCE_BYTES // 2**20} MiB "
                                           "(size limits: docs/design.md §9)")

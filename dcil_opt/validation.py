@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
 import math
+from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
@@ -208,3 +210,11 @@ def one_line(message: str) -> str:
     """``message`` as one printable line: line breaks and other control characters (which a hostile
     value may carry into an error) escaped as ``\\xNN``."""
     return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in message)
+
+
+def file_path(text: str) -> Path:
+    """A command-line path argument (argparse ``type=``): one the operating system cannot take (a
+    null byte in it) is refused as the flag's error, not a ValueError from deep inside ``open``."""
+    if "\0" in text:
+        raise argparse.ArgumentTypeError("the path contains a null byte")
+    return Path(text)

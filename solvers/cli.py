@@ -25,7 +25,7 @@ import numpy as np
 from dcil_opt import InstanceError, Plan, SolveStatus, load_instance
 from dcil_opt.atomic import write_atomic
 from dcil_opt.methods import METHODS, SolverOptions
-from dcil_opt.validation import one_line
+from dcil_opt.validation import file_path, one_line
 
 from . import deadline
 from .base import MODEL_METHODS, OPTIONAL_MODEL_METHODS, available_planners, held_control_plan, make_planner
@@ -51,13 +51,13 @@ def build_parser() -> argparse.ArgumentParser:
                     "instance'; docs/design.md, 'Instance and plan formats').",
     )
     parser.add_argument("method", help=f"backend: {', '.join(available_planners())}")
-    parser.add_argument("--instance", required=True, type=Path, help="instance JSON file (README, 'Solving one instance')")
-    parser.add_argument("--out", type=Path, help="write the plan JSON here instead of stdout")
-    parser.add_argument("--model", type=Path, help=f"checkpoint of python -m studies.train: required by "
+    parser.add_argument("--instance", required=True, type=file_path, help="instance JSON file (README, 'Solving one instance')")
+    parser.add_argument("--out", type=file_path, help="write the plan JSON here instead of stdout")
+    parser.add_argument("--model", type=file_path, help=f"checkpoint of python -m studies.train: required by "
                         f"{', '.join(MODEL_METHODS)}; optional for {', '.join(OPTIONAL_MODEL_METHODS)} (the safety "
                         "layer on that model's plan)")
     parser.add_argument(
-        "--warm-start", type=Path, dest="warm_start",
+        "--warm-start", type=file_path, dest="warm_start",
         help="plan JSON (as this command writes) to start from; the plan 'qp' corrects",
     )
     parser.add_argument(

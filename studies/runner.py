@@ -24,7 +24,7 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 
 from dcil_opt import WORLDS
 from dcil_opt.atomic import write_atomic
-from dcil_opt.validation import one_line
+from dcil_opt.validation import file_path, one_line
 from reports import Report
 
 from . import episodes as episode_module
@@ -81,7 +81,7 @@ def build_parser(study: str, description: str, default_seeds: Mapping[str, int],
     parser.add_argument("--profile", choices=PROFILES, default="default",
                         help="smoke: plumbing check in <= 60 s; default: meaningful results in minutes on a "
                              "laptop; paper: the paper's sizes (hours on a CPU). Default: default")
-    parser.add_argument("--out", type=Path, default=None,
+    parser.add_argument("--out", type=file_path, default=None,
                         help=f"output folder (default: results/{study}-PROFILE); holds report.pdf, figures/, "
                              "tables/, results.json, config.json")
     seeds = ", ".join(f"{k} {v}" for k, v in default_seeds.items())
@@ -102,7 +102,7 @@ def build_parser(study: str, description: str, default_seeds: Mapping[str, int],
                         help="worker processes of --executor process (default: the number of CPU cores)")
     parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu",
                         help="torch device for training (default cpu); closed-loop inference runs on the CPU")
-    parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE,
+    parser.add_argument("--cache", type=file_path, default=DEFAULT_CACHE,
                         help="cache of data sets, rendered images and trained models, shared by all studies "
                              "(default .dcil-cache, or $DCIL_OPT_CACHE)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from dcil_opt.methods import TRAINED_METHODS
 from dcil_opt.training import save_checkpoint, train
-from dcil_opt.validation import one_line
+from dcil_opt.validation import file_path, one_line
 from sims.datasets import build_dataset
 
 from .models import DEFAULT_CACHE, rendered_data, world_of
@@ -35,9 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--world", choices=tuple(STUDY_WORLDS), required=True)
     parser.add_argument("--method", choices=TRAINABLE, required=True)
     parser.add_argument("--profile", choices=PROFILES, default="default")
-    parser.add_argument("--out", type=Path, required=True, help="folder for METHOD.pt and its log")
+    parser.add_argument("--out", type=file_path, required=True, help="folder for METHOD.pt and its log")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="data-set, image and model cache (default .dcil-cache)")
+    parser.add_argument("--cache", type=file_path, default=DEFAULT_CACHE, help="data-set, image and model cache (default .dcil-cache)")
     parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     return parser

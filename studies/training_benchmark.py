@@ -27,6 +27,7 @@ import torch
 from dcil_opt import World
 from dcil_opt.correction import generated_correction
 from dcil_opt.training import TrainingConfig, TrainingData, train
+from dcil_opt.validation import file_path
 from sims.datasets import build_dataset
 
 from .models import DEFAULT_CACHE, world_of
@@ -64,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--samples", type=int, default=512, help="training samples per epoch (default 512)")
     parser.add_argument("--epochs", type=int, default=2, help="timed epochs per method, after a warm-up one (default 2)")
     parser.add_argument("--worlds", nargs="+", choices=("robot", "driving"), default=["robot", "driving"])
-    parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="data-set cache (default .dcil-cache)")
+    parser.add_argument("--cache", type=file_path, default=DEFAULT_CACHE, help="data-set cache (default .dcil-cache)")
     return parser
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from dcil_opt import InstanceError, load_instance
 from solvers.cli import main
 
 ROBOT = {"world": "robot", "horizon": 10, "dt": 0.3, "state": [0.0, 0.0, 0.0],
@@ -74,6 +75,18 @@ def test_missing_arguments_and_files(tmp_path, capsys):
     assert main(["ipopt", "--instance", str(tmp_path / "nope.json")]) == 2
     errors = capsys.readouterr().err.strip().splitlines()
     assert len(errors) == 2 and "--instance" in errors[0] and "nope.json" in errors[1]
+
+
+def test_a_path_with_a_null_byte_is_a_usage_error_naming_its_flag(tmp_path, capsys):
+    # Found by the flag fuzzer: open() and mkstemp() raise ValueError, not OSError, on such a path.
+    good = write(tmp_path, ROBOT, "good.json")
+    for flag, argv in (("--out", ["--instance", str(good), "--out", "plan\0.json"]),
+                       ("--instance", ["--instance", "in\0.json"]),
+                       ("--warm-start", ["--instance", str(good), "--warm-start", "w\0.json"])):
+        assert main(["ipopt", *argv]) == 2
+        assert capsys.readouterr().err.strip() == f"error: argument {flag}: the path contains a null byte"
+    with pytest.raises(InstanceError, match="--instance: cannot read"):
+        load_instance("in\0.json")
 
 
 def test_real_process_exit_codes_and_no_traceback(tmp_path):
