@@ -1,7 +1,7 @@
 """What a world brings to the simulator layer: one :class:`SimWorld` per world, registered in
 :data:`sims.worlds.SIM_WORLDS` beside ``dcil_opt.WORLDS``.
 
-Data sets, the studies' closed loop and the reports ask a world's suite; they never branch on the
+Data sets and the studies' closed loop ask a world's suite; they never branch on the
 world's name. A suite builds the expert episodes of a data set, redraws a stored sample's image,
 and gives the closed loop its expert, its tracker and its per-episode metrics.
 """
