@@ -37,6 +37,9 @@ from .worlds import SIM_WORLDS
 
 FORMAT_VERSION = 2  # 2: training images stored as uint8 (no data set or image file of format 1 is reused)
 SPLIT_FRACTIONS = (10 / 12, 1 / 12, 1 / 12)  # paper: 83.3 / 8.3 / 8.3 %, by episode
+# Fields added to DatasetSpec after FORMAT_VERSION 2, with their defaults: a field enters the cache
+# key only when it differs from its default, so the data sets cached before it stay valid.
+_KEYED_WHEN_SET = {"start_spread": (0.0, 0.0)}
 
 
 @dataclass(frozen=True)
@@ -57,6 +60,10 @@ class DatasetSpec:
     perturbation: ControlPerturbation = field(default_factory=ControlPerturbation)
     # Label the last H·dt of each episode with the clean expert's roll-out continued past its end.
     label_tail: bool = False
+    # Driving: each route's car is spawned off its lane centre by a seeded uniform draw within
+    # ±start_spread[0] m sideways and ±start_spread[1] rad in heading (its expert drives it back),
+    # so that the data holds slow, off-centre states; the driver's noise barely moves a slow car.
+    start_spread: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         if self.world not in SIM_WORLDS:
@@ -72,7 +79,9 @@ class DatasetSpec:
         return self.raster or SIM_WORLDS[self.world].default_raster
 
     def key(self) -> str:
-        content = {"format": FORMAT_VERSION, "spec": asdict(self)}
+        fields = {name: value for name, value in asdict(self).items()
+                  if name not in _KEYED_WHEN_SET or tuple(value) != _KEYED_WHEN_SET[name]}
+        content = {"format": FORMAT_VERSION, "spec": fields}
         extras = SIM_WORLDS[self.world].dataset_key_extras(self)
         if extras:  # e.g. the driving towns' layout parameters
             content["world"] = extras

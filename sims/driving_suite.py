@@ -32,6 +32,9 @@ class DrivingSim(SimWorld):
             # The clean expert of the labels would carry the driver's own noise.
             raise ValueError("DatasetSpec.perturbation: with a perturbation the driver's own noise must be 0 "
                              "(the perturbation replaces it)")
+        spread = spec.start_spread
+        if len(spread) != 2 or not all(np.isfinite(v) and v >= 0 for v in spread):
+            raise ValueError(f"DatasetSpec.start_spread must be two finite values >= 0 (m, rad), got {spread!r}")
 
     def dataset_key_extras(self, spec: DataSpec) -> dict[str, Any]:
         # The spec names its town family; the family's layout parameters make the towns.
@@ -70,9 +73,14 @@ class DrivingSim(SimWorld):
 
 
 def data_route(spec: DataSpec, index: int) -> DrivingEpisode:
-    """Route ``index`` of a driving data set: the spec's towns in turn, the route seeded from the spec."""
+    """Route ``index`` of a driving data set: the spec's towns in turn, the route seeded from the spec,
+    the car spawned within the spec's ``start_spread`` of the lane centre."""
+    lateral_m, heading_rad = 0.0, 0.0
+    if any(spec.start_spread):
+        draw = np.random.default_rng([spec.seed, index, 2]).uniform(-1.0, 1.0, 2)
+        lateral_m, heading_rad = (float(d * half) for d, half in zip(draw, spec.start_spread))
     return DrivingEpisode(spec.town_family, spec.seed + index % spec.n_towns, spec.seed * 100_003 + index,
-                          spec.route_length_m)
+                          spec.route_length_m, lateral_offset_m=lateral_m, heading_offset_rad=heading_rad)
 
 
 @lru_cache(maxsize=64)

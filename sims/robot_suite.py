@@ -24,6 +24,11 @@ class RobotSim(SimWorld):
     animation_view_m = 30.0
     scene_arrays: ClassVar[Mapping[str, tuple[str, int]]] = {"obstacles": ("obstacle_offsets", 3)}
 
+    def check_dataset_spec(self, spec: DataSpec) -> None:
+        if any(spec.start_spread):
+            raise ValueError("DatasetSpec.start_spread is the driving world's; the robot's starts are drawn "
+                             "by DatasetSpec.robot_episodes")
+
     def data_episode(self, spec: DataSpec, index: int) -> tuple[Environment, Controller]:
         episode = generate_robot_episode(spec.seed * 100_003 + index, spec.robot_episodes)
         return RobotEnvironment(episode), DwaExpert()

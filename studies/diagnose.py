@@ -56,6 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "with the clean expert continued past its end (default: the profile's)")
     parser.add_argument("--driver-noise", type=float, nargs=2, metavar=("ACCEL", "STEER"),
                         help="driving data: the driver's own OU noise, m/s^2 and rad (default: the profile's)")
+    parser.add_argument("--start-spread", type=float, nargs=2, metavar=("LATERAL", "HEADING"),
+                        help="driving data: spawn each route's car within ±LATERAL m and ±HEADING rad of its "
+                             "lane centre (default: the profile's)")
     parser.add_argument("--dart", type=float, nargs="+", metavar="STD",
                         help="DART perturbation of the executed control, one std per control (clean-expert labels)")
     parser.add_argument("--measurement-inputs", type=_indices, default="profile", metavar="I,J,...|all",
@@ -86,6 +89,8 @@ def setup_of(args: argparse.Namespace, method: str) -> TrainingSetup:
     if args.driver_noise is not None:
         data["driver"] = dataclasses.replace(base.dataset.driver, acceleration_noise=args.driver_noise[0],
                                              steering_noise=args.driver_noise[1])
+    if args.start_spread is not None:
+        data["start_spread"] = tuple(args.start_spread)
     if args.dart is not None:
         data["perturbation"] = ControlPerturbation(tuple(args.dart), labels=LabelSource.EXPERT)
     training: dict[str, Any] = {}

@@ -5,10 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sims import RobotEnvironment, generate_robot_episode
+from sims import DrivingEnvironment, RobotEnvironment, generate_robot_episode
 from sims.datasets import DatasetSpec, build_dataset
-from sims.driver import NOISY_DRIVER
+from sims.driver import NOISY_DRIVER, RuleBasedDriver
+from sims.driving_suite import data_route
 from sims.dwa import DwaExpert
+from sims.geometry import project_on_polyline
 from sims.perturbation import ControlPerturbation, LabelSource, PerturbedExpert, expert_future
 from sims.simulator import SimulatorConfig, run_episode
 
@@ -94,3 +96,34 @@ def test_tail_labels_extend_the_episode_and_keep_the_rest(tmp_path):
     states, _ = nlp.variables.split(tail.train.targets)
     initial = tail.train.parameters[:, nlp.parameters.slice("initial_state")]
     np.testing.assert_allclose(states[:, 0], initial, atol=1e-12)
+
+
+def test_start_spread_spawns_off_centre_within_its_bounds_and_is_seeded():
+    """A driving data set's cars start within ±start_spread of the lane centre (drawn from the
+    spec's seed and the route's index), and the driver brings them back to the centre."""
+    spec = DatasetSpec("driving", n_episodes=8, seed=3, start_spread=(1.0, 0.2))
+    episodes = [data_route(spec, i) for i in range(8)]
+    offsets = np.array([(e.lateral_offset_m, e.heading_offset_rad) for e in episodes])
+    assert np.all(np.abs(offsets[:, 0]) <= 1.0) and np.all(np.abs(offsets[:, 1]) <= 0.2)
+    assert np.ptp(offsets[:, 0]) > 0.5  # one draw per route, not one for all
+    np.testing.assert_array_equal(offsets, [(e.lateral_offset_m, e.heading_offset_rad)
+                                            for e in (data_route(spec, i) for i in range(8))])
+    plain = data_route(DatasetSpec("driving", n_episodes=8, seed=3), 0)
+    assert (plain.lateral_offset_m, plain.heading_offset_rad) == (0.0, 0.0)
+
+    episode = episodes[int(np.argmax(np.abs(offsets[:, 0])))]
+    env = DrivingEnvironment(episode)
+    record = run_episode(env, RuleBasedDriver(), SimulatorConfig(max_steps=150))
+    states = np.array([step.state[:2] for step in record.steps])
+    _, lateral = project_on_polyline(states, env.route.centreline)
+    assert abs(lateral[0] - episode.lateral_offset_m) < 1e-6
+    assert abs(lateral[-1]) < 0.2 * abs(lateral[0])  # driven back within 15 s
+
+def test_start_spread_is_keyed_only_when_set_and_checked():
+    plain = DatasetSpec("driving", n_episodes=2)
+    assert DatasetSpec("driving", n_episodes=2, start_spread=(0.0, 0.0)).key() == plain.key()
+    assert DatasetSpec("driving", n_episodes=2, start_spread=(0.5, 0.0)).key() != plain.key()
+    with pytest.raises(ValueError, match="start_spread"):
+        DatasetSpec("driving", n_episodes=2, start_spread=(-1.0, 0.1))
+    with pytest.raises(ValueError, match="start_spread"):
+        DatasetSpec("robot", n_episodes=2, start_spread=(0.5, 0.1))
