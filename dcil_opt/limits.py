@@ -39,7 +39,9 @@ class WorldLimits:
 ROBOT_LIMITS = WorldLimits(horizon=200, obstacles=200, obstacle_rows=2000)
 # Driving builds its corridor terms in Python: 20 steps of 10 segments took 5.8 s, 40 steps 11.6 s.
 DRIVING_LIMITS = WorldLimits(horizon=40, obstacles=40, boundary_points=41, obstacle_rows=800, corridor_terms=400)
-LIMITS = {"robot": ROBOT_LIMITS, "driving": DRIVING_LIMITS}
+# Parking: box rows cost about as much as the robot's circle rows (python -m studies.size_limits).
+PARKING_LIMITS = WorldLimits(horizon=150, obstacles=100, obstacle_rows=1500)
+LIMITS = {"robot": ROBOT_LIMITS, "driving": DRIVING_LIMITS, "parking": PARKING_LIMITS}
 
 
 def check_count(field: str, count: int, limit: int, what: str) -> None:

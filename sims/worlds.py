@@ -4,10 +4,11 @@
 from __future__ import annotations
 
 from .driving_suite import DrivingSim
+from .parking_suite import ParkingSim
 from .robot_suite import RobotSim
 from .world_suite import SimWorld
 
-SIM_WORLDS: dict[str, SimWorld] = {suite.name: suite for suite in (RobotSim(), DrivingSim())}
+SIM_WORLDS: dict[str, SimWorld] = {suite.name: suite for suite in (RobotSim(), DrivingSim(), ParkingSim())}
 
 
 def sim_world(name: str) -> SimWorld:

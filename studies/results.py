@@ -27,6 +27,8 @@ from typing import Any, Iterable, Literal, Mapping, Sequence
 import numpy as np
 from scipy import stats
 
+from dcil_opt import WORLDS
+
 SCHEMA_PATH = Path(__file__).with_name("results.schema.json")
 SCHEMA_VERSION = 2
 PACKAGES = ("casadi", "torch", "cvxpy", "osqp", "numpy", "scipy", "matplotlib", "gymnasium")
@@ -226,7 +228,10 @@ def without_timing(document: Any) -> Any:
 
 
 def load_schema() -> dict:
-    return json.loads(SCHEMA_PATH.read_text())
+    """The results schema, its world names those of the registry."""
+    schema = json.loads(SCHEMA_PATH.read_text())
+    schema["properties"]["worlds"]["propertyNames"]["enum"] = list(WORLDS)
+    return schema
 
 
 def validate(document: Mapping[str, Any]) -> None:

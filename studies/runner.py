@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
-from dcil_opt import WORLDS
 from dcil_opt.atomic import write_atomic
 from dcil_opt.validation import file_path, one_line
 from reports import Report
@@ -34,11 +33,14 @@ from .executors import EXECUTORS, Executor, PersistedTask, run_persisted
 from .models import DEFAULT_CACHE, TrainedModel, TrainingJob, prepare_training_data, train_job
 from .profiles import PROFILES, TrainingSetup, training_setup, with_norm
 from .results import SCHEMA_VERSION, git_commit, plain, software_versions, validate
+from .worlds import STUDY_WORLDS
 
 EXIT_USAGE = 2
 
 
-ALL_WORLDS = tuple(WORLDS)  # the worlds a study runs unless --worlds narrows them
+ALL_WORLDS = tuple(STUDY_WORLDS)  # the worlds --worlds may name
+# The worlds a study runs unless --worlds names others (a world may stay out until it is named).
+DEFAULT_WORLDS = tuple(name for name, suite in STUDY_WORLDS.items() if suite.default_study)
 
 
 class UsageError(Exception):
@@ -67,7 +69,7 @@ class StudyOptions:
     progress: bool
     animate: int = 0  # the first N episodes are also written as GIFs under OUT/animations/
     dry_run: bool = False  # estimate the training time of every model instead of training and running
-    worlds: tuple[str, ...] = ALL_WORLDS  # the worlds whose scenarios the study runs
+    worlds: tuple[str, ...] = DEFAULT_WORLDS  # the worlds whose scenarios the study runs
 
     def in_worlds(self, scenarios: Sequence[Any]) -> list[Any]:
         """The scenarios of the chosen worlds, in their order."""
@@ -88,9 +90,9 @@ def build_parser(study: str, description: str, default_seeds: Mapping[str, int],
     parser.add_argument("--seeds", type=int, default=None,
                         help=f"number of training seeds, 0..N-1 (default per profile: {seeds})")
     if selectable_worlds:
-        parser.add_argument("--worlds", nargs="+", choices=ALL_WORLDS, default=list(ALL_WORLDS),
-                            help="run the scenarios of these worlds only (default: both); only their models are "
-                                 "trained")
+        parser.add_argument("--worlds", nargs="+", choices=ALL_WORLDS, default=list(DEFAULT_WORLDS),
+                            help=f"run the scenarios of these worlds only (default: {' '.join(DEFAULT_WORLDS)}); "
+                                 "only their models are trained")
     parser.add_argument("--executor", choices=EXECUTORS, default="process",
                         help="serial: this process; process: a pool on local cores (default); dask: a "
                              "dask.distributed cluster. Results are identical either way")
@@ -138,7 +140,7 @@ def parse_options(study: str, description: str, argv: Sequence[str] | None,
         raise UsageError(f"--out: {str(out)!r} exists and is not a folder")
     if args.cache.exists() and not args.cache.is_dir():
         raise UsageError(f"--cache: {str(args.cache)!r} exists and is not a folder")
-    worlds = tuple(world for world in ALL_WORLDS if world in getattr(args, "worlds", ALL_WORLDS))
+    worlds = tuple(world for world in ALL_WORLDS if world in getattr(args, "worlds", DEFAULT_WORLDS))
     return StudyOptions(study, args.profile, out, tuple(range(seeds)), args.executor, args.scheduler, args.workers,
                         args.device, args.cache, not args.quiet, args.animate, args.dry_run, worlds)
 

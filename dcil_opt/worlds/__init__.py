@@ -2,8 +2,9 @@
 
 from .base import World
 from .driving import DrivingWorld
+from .parking import ParkingWorld
 from .robot import RobotWorld
 
-WORLDS: dict[str, type[World]] = {RobotWorld.name: RobotWorld, DrivingWorld.name: DrivingWorld}
+WORLDS: dict[str, type[World]] = {world.name: world for world in (RobotWorld, DrivingWorld, ParkingWorld)}
 
-__all__ = ["World", "RobotWorld", "DrivingWorld", "WORLDS"]
+__all__ = ["World", "RobotWorld", "DrivingWorld", "ParkingWorld", "WORLDS"]

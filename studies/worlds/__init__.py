@@ -5,9 +5,10 @@ from __future__ import annotations
 
 from .base import ProfileSizes, StudyWorld
 from .driving import DrivingStudy
+from .parking import ParkingStudy
 from .robot import RobotStudy
 
-STUDY_WORLDS: dict[str, StudyWorld] = {suite.name: suite for suite in (RobotStudy(), DrivingStudy())}
+STUDY_WORLDS: dict[str, StudyWorld] = {suite.name: suite for suite in (RobotStudy(), DrivingStudy(), ParkingStudy())}
 
 
 def study_world(name: str) -> StudyWorld:

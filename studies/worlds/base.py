@@ -62,6 +62,8 @@ class StudyWorld(ABC):
     # Closed-loop metrics taken as % of the expert's on the same episode: name -> metric (the
     # robot's Time: its duration).
     expert_relative: ClassVar[dict[str, str]] = {}
+    # Whether a study runs this world when --worlds does not name the worlds.
+    default_study: ClassVar[bool] = True
 
     @property
     def sim(self) -> SimWorld:

@@ -7,12 +7,14 @@ import numpy as np
 import pytest
 import torch
 
-from dcil_opt import DrivingWorld, RobotWorld
+from dcil_opt import WORLDS as REGISTERED
+from dcil_opt import DrivingWorld
 from dcil_opt.ops import CASADI, array_to_symbolic, symbolic_to_array
 
+# Every registered world (smaller where its default structure is slow to build), and variants.
+SMALLER = {"driving": dict(n_segments=6)}
 WORLDS = {
-    "robot": RobotWorld(),
-    "driving": DrivingWorld(n_segments=6),
+    **{name: world(**SMALLER.get(name, {})) for name, world in REGISTERED.items()},
     "driving_with_obstacles": DrivingWorld(n_segments=4, n_obstacles=2, horizon=8),
 }
 RTOL = 1e-9
@@ -117,7 +119,7 @@ def test_casadi_jacobian_matches_torch_autograd(world_name, function):
         close(np.asarray(casadi_jacobian[function](y[i], p[i])).reshape(auto.shape), auto)
 
 
-@pytest.mark.parametrize("world_name", ("robot", "driving"))
+@pytest.mark.parametrize("world_name", REGISTERED)
 def test_casadi_jacobian_matches_finite_differences(world_name):
     """An independent check of the derivative: central differences on the NumPy evaluation."""
     world = WORLDS[world_name]
@@ -134,7 +136,7 @@ def test_casadi_jacobian_matches_finite_differences(world_name):
     assert np.max(np.abs(jacobian - numeric)) < 1e-5
 
 
-@pytest.mark.parametrize("world_name", ("robot", "driving"))
+@pytest.mark.parametrize("world_name", REGISTERED)
 def test_torch_float32_and_batch_shapes(world_name):
     world = WORLDS[world_name]
     nlp = world.nlp()
@@ -149,7 +151,7 @@ def test_torch_float32_and_batch_shapes(world_name):
     np.testing.assert_allclose(nlp.inequalities(y[0], p[0]), g64[0], rtol=0, atol=0)
 
 
-@pytest.mark.parametrize("world_name", ("robot", "driving"))
+@pytest.mark.parametrize("world_name", REGISTERED)
 def test_dynamics_step_agrees_across_backends(world_name):
     world = WORLDS[world_name]
     dynamics, rng = world.dynamics, np.random.default_rng(2)
