@@ -6,7 +6,7 @@ from functools import lru_cache
 from pathlib import Path
 import tempfile
 
-from dcil_opt import DrivingWorld, RobotWorld
+from dcil_opt import WORLDS
 from dcil_opt.training import TrainingConfig, train
 from sims.datasets import build_dataset
 from studies.profiles import observation_spec, training_setup
@@ -30,6 +30,6 @@ def trained(world: str, method: str, epochs: int = 4, seed: int = 0):
     setup = training_setup(world, method, "smoke", seed=seed)
     config = TrainingConfig(**{**setup.training.__dict__, "epochs": epochs, "progress": False})
     train_data, validation, _ = smoke_data(world)
-    policy, log = train(RobotWorld() if world == "robot" else DrivingWorld(), config, train_data, validation)
+    policy, log = train(WORLDS[world](), config, train_data, validation)
     policy.attach_observation(observation_spec(setup))
     return policy, log

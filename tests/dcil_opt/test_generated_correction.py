@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from dcil_opt import WORLDS as REGISTERED
 from dcil_opt import DrivingWorld, RobotWorld
 from dcil_opt.correction import (CorrectionConfig, FastCorrection, complete, correct, generated_completion,
                                  generated_correction)
@@ -19,7 +20,7 @@ from studies.worlds import study_world
 
 from ..learned_fixtures import smoke_data
 
-WORLDS = {"robot": RobotWorld(), "driving": DrivingWorld()}
+WORLDS = {name: world() for name, world in REGISTERED.items()}
 
 
 def perturbed_batch(world: str, n: int, seed: int = 0):
@@ -37,7 +38,7 @@ def reference_completion(nlp, controls: torch.Tensor, p: torch.Tensor, config: C
     return complete(nlp, p[:, nlp.parameters.slice("initial_state")], corrected)
 
 
-@pytest.mark.parametrize("world", ["robot", "driving"])
+@pytest.mark.parametrize("world", REGISTERED)
 def test_generated_forward_and_gradient_equal_autograd(world):
     nlp, p, controls = perturbed_batch(world, 8)
     config = CorrectionConfig(step_size=study_world(world).correction_step, n_steps=5)
@@ -56,7 +57,7 @@ def test_generated_forward_and_gradient_equal_autograd(world):
     torch.testing.assert_close(g_generated, g_reference, rtol=1e-9, atol=1e-9)
 
 
-@pytest.mark.parametrize("world", ["robot", "driving"])
+@pytest.mark.parametrize("world", REGISTERED)
 def test_gradcheck_of_the_generated_function(world):
     nlp, p, controls = perturbed_batch(world, 2)
     p.requires_grad_(True)  # p is data: no gradient, and none computed
@@ -67,7 +68,7 @@ def test_gradcheck_of_the_generated_function(world):
     assert p.grad is None and u.grad is not None
 
 
-@pytest.mark.parametrize("world", ["robot", "driving"])
+@pytest.mark.parametrize("world", REGISTERED)
 def test_a_policy_gets_the_same_parameter_gradients_from_both_backends(world):
     train_data, _, _ = smoke_data(world)
     config = training_setup(world, "dcil", "smoke").training

@@ -10,23 +10,24 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import sims
-from dcil_opt import DrivingWorld, RobotWorld
+from dcil_opt import WORLDS
 from sims.datasets import DatasetSpec, build_dataset, split_episodes
 from sims.town import TOWN_FAMILIES
+from studies.profiles import training_setup
 
 SMOKE = {"robot": DatasetSpec("robot", n_episodes=4, seed=1, sample_every=3),
          "driving": DatasetSpec("driving", n_episodes=3, seed=1, sample_every=3, route_length_m=60.0)}
 
 
-@pytest.mark.parametrize("world", ["robot", "driving"])
+@pytest.mark.parametrize("world", WORLDS)
 def test_smoke_build_then_cache_hit(tmp_path, world):
-    spec = SMOKE[world]
+    spec = SMOKE.get(world) or dataclasses.replace(training_setup(world, "dcil", "smoke").dataset, seed=1)
     first = build_dataset(spec, tmp_path)  # build times are benchmarked, not asserted (README)
     assert not first.cache_hit
     second = build_dataset(spec, tmp_path)
     assert second.cache_hit and second.key == first.key
     np.testing.assert_array_equal(second.train.targets, first.train.targets)
-    nlp = (RobotWorld() if world == "robot" else DrivingWorld()).nlp()
+    nlp = WORLDS[world]().nlp()
     train = first.train
     assert train.targets.shape[1] == nlp.n_y and train.parameters.shape[1] == nlp.n_p
     # y_GT starts at the sample's measured state and follows the expert every planner dt.
@@ -34,7 +35,8 @@ def test_smoke_build_then_cache_hit(tmp_path, world):
     np.testing.assert_allclose(states[:, 0], train.parameters[:, nlp.parameters.slice("initial_state")])
     assert np.all(np.hypot(*np.diff(states[..., :2], axis=1).transpose(2, 0, 1)) < 10.0 * nlp.dt)
     image = train.image(0)
-    assert image.shape == ((1, 128, 128) if world == "robot" else (3, 192, 192))
+    size = spec.raster_spec.size_px
+    assert image.shape == (WORLDS[world].image_channels, size, size) and image.dtype == np.uint8
     splits = [set(first.train.episodes), set(first.validation.episodes), set(first.test.episodes)]
     assert not (splits[0] & splits[1]) and not (splits[0] & splits[2]) and not (splits[1] & splits[2])
 

@@ -12,6 +12,7 @@ import pytest
 
 from studies import closed_loop, infeasible_start, loss_ablation, runtime
 from studies.results import validate
+from studies.runner import ALL_WORLDS
 
 from .conftest import STUDIES
 
@@ -41,7 +42,8 @@ def test_smoke_study_writes_every_output(smoke_runs, name):
 
 def test_infeasible_start_reports_hard_ipopt_failing(smoke_runs):
     result = json.loads((smoke_runs["infeasible_start"] / "results.json").read_text())
-    for world in ("robot", "driving"):
+    assert set(result["worlds"]) == set(ALL_WORLDS)
+    for world in result["worlds"]:
         methods = result["worlds"][world]["methods"]
         assert set(methods) == set(infeasible_start.ALL_METHODS)
         ipopt = methods["ipopt"]
@@ -54,7 +56,8 @@ def test_infeasible_start_reports_hard_ipopt_failing(smoke_runs):
 
 def test_loss_ablation_pairs_both_norms(smoke_runs):
     result = json.loads((smoke_runs["loss_ablation"] / "results.json").read_text())
-    for world in ("robot", "driving"):
+    assert set(result["worlds"]) == set(ALL_WORLDS)
+    for world in result["worlds"]:
         assert set(result["worlds"][world]["methods"]) == {"sl/unsquared", "sl/squared", "dcil/unsquared",
                                                            "dcil/squared"}
         for method in ("sl", "dcil"):
