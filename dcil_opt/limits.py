@@ -39,8 +39,9 @@ class WorldLimits:
 ROBOT_LIMITS = WorldLimits(horizon=200, obstacles=200, obstacle_rows=2000)
 # Driving builds its corridor terms in Python: 20 steps of 10 segments took 5.8 s, 40 steps 11.6 s.
 DRIVING_LIMITS = WorldLimits(horizon=40, obstacles=40, boundary_points=41, obstacle_rows=800, corridor_terms=400)
-# Parking: box rows cost about as much as the robot's circle rows (python -m studies.size_limits).
-PARKING_LIMITS = WorldLimits(horizon=150, obstacles=100, obstacle_rows=1500)
+# Parking: box rows cost more than circle rows. 400 rows (40 steps x 10 boxes, or 100 x 4) took
+# 3.7-5.4 s to build and solve once, with a training job beside it; 1 500 rows took 13-15 s.
+PARKING_LIMITS = WorldLimits(horizon=100, obstacles=30, obstacle_rows=400)
 LIMITS = {"robot": ROBOT_LIMITS, "driving": DRIVING_LIMITS, "parking": PARKING_LIMITS}
 
 
