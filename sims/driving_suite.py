@@ -3,7 +3,7 @@ tracker, CARLA-style route metrics (paper Table II)."""
 
 from __future__ import annotations
 
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from functools import lru_cache
 from typing import Any, ClassVar, Mapping
 
@@ -18,13 +18,36 @@ from .raster import DRIVING_RASTER, RasterSpec, TownFrame, bev_raster
 from .simulator import Controller
 from .town import TOWN_FAMILIES, Route
 from .trackers import Tracker, VehiclePidTracker
-from .world_suite import DataSpec, SimWorld
+from .world_suite import PLANNER_ERROR, DataSpec, SimWorld
+
+
+@dataclass(frozen=True)
+class DrivingRowMetrics:
+    """The driving world's entries of an episode's result row (paper Table II; sims.metrics)."""
+
+    failure: str  # sims.diagnosis' circumstance, or "planner_error"
+    success: bool
+    driving_score: float  # %
+    route_completion_percent: float
+    infraction_penalty_percent: float
+    distance_km: float
+    outside_lane_m: float
+    wrong_lane_m: float
+    collision: bool
+    # How often each infraction began (CARLA's list; blocked and route deviation end the route).
+    collision_layout_count: int = 0
+    red_light_count: int = 0
+    outside_lane_count: int = 0
+    wrong_lane_count: int = 0
+    blocked_count: int = 0
+    route_deviation_count: int = 0
 
 
 class DrivingSim(SimWorld):
     name = "driving"
     default_raster: ClassVar[RasterSpec] = DRIVING_RASTER
     animation_view_m = 50.0
+    metrics_type: ClassVar[type] = DrivingRowMetrics
 
     def check_dataset_spec(self, spec: DataSpec) -> None:
         noisy_driver = spec.driver.acceleration_noise > 0 or spec.driver.steering_noise > 0
@@ -56,20 +79,22 @@ class DrivingSim(SimWorld):
     def tracker(self) -> Tracker:
         return VehiclePidTracker()
 
-    def episode_metrics(self, env: Environment, record: EpisodeRecord) -> dict[str, Any]:
+    def episode_metrics(self, env: Environment, record: EpisodeRecord) -> DrivingRowMetrics:
         metrics = driving_episode_metrics(record)
         stop_lines = np.array([s_line for s_line, _ in env.route.stop_lines])
-        return {"failure": driving_failure(record, env.route.centreline, stop_lines, env.start_arclength_m),
-                "success": metrics.success, "driving_score": metrics.driving_score,
-                "route_completion_percent": metrics.route_completion_percent,
-                "infraction_penalty_percent": 100.0 * metrics.infraction_penalty, "distance_km": metrics.distance_km,
-                "outside_lane_m": metrics.outside_lane_m, "wrong_lane_m": metrics.wrong_lane_m,
-                "collision": metrics.infractions["collision_layout"] > 0,
-                **{f"{name}_count": count for name, count in metrics.infractions.items()}}
+        return DrivingRowMetrics(
+            failure=driving_failure(record, env.route.centreline, stop_lines, env.start_arclength_m),
+            success=metrics.success, driving_score=metrics.driving_score,
+            route_completion_percent=metrics.route_completion_percent,
+            infraction_penalty_percent=100.0 * metrics.infraction_penalty, distance_km=metrics.distance_km,
+            outside_lane_m=metrics.outside_lane_m, wrong_lane_m=metrics.wrong_lane_m,
+            collision=metrics.infractions["collision_layout"] > 0,
+            **{f"{name}_count": count for name, count in metrics.infractions.items()})
 
-    def failed_episode_metrics(self) -> dict[str, Any]:
-        return {"success": False, "driving_score": 0.0, "route_completion_percent": 0.0,
-                "infraction_penalty_percent": 100.0, "distance_km": 0.0, "outside_lane_m": 0.0, "wrong_lane_m": 0.0}
+    def failed_episode_metrics(self) -> DrivingRowMetrics:
+        return DrivingRowMetrics(PLANNER_ERROR, success=False, driving_score=0.0, route_completion_percent=0.0,
+                                 infraction_penalty_percent=100.0, distance_km=0.0, outside_lane_m=0.0,
+                                 wrong_lane_m=0.0, collision=False)
 
 
 def data_route(spec: DataSpec, index: int) -> DrivingEpisode:

@@ -3,7 +3,8 @@ tracker, parking metrics (parked, collision, time, how far from the bay it ended
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Mapping
+from dataclasses import dataclass
+from typing import ClassVar, Mapping
 
 import numpy as np
 
@@ -13,9 +14,20 @@ from .parking import ParkingEnvironment, ParkingEnvironmentConfig, ParkingExpert
 from .raster import RasterSpec
 from .simulator import Controller
 from .trackers import Tracker, VehiclePidTracker
-from .world_suite import DataSpec, SimWorld
+from .world_suite import PLANNER_ERROR, DataSpec, SimWorld
 
 DATA_SEED_STRIDE = 100_003  # data set seed s draws its lots from s * stride + episode
+
+
+@dataclass(frozen=True)
+class ParkingRowMetrics:
+    """The parking world's entries of an episode's result row."""
+
+    failure: str  # the outcome, or "planner_error"
+    goal_reached: bool  # parked: in the bay, aligned, at rest
+    collision: bool
+    final_distance_m: float | None  # from the car's centre to the bay's at the end (None: never ran)
+    final_heading_error_rad: float | None
 
 
 class ParkingSim(SimWorld):
@@ -23,6 +35,7 @@ class ParkingSim(SimWorld):
     default_raster: ClassVar[RasterSpec] = ParkingEnvironmentConfig().raster
     animation_view_m = 30.0
     scene_arrays: ClassVar[Mapping[str, tuple[str, int]]] = {"boxes": ("box_offsets", 4)}
+    metrics_type: ClassVar[type] = ParkingRowMetrics
 
     def check_dataset_spec(self, spec: DataSpec) -> None:
         if any(spec.start_spread):
@@ -44,12 +57,14 @@ class ParkingSim(SimWorld):
     def tracker(self) -> Tracker:
         return VehiclePidTracker(self.structure().vehicle)
 
-    def episode_metrics(self, env: Environment, record: EpisodeRecord) -> dict[str, Any]:
+    def episode_metrics(self, env: Environment, record: EpisodeRecord) -> ParkingRowMetrics:
         final = record.final_state
-        collision = record.outcome is Outcome.COLLISION or any("collision" in s.events for s in record.steps)
-        return {"failure": record.outcome.value, "goal_reached": record.outcome is Outcome.GOAL, "collision": collision,
-                "final_distance_m": env.goal_distance(final),
-                "final_heading_error_rad": abs(float(wrap_angle(final[2] - env.episode.goal[2])))}
+        return ParkingRowMetrics(
+            failure=record.outcome.value, goal_reached=record.outcome is Outcome.GOAL,
+            collision=record.outcome is Outcome.COLLISION or any("collision" in s.events for s in record.steps),
+            final_distance_m=env.goal_distance(final),
+            final_heading_error_rad=abs(float(wrap_angle(final[2] - env.episode.goal[2]))))
 
-    def failed_episode_metrics(self) -> dict[str, Any]:
-        return {"goal_reached": False, "final_distance_m": None, "final_heading_error_rad": None}
+    def failed_episode_metrics(self) -> ParkingRowMetrics:
+        return ParkingRowMetrics(PLANNER_ERROR, goal_reached=False, collision=False, final_distance_m=None,
+                                 final_heading_error_rad=None)

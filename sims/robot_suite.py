@@ -3,7 +3,8 @@ goal-reaching metrics (paper Table I)."""
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Mapping
+from dataclasses import dataclass
+from typing import ClassVar, Mapping
 
 import numpy as np
 
@@ -15,7 +16,19 @@ from .raster import RasterSpec, occupancy_raster
 from .robot import RobotEnvironment, generate_robot_episode
 from .simulator import Controller
 from .trackers import Tracker, UnicycleFlatnessTracker
-from .world_suite import DataSpec, SimWorld
+from .world_suite import PLANNER_ERROR, DataSpec, SimWorld
+
+
+@dataclass(frozen=True)
+class RobotRowMetrics:
+    """The robot world's entries of an episode's result row (paper Table I)."""
+
+    failure: str  # sims.diagnosis' circumstance, or "planner_error"
+    goal_reached: bool
+    collision: bool
+    kcv_count: int  # kinematic constraint violations of the plans (sims.metrics)
+    kcv_checks: int
+    kcv_percent: float
 
 
 class RobotSim(SimWorld):
@@ -23,6 +36,7 @@ class RobotSim(SimWorld):
     default_raster: ClassVar[RasterSpec] = RasterSpec()
     animation_view_m = 30.0
     scene_arrays: ClassVar[Mapping[str, tuple[str, int]]] = {"obstacles": ("obstacle_offsets", 3)}
+    metrics_type: ClassVar[type] = RobotRowMetrics
 
     def check_dataset_spec(self, spec: DataSpec) -> None:
         if any(spec.start_spread):
@@ -46,12 +60,14 @@ class RobotSim(SimWorld):
     def tracker(self) -> Tracker:
         return UnicycleFlatnessTracker()
 
-    def episode_metrics(self, env: Environment, record: EpisodeRecord) -> dict[str, Any]:
+    def episode_metrics(self, env: Environment, record: EpisodeRecord) -> RobotRowMetrics:
         kcv = kinematic_violations(record)
-        return {"failure": robot_failure(record, env.episode.goal, env.episode.obstacles, env.world.robot_radius),
-                "goal_reached": record.outcome is Outcome.GOAL,
-                "collision": record.outcome is Outcome.COLLISION or any("collision" in s.events for s in record.steps),
-                "kcv_count": kcv.count, "kcv_checks": kcv.checks, "kcv_percent": kcv.percent}
+        return RobotRowMetrics(
+            failure=robot_failure(record, env.episode.goal, env.episode.obstacles, env.world.robot_radius),
+            goal_reached=record.outcome is Outcome.GOAL,
+            collision=record.outcome is Outcome.COLLISION or any("collision" in s.events for s in record.steps),
+            kcv_count=kcv.count, kcv_checks=kcv.checks, kcv_percent=kcv.percent)
 
-    def failed_episode_metrics(self) -> dict[str, Any]:
-        return {"goal_reached": False, "kcv_count": 0, "kcv_checks": 0, "kcv_percent": 0.0}
+    def failed_episode_metrics(self) -> RobotRowMetrics:
+        return RobotRowMetrics(PLANNER_ERROR, goal_reached=False, collision=False, kcv_count=0, kcv_checks=0,
+                               kcv_percent=0.0)

@@ -1,5 +1,6 @@
 """What a world brings to the simulator layer: one :class:`SimWorld` per world, registered in
-:data:`sims.worlds.SIM_WORLDS` beside ``dcil_opt.WORLDS``.
+:data:`sims.worlds.SIM_WORLDS` beside ``dcil_opt.WORLDS``; and the failure label every world's
+result record carries.
 
 Data sets and the studies' closed loop ask a world's suite; they never branch on the
 world's name. A suite builds the expert episodes of a data set, redraws a stored sample's image,
@@ -22,6 +23,7 @@ from .trackers import Tracker
 
 # A data set's spec (sims.datasets.DatasetSpec), typed loosely: the data sets import this module.
 DataSpec = Any
+PLANNER_ERROR = "planner_error"  # the failure label of an episode that ended in a planner error
 
 
 class SimWorld(ABC):
@@ -33,6 +35,8 @@ class SimWorld(ABC):
     # Per-episode arrays a data set stores to redraw its samples' images: name -> (name of the
     # offsets array, width). Stored concatenated over the episodes, with offsets per episode.
     scene_arrays: ClassVar[Mapping[str, tuple[str, int]]] = {}
+    # The frozen dataclass of the world's entries in an episode's result row (episode_metrics).
+    metrics_type: ClassVar[type]
 
     def structure(self) -> World:
         """The world's NLP structure (``dcil_opt.WORLDS``)."""
@@ -71,9 +75,10 @@ class SimWorld(ABC):
         """What turns a plan into the control of one simulator step."""
 
     @abstractmethod
-    def episode_metrics(self, env: Environment, record: EpisodeRecord) -> dict[str, Any]:
-        """The world's entries of an episode's result row (its failure label among them)."""
+    def episode_metrics(self, env: Environment, record: EpisodeRecord) -> Any:
+        """The world's entries of an episode's result row: an instance of :attr:`metrics_type`
+        (its failure label among them)."""
 
     @abstractmethod
-    def failed_episode_metrics(self) -> dict[str, Any]:
-        """The same entries for an episode that ended in a planner error before it began."""
+    def failed_episode_metrics(self) -> Any:
+        """The same record for an episode that ended in a planner error before it began."""

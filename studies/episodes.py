@@ -2,12 +2,12 @@
 
 A :class:`EpisodeTask` is self-contained and picklable (a scenario, a method and the cache paths
 of the models it needs), so any executor can run it; :func:`run_episode_task` returns an
-:class:`EpisodeResult`: a JSON-ready row of metrics and a small trace for the figures.
+:class:`EpisodeResult`: the JSON-ready row of its :class:`~studies.records.EpisodeRow` and a small
+trace for the figures.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Any, Mapping
@@ -24,6 +24,7 @@ from sims.worlds import sim_world
 from solvers import IpoptOptions, QpOptions, make_planner
 
 from .models import load_policy
+from .records import EpisodeRow, EpisodeTiming
 from .scenario import Scenario
 from .worlds import study_world
 
@@ -142,24 +143,18 @@ def measure(task: EpisodeTask, env, record: EpisodeRecord, wall_s: float) -> Epi
     rec = recovery(violations, record.sim_dt, reached_goal=record.outcome is Outcome.GOAL)
     statuses = [s.status for s in steps if s.status is not None]
     solve_ms = np.array([1e3 * s.solve_time_s for s in steps if s.status is not None])
-    row: dict[str, Any] = {
-        "episode_id": scenario_label(task.scenario), "seed": task.seed, "method": task.label, "planner": task.method,
-        "world": task.scenario.world, "scenario": dataclasses.asdict(task.scenario), "outcome": record.outcome.value, "steps": len(steps),
-        "duration_s": record.duration_s,
-        "first_status": statuses[0].value if statuses else "expert",
-        "first_step_infeasible": bool(statuses and statuses[0] is SolveStatus.INFEASIBLE),
-        "first_step_failed": bool(statuses and not statuses[0].is_success),
-        "failed_steps": sum(s.fallback is not None for s in steps),
-        "infeasible_steps": sum(s is SolveStatus.INFEASIBLE for s in statuses),
-        "planner_error": False,
-        "start_violation_m": rec.start_violation_m, "max_violation_m": rec.max_violation_m,
-        "integrated_violation_m_s": rec.integrated_violation_m_s, "recovered": rec.recovered,
-        "time_to_recover_s": rec.time_to_recover_s,
-        "timing": {"wall_s": wall_s,
-                   "solve_ms_p50": float(np.median(solve_ms)) if solve_ms.size else None,
-                   "solve_ms_p95": float(np.percentile(solve_ms, 95)) if solve_ms.size else None},
-    }
-    row.update(sim_world(task.scenario.world).episode_metrics(env, record))
+    timing = EpisodeTiming(wall_s, float(np.median(solve_ms)) if solve_ms.size else None,
+                           float(np.percentile(solve_ms, 95)) if solve_ms.size else None)
+    row = _row(task, record.outcome.value, len(steps), record.duration_s,
+               first_status=statuses[0].value if statuses else "expert",
+               first_step_infeasible=bool(statuses and statuses[0] is SolveStatus.INFEASIBLE),
+               first_step_failed=bool(statuses and not statuses[0].is_success),
+               failed_steps=sum(s.fallback is not None for s in steps),
+               infeasible_steps=sum(s is SolveStatus.INFEASIBLE for s in statuses), planner_error=False,
+               start_violation_m=rec.start_violation_m, max_violation_m=rec.max_violation_m,
+               integrated_violation_m_s=rec.integrated_violation_m_s, recovered=rec.recovered,
+               time_to_recover_s=rec.time_to_recover_s, timing=timing,
+               metrics=sim_world(task.scenario.world).episode_metrics(env, record))
     index = None if rec.time_to_recover_s is None else min(int(round(rec.time_to_recover_s / record.sim_dt)),
                                                            len(steps) - 1)
     plans = [s.plan_states for s in steps]
@@ -172,21 +167,22 @@ def measure(task: EpisodeTask, env, record: EpisodeRecord, wall_s: float) -> Epi
         recovery_plan=(plans[index] if index is not None else plans[-1]) if plans else None,
         recovery_index=index,
     )
-    return EpisodeResult(row, trace)
+    return EpisodeResult(row.as_row(), trace)
 
 
 def _error_result(task: EpisodeTask, env, message: str) -> EpisodeResult:
+    """The row of an episode whose planner raised before it began: the same fields, its message."""
     state = env.initial_state()
     violation = env.constraint_violation(state, 0.0)
-    row: dict[str, Any] = {
-        "episode_id": scenario_label(task.scenario), "seed": task.seed, "method": task.label, "planner": task.method,
-        "world": task.scenario.world, "scenario": dataclasses.asdict(task.scenario),
-        "outcome": Outcome.PLANNER_ERROR.value, "failure": "planner_error", "steps": 0,
-        "duration_s": 0.0, "first_status": "error", "first_step_infeasible": False, "first_step_failed": True, "failed_steps": 0,
-        "infeasible_steps": 0, "planner_error": True, "start_violation_m": violation, "max_violation_m": violation,
-        "integrated_violation_m_s": 0.0, "recovered": False, "time_to_recover_s": None, "error": message,
-        "collision": False, "timing": {"wall_s": 0.0, "solve_ms_p50": None, "solve_ms_p95": None},
-    }
-    row.update(sim_world(task.scenario.world).failed_episode_metrics())
+    row = _row(task, Outcome.PLANNER_ERROR.value, 0, 0.0, first_status="error", first_step_infeasible=False,
+               first_step_failed=True, failed_steps=0, infeasible_steps=0, planner_error=True,
+               start_violation_m=violation, max_violation_m=violation, integrated_violation_m_s=0.0,
+               recovered=False, time_to_recover_s=None, timing=EpisodeTiming(0.0, None, None),
+               metrics=sim_world(task.scenario.world).failed_episode_metrics(), error=message)
     trace = EpisodeTrace(np.zeros(1), state[None], np.array([violation]), None, None, None)
-    return EpisodeResult(row, trace)
+    return EpisodeResult(row.as_row(), trace)
+
+
+def _row(task: EpisodeTask, outcome: str, steps: int, duration_s: float, **fields: Any) -> EpisodeRow:
+    return EpisodeRow(scenario_label(task.scenario), task.seed, task.label, task.method, task.scenario.world,
+                      task.scenario, outcome, steps, duration_s, **fields)

@@ -1,12 +1,17 @@
 """Every world has a suite in each layer, and the studies reach a world only through them."""
 
+import dataclasses
+import json
+
+import jsonschema
 import numpy as np
 import pytest
 
 from dcil_opt import WORLDS
 from sims.worlds import SIM_WORLDS, sim_world
-from studies.episodes import environment, scenario_label
+from studies.episodes import EpisodeTask, _error_result, environment, run_episode_task, scenario_label
 from studies.profiles import PROFILES, training_setup
+from studies.results import load_schema
 from studies.scenario import Scenario
 from studies.worlds import STUDY_WORLDS, study_world
 
@@ -57,6 +62,27 @@ def test_a_profile_takes_the_world_suites_sizes_loss_and_raster(world):
 
 
 @pytest.mark.parametrize("world", list(SIM_WORLDS))
-def test_a_failed_episode_row_has_the_world_metrics_of_a_finished_one(world):
-    # The failed row may leave out what only a run can count (failure label, infractions), never a headline.
-    assert study_world(world).rate in sim_world(world).failed_episode_metrics()
+def test_a_failed_episode_has_the_same_typed_row_as_a_finished_one(world):
+    """Both rows come from one EpisodeRow with the world's metrics record; the failed one adds the
+    planner error's message. Both follow the results schema's episode row."""
+    suite = sim_world(world)
+    assert type(suite.failed_episode_metrics()) is suite.metrics_type
+    assert study_world(world).rate in {f.name for f in dataclasses.fields(suite.metrics_type)}
+    task = EpisodeTask(study_world(world).test_scenario(0, time_limit_s=0.5, length_m=40.0), "expert")
+    finished = run_episode_task(task).row
+    failed = _error_result(task, environment(task.scenario), "RuntimeError: boom").row
+    assert set(failed) == set(finished) | {"error"}
+    assert failed["failure"] == "planner_error" and failed["planner_error"] and not finished["planner_error"]
+    episode = jsonschema.Draft202012Validator(load_schema()).evolve(schema=load_schema()["$defs"]["episode"])
+    for row in (finished, failed):
+        episode.validate(json.loads(json.dumps(row, default=float)))
+    with pytest.raises(TypeError, match="metrics"):
+        dataclasses.replace(_row_of(task), metrics=object())
+
+
+def _row_of(task):
+    from studies.records import EpisodeRow, EpisodeTiming
+
+    return EpisodeRow("id", 0, "expert", "expert", task.scenario.world, task.scenario, "goal", 0, 0.0, "expert",
+                      False, False, 0, 0, False, 0.0, 0.0, 0.0, True, 0.0, EpisodeTiming(0.0, None, None),
+                      sim_world(task.scenario.world).failed_episode_metrics())
