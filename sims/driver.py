@@ -28,6 +28,9 @@ class DriverConfig:
 
 
 NOISY_DRIVER = DriverConfig(acceleration_noise=0.8, steering_noise=0.04)
+# Hashed into the driving data sets' keys: a change of the driver's behaviour is a new revision,
+# so no data set it recorded before is reused. 2: no crawl towards a red light ahead.
+DRIVER_REVISION = 2
 
 
 class RuleBasedDriver:
@@ -60,7 +63,10 @@ class RuleBasedDriver:
             room = max(stop[0] - s - front - c.stop_margin_m, 0.0)
             target_speed = min(target_speed, np.sqrt(2.0 * c.stop_deceleration * room))
         acceleration = c.speed_gain * (target_speed - v)
-        if stop is not None and v > 0.1:  # brake hard enough to make the line whatever the gain
+        # Above the braking profile, brake hard enough to make the line whatever the gain. (Applied
+        # below it too, this made the car crawl at whatever speed it had towards every red light
+        # within sight: 0.4 m/s for the first seconds of a route that starts facing one.)
+        if stop is not None and v > max(target_speed, 0.1):
             room = max(stop[0] - s - max(world.footprint.offsets) - world.footprint.radius - 0.3, 0.05)
             acceleration = min(acceleration, -(v**2) / (2.0 * room))
         control = np.array([acceleration, steering]) + self._next_noise(env.sim_dt)

@@ -10,7 +10,7 @@ from typing import Any, ClassVar, Mapping
 import numpy as np
 
 from .diagnosis import driving_failure
-from .driver import DriverConfig, RuleBasedDriver
+from .driver import DRIVER_REVISION, DriverConfig, RuleBasedDriver
 from .driving import DrivingEnvironment, DrivingEpisode
 from .environment import Environment, EpisodeRecord
 from .metrics import driving_episode_metrics
@@ -60,8 +60,9 @@ class DrivingSim(SimWorld):
             raise ValueError(f"DatasetSpec.start_spread must be two finite values >= 0 (m, rad), got {spread!r}")
 
     def dataset_key_extras(self, spec: DataSpec) -> dict[str, Any]:
-        # The spec names its town family; the family's layout parameters make the towns.
-        return {"town_family": asdict(TOWN_FAMILIES[spec.town_family])}
+        # The spec names its town family; the family's layout parameters make the towns. The
+        # driver's code makes the demonstrations.
+        return {"town_family": asdict(TOWN_FAMILIES[spec.town_family]), "driver_revision": DRIVER_REVISION}
 
     def data_episode(self, spec: DataSpec, index: int) -> tuple[Environment, Controller]:
         driver = RuleBasedDriver(DriverConfig(**{**asdict(spec.driver), "seed": spec.seed * 7919 + index}))

@@ -60,6 +60,19 @@ def test_driving_expert_completes_test_town_routes(driver, required):
     assert clean >= required
 
 
+def test_driving_expert_drives_up_to_a_red_light_ahead_and_stops_at_its_line():
+    """Test-town route 10 starts facing a red light 42 m ahead. The driver accelerates towards it
+    and then brakes along its profile (it once crawled there at 0.4 m/s: the hard-brake clause
+    applied below the braking profile too), and stops before the line."""
+    env = DrivingEnvironment(DrivingEpisode("test", 0, 10, 200.0))
+    light = env.next_light(0.0)
+    assert light is not None and light[2] == "red" and light[0] - env.start_arclength_m < 45.0
+    record = run_episode(env, RuleBasedDriver(), SimulatorConfig(max_steps=100))
+    speeds = np.array([s.state[3] for s in record.steps])
+    assert speeds[20] > 5.0  # after 2 s
+    assert speeds[-1] < 0.5 and not any("red_light" in s.events for s in record.steps)
+
+
 def test_ipopt_completes_robot_episodes():
     planner = make_planner("ipopt")
     for seed in range(3):

@@ -68,6 +68,15 @@ def test_the_driving_key_covers_the_town_family_layout(monkeypatch):
     assert spec.key() != before
 
 
+def test_the_driving_key_covers_the_drivers_revision(monkeypatch):
+    import sims.driving_suite
+
+    spec = DatasetSpec("driving", n_episodes=3)
+    before, robot = spec.key(), SMOKE["robot"].key()
+    monkeypatch.setattr(sims.driving_suite, "DRIVER_REVISION", 1)
+    assert spec.key() != before and SMOKE["robot"].key() == robot
+
+
 def test_split_is_83_8_8_by_episode():
     train, validation, test = split_episodes(np.repeat(np.arange(120), 5), seed=0)
     assert (len(train), len(validation), len(test)) == (100, 10, 10)
