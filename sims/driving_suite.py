@@ -48,6 +48,7 @@ class DrivingSim(SimWorld):
     default_raster: ClassVar[RasterSpec] = DRIVING_RASTER
     animation_view_m = 50.0
     metrics_type: ClassVar[type] = DrivingRowMetrics
+    gym_id = "Driving"
 
     def check_dataset_spec(self, spec: DataSpec) -> None:
         noisy_driver = spec.driver.acceleration_noise > 0 or spec.driver.steering_noise > 0
@@ -79,6 +80,19 @@ class DrivingSim(SimWorld):
 
     def tracker(self) -> Tracker:
         return VehiclePidTracker()
+
+    def gym_environment(self, seed: int, town_family: str = "train", town_seed: int = 0,
+                        route_length_m: float = 200.0) -> Environment:
+        return DrivingEnvironment(DrivingEpisode(town_family, town_seed, seed, route_length_m))
+
+    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        world = self.structure()
+        return (np.array([world.acceleration_bounds[0], world.steering_bounds[0]]),
+                np.array([world.acceleration_bounds[1], world.steering_bounds[1]]))
+
+    def measurement_bounds(self, **options: Any) -> tuple[np.ndarray, np.ndarray]:
+        v, a = 2.0 * self.structure().speed_limit, 50.0  # m/s and m/s^2 beyond anything the car reaches
+        return np.array([-v, -v, -a, -a, 0.0]), np.array([v, v, a, a, v])
 
     def episode_metrics(self, env: Environment, record: EpisodeRecord) -> DrivingRowMetrics:
         metrics = driving_episode_metrics(record)

@@ -1,7 +1,8 @@
-"""Gymnasium wrappers of both worlds: observation = raster + measurement, action = control.
+"""Gymnasium wrappers of every world: observation = raster + measurement, action = control.
 
-Registered on ``import sims`` as ``dcil/RobotNavigation-v0`` and ``dcil/Driving-v0``. Each
-``reset(seed=...)`` draws a new seeded episode (robot) or route (driving); a step applies the
+One :class:`WorldEnv` per world of the registry, registered on ``import sims`` as
+``dcil/GYM_ID-v0`` (``dcil/RobotNavigation-v0``, ``dcil/Driving-v0``, ``dcil/Parking-v0``). Each
+``reset(seed=...)`` draws a new seeded episode from the world's suite; a step applies the
 action for one simulator step through the same saturation and RK4 kinematics as the closed loop.
 Reward: progress along the task (m) minus 10 on a collision; ``terminated`` on goal or collision,
 ``truncated`` on timeout, blocked or route deviation. ``render_mode="rgb_array"`` makes ``render()``
@@ -17,27 +18,33 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .driving import DrivingEnvironment, DrivingEpisode
 from .environment import Environment, Outcome, StepRecord
-from .robot import RobotEnvironment, RobotEpisodeConfig, generate_robot_episode
 from .render import render_frame
 from .simulator import rk4_step
+from .worlds import SIM_WORLDS, sim_world
 
 COLLISION_PENALTY = 10.0
 INTEGRATION_DT = 0.025  # s, as the simulator's default
 
 
-class _WorldEnv(gym.Env):
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # one frame per 0.1 s simulator step
-    view_m = 30.0  # side of the rendered window
+class WorldEnv(gym.Env):
+    """One world of :data:`sims.worlds.SIM_WORLDS` as a gymnasium environment; ``options`` are the
+    world's episode options (:meth:`~sims.world_suite.SimWorld.gym_environment`)."""
 
-    def __init__(self, image_space: spaces.Box, measurement_low: np.ndarray, measurement_high: np.ndarray,
-                 low: np.ndarray, high: np.ndarray, render_mode: str | None = None):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # one frame per 0.1 s simulator step
+
+    def __init__(self, world: str, render_mode: str | None = None, **options: Any):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        self.render_mode = render_mode
+        self.suite, self.options, self.render_mode = sim_world(world), options, render_mode
+        self.view_m = self.suite.animation_view_m  # side of the rendered window
+        probe = self.suite.gym_environment(0, **options)
+        size, (low_value, high_value) = probe.default_observation().size_px, probe.world.image_value_range
+        image_type = np.uint8 if high_value > 1.0 else np.float32
+        measurement_low, measurement_high = self.suite.measurement_bounds(**options)
+        low, high = self.suite.action_bounds()
         self.observation_space = spaces.Dict({
-            "image": image_space,
+            "image": spaces.Box(low_value, high_value, (probe.world.image_channels, size, size), image_type),
             "measurement": spaces.Box(measurement_low.astype(np.float32), measurement_high.astype(np.float32),
                                       dtype=np.float32),
         })
@@ -46,7 +53,7 @@ class _WorldEnv(gym.Env):
         self._history: list[StepRecord] = []
 
     def _new_environment(self) -> Environment:
-        raise NotImplementedError
+        return self.suite.gym_environment(int(self.np_random.integers(2**31 - 1)), **self.options)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -89,53 +96,12 @@ class _WorldEnv(gym.Env):
         return {"image": image, "measurement": instance.observation.measurement.astype(np.float32)}
 
 
-class RobotNavigationEnv(_WorldEnv):
-    """The robot world: occupancy raster (1, 128, 128) in [0, 1] and [v, omega, d_goal, theta_goal]."""
-
-    def __init__(self, episode_config: RobotEpisodeConfig = RobotEpisodeConfig(), render_mode: str | None = None):
-        self.episode_config = episode_config
-        probe = RobotEnvironment(generate_robot_episode(0, episode_config))
-        size = probe.config.raster.size_px
-        world = probe.world
-        low = np.array([world.speed_bounds[0], world.yaw_rate_bounds[0]])
-        high = np.array([world.speed_bounds[1], world.yaw_rate_bounds[1]])
-        reach = 2.0 * episode_config.arena_size  # m, farther than any goal can be
-        super().__init__(spaces.Box(0.0, 1.0, (1, size, size), np.float32),
-                         np.array([low[0], low[1], 0.0, -np.pi]), np.array([high[0], high[1], reach, np.pi]),
-                         low, high, render_mode)
-
-    def _new_environment(self) -> Environment:
-        seed = int(self.np_random.integers(2**31 - 1))
-        return RobotEnvironment(generate_robot_episode(seed, self.episode_config))
-
-
-class DrivingEnv(_WorldEnv):
-    """The driving world: BEV raster (3, 192, 192) uint8 and [v_x, v_y, a_x, a_y, v_limit]."""
-
-    view_m = 50.0  # the car sees farther ahead
-
-    def __init__(self, town_family: str = "train", town_seed: int = 0, route_length_m: float = 200.0,
-                 render_mode: str | None = None):
-        self.town_family, self.town_seed, self.route_length_m = town_family, town_seed, route_length_m
-        probe = DrivingEnvironment(DrivingEpisode(town_family, town_seed, 0, route_length_m))
-        size = probe.config.raster.size_px
-        world = probe.world
-        low = np.array([world.acceleration_bounds[0], world.steering_bounds[0]])
-        high = np.array([world.acceleration_bounds[1], world.steering_bounds[1]])
-        v, a = 2.0 * world.speed_limit, 50.0  # m/s and m/s^2 beyond anything the car reaches
-        super().__init__(spaces.Box(0, 255, (3, size, size), np.uint8),
-                         np.array([-v, -v, -a, -a, 0.0]), np.array([v, v, a, a, v]), low, high, render_mode)
-
-    def _new_environment(self) -> Environment:
-        route_seed = int(self.np_random.integers(2**31 - 1))
-        return DrivingEnvironment(DrivingEpisode(self.town_family, self.town_seed, route_seed, self.route_length_m))
-
-
-ENVIRONMENT_IDS = {"dcil/RobotNavigation-v0": RobotNavigationEnv, "dcil/Driving-v0": DrivingEnv}
+ENVIRONMENT_IDS = {f"dcil/{suite.gym_id}-v0": name for name, suite in SIM_WORLDS.items()}
 
 
 def register_environments() -> None:
-    """Register both environments with gymnasium (idempotent)."""
-    for env_id, cls in ENVIRONMENT_IDS.items():
+    """Register every world's environment with gymnasium (idempotent)."""
+    for env_id, world in ENVIRONMENT_IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=f"{cls.__module__}:{cls.__name__}", max_episode_steps=3000)
+            gym.register(id=env_id, entry_point=f"{WorldEnv.__module__}:{WorldEnv.__name__}",
+                         kwargs={"world": world}, max_episode_steps=3000)

@@ -4,7 +4,7 @@ tracker, parking metrics (parked, collision, time, how far from the bay it ended
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar, Mapping
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
@@ -36,6 +36,7 @@ class ParkingSim(SimWorld):
     animation_view_m = 30.0
     scene_arrays: ClassVar[Mapping[str, tuple[str, int]]] = {"boxes": ("box_offsets", 4)}
     metrics_type: ClassVar[type] = ParkingRowMetrics
+    gym_id = "Parking"
 
     def check_dataset_spec(self, spec: DataSpec) -> None:
         if any(spec.start_spread):
@@ -56,6 +57,19 @@ class ParkingSim(SimWorld):
 
     def tracker(self) -> Tracker:
         return VehiclePidTracker(self.structure().vehicle)
+
+    def gym_environment(self, seed: int) -> Environment:
+        return ParkingEnvironment(generate_parking_episode(seed))
+
+    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        world = self.structure()
+        return (np.array([world.acceleration_bounds[0], world.steering_bounds[0]]),
+                np.array([world.acceleration_bounds[1], world.steering_bounds[1]]))
+
+    def measurement_bounds(self, **options: Any) -> tuple[np.ndarray, np.ndarray]:
+        reach = 100.0  # m, beyond any lot's extent
+        speed = self.structure().speed_bounds
+        return np.array([speed[0], -reach, -reach, -np.pi]), np.array([speed[1], reach, reach, np.pi])
 
     def episode_metrics(self, env: Environment, record: EpisodeRecord) -> ParkingRowMetrics:
         final = record.final_state

@@ -13,7 +13,7 @@ from .dwa import DwaExpert
 from .environment import Environment, EpisodeRecord, Outcome
 from .metrics import kinematic_violations
 from .raster import RasterSpec, occupancy_raster
-from .robot import RobotEnvironment, generate_robot_episode
+from .robot import RobotEnvironment, RobotEpisodeConfig, generate_robot_episode
 from .simulator import Controller
 from .trackers import Tracker, UnicycleFlatnessTracker
 from .world_suite import PLANNER_ERROR, DataSpec, SimWorld
@@ -37,6 +37,7 @@ class RobotSim(SimWorld):
     animation_view_m = 30.0
     scene_arrays: ClassVar[Mapping[str, tuple[str, int]]] = {"obstacles": ("obstacle_offsets", 3)}
     metrics_type: ClassVar[type] = RobotRowMetrics
+    gym_id = "RobotNavigation"
 
     def check_dataset_spec(self, spec: DataSpec) -> None:
         if any(spec.start_spread):
@@ -59,6 +60,19 @@ class RobotSim(SimWorld):
 
     def tracker(self) -> Tracker:
         return UnicycleFlatnessTracker()
+
+    def gym_environment(self, seed: int, episode_config: RobotEpisodeConfig = RobotEpisodeConfig()) -> Environment:
+        return RobotEnvironment(generate_robot_episode(seed, episode_config))
+
+    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        world = self.structure()
+        return (np.array([world.speed_bounds[0], world.yaw_rate_bounds[0]]),
+                np.array([world.speed_bounds[1], world.yaw_rate_bounds[1]]))
+
+    def measurement_bounds(self, episode_config: RobotEpisodeConfig = RobotEpisodeConfig()) -> tuple[np.ndarray, np.ndarray]:
+        (v_low, w_low), (v_high, w_high) = self.action_bounds()
+        reach = 2.0 * episode_config.arena_size  # m, farther than any goal can be
+        return np.array([v_low, w_low, 0.0, -np.pi]), np.array([v_high, w_high, reach, np.pi])
 
     def episode_metrics(self, env: Environment, record: EpisodeRecord) -> RobotRowMetrics:
         kcv = kinematic_violations(record)

@@ -37,6 +37,7 @@ class SimWorld(ABC):
     scene_arrays: ClassVar[Mapping[str, tuple[str, int]]] = {}
     # The frozen dataclass of the world's entries in an episode's result row (episode_metrics).
     metrics_type: ClassVar[type]
+    gym_id: ClassVar[str]  # registered with gymnasium as dcil/GYM_ID-v0 (sims.gym_envs)
 
     def structure(self) -> World:
         """The world's NLP structure (``dcil_opt.WORLDS``)."""
@@ -73,6 +74,18 @@ class SimWorld(ABC):
     @abstractmethod
     def tracker(self) -> Tracker:
         """What turns a plan into the control of one simulator step."""
+
+    @abstractmethod
+    def gym_environment(self, seed: int, **options: Any) -> Environment:
+        """A seeded random episode for the gymnasium wrapper (``options``: the world's episode options)."""
+
+    @abstractmethod
+    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds of the controls (the gymnasium action space)."""
+
+    @abstractmethod
+    def measurement_bounds(self, **options: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds that hold every measurement of the episodes :meth:`gym_environment` draws with ``options``."""
 
     @abstractmethod
     def episode_metrics(self, env: Environment, record: EpisodeRecord) -> Any:
