@@ -8,14 +8,14 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from gymnasium.wrappers import RecordVideo, RenderCollection
 
-import sims  # noqa: F401 - registers the environments
+import sims  # registers the environments
 from sims import RobotEnvironment, generate_robot_episode
 from sims.dwa import DwaExpert
 from sims.render import render_frame, write_animation, write_frames
 from sims.simulator import SimulatorConfig, run_episode
 
 
-@pytest.mark.parametrize("env_id", ["dcil/RobotNavigation-v0", "dcil/Driving-v0"])
+@pytest.mark.parametrize("env_id", sorted(sims.ENVIRONMENT_IDS))
 def test_the_checker_passes_with_rgb_array_rendering(env_id):
     env = gym.make(env_id, render_mode="rgb_array")
     check_env(env.unwrapped)  # the render check included
