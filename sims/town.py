@@ -35,6 +35,8 @@ class TownConfig:
 
 TOWN_FAMILIES: dict[str, TownConfig] = {
     "train": TownConfig(rows=4, cols=4, spacing_m=90.0, curve_amplitude_m=(0.0, 0.0), drop_fraction=0.15),
+    # The training layout with roads that bulge as the test family's do (a data-set option).
+    "train_curved": TownConfig(rows=4, cols=4, spacing_m=90.0, curve_amplitude_m=(0.0, 6.0), drop_fraction=0.15),
     "test": TownConfig(rows=3, cols=5, spacing_m=75.0, curve_amplitude_m=(2.0, 6.0), drop_fraction=0.1,
                        seed_offset=1_000_003),
 }

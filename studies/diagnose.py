@@ -24,6 +24,7 @@ from dcil_opt.atomic import write_atomic
 from dcil_opt.methods import TRAINED_METHODS
 from dcil_opt.validation import one_line
 from sims.perturbation import ControlPerturbation, LabelSource
+from sims.town import TOWN_FAMILIES
 
 from .collect import failure_counts
 from .episodes import EpisodeTask, Scenario, run_episode_task
@@ -50,6 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--episodes", type=int, help="expert episodes / routes of the data set (default: the profile's)")
     parser.add_argument("--sample-every", type=int, help="simulator steps between samples (default: the profile's)")
     parser.add_argument("--route-length", type=float, help="driving data: route length in m (default: the profile's)")
+    parser.add_argument("--town-family", choices=tuple(f for f in TOWN_FAMILIES if f != "test"),
+                        help="driving data: the training towns' family (default: the profile's)")
     parser.add_argument("--towns", type=int, help="driving data: training towns the routes are spread over "
                         "(default: the profile's)")
     parser.add_argument("--label-tail", choices=("on", "off"), help="label the last H*dt of each episode "
@@ -81,7 +84,7 @@ def setup_of(args: argparse.Namespace, method: str) -> TrainingSetup:
     base = training_setup(args.world, method, "default", args.seed)
     data: dict[str, Any] = {}
     for flag, field in (("episodes", "n_episodes"), ("sample_every", "sample_every"),
-                        ("route_length", "route_length_m"), ("towns", "n_towns")):
+                        ("route_length", "route_length_m"), ("towns", "n_towns"), ("town_family", "town_family")):
         if getattr(args, flag) is not None:
             data[field] = getattr(args, flag)
     if args.label_tail is not None:

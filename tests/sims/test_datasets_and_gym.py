@@ -68,6 +68,20 @@ def test_the_driving_key_covers_the_town_family_layout(monkeypatch):
     assert spec.key() != before
 
 
+def test_the_curved_training_family_bulges_its_roads_as_the_test_family_does():
+    from sims.town import generate_town
+
+    def bulge(family: str) -> float:  # the largest offset of a road's middle from its chord (m)
+        offsets = []
+        for road in generate_town(family, 0).roads.values():
+            chord = (road[-1] - road[0]) / np.hypot(*(road[-1] - road[0]))
+            offsets.append(np.max(np.abs(chord[0] * (road[:, 1] - road[0, 1]) - chord[1] * (road[:, 0] - road[0, 0]))))
+        return float(max(offsets))
+
+    assert bulge("train") < 1e-6 and 1.0 < bulge("train_curved") <= 6.0 + 1e-6
+    assert DatasetSpec("driving", n_episodes=3, town_family="train_curved").key() != DatasetSpec("driving", n_episodes=3).key()
+
+
 def test_the_driving_key_covers_the_drivers_revision(monkeypatch):
     import sims.driving_suite
 
