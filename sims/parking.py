@@ -18,6 +18,7 @@ from .simulator import Decision
 BAY_WIDTH_M = 3.2  # between the neighbours' sides
 NEIGHBOUR_HALF_SIZE_M = (2.2, 0.9)  # parked cars, along and across the bay
 WALL_GAP_M = 1.2  # from the parked car's front to the wall
+WALL_HALF_THICKNESS_M = 0.3
 ENTRANCE_M = 7.0  # the expert's path ends straight along the bay's axis for this long
 
 
@@ -79,8 +80,8 @@ def generate_parking_episode(seed: int, config: ParkingEpisodeConfig = ParkingEp
     along, across = NEIGHBOUR_HALF_SIZE_M
     boxes = [_aligned_box(goal_xy + side * (BAY_WIDTH_M / 2 + across) * left, along, across, heading)
              for side in (-1, 1) if rng.uniform() >= config.missing_neighbour_probability]
-    wall_centre = goal_xy + (world.vehicle.length / 2 + WALL_GAP_M + 0.3) * forward
-    boxes.append(_aligned_box(wall_centre, 0.3, 2 * BAY_WIDTH_M, heading))
+    wall_centre = goal_xy + (world.vehicle.length / 2 + WALL_GAP_M + WALL_HALF_THICKNESS_M) * forward
+    boxes.append(_aligned_box(wall_centre, WALL_HALF_THICKNESS_M, 2 * BAY_WIDTH_M, heading))
     distance = rng.uniform(*config.start_distance)
     start_xy = goal_xy - distance * forward + rng.uniform(-1, 1) * config.start_lateral * left
     start_heading = heading + rng.uniform(-1, 1) * config.start_heading
@@ -89,7 +90,7 @@ def generate_parking_episode(seed: int, config: ParkingEpisodeConfig = ParkingEp
     curve = _bezier(np.array([start_xy, start_xy + reach * np.array([np.cos(start_heading), np.sin(start_heading)]),
                               entrance - reach * forward, entrance]), 40)
     path = np.vstack([curve, entrance + np.linspace(0.0, ENTRANCE_M, 15)[1:, None] * forward])
-    footprint = world.footprint
+    footprint = world.footprint  # pillars keep the whole car clear (its farthest circle) by 0.5 m more
     clearance = max(abs(o) for o in footprint.offsets) + footprint.radius + world.obstacle_margin + 0.5
     wanted, pillars = int(rng.integers(config.n_pillars[0], config.n_pillars[1] + 1)), []
     for _ in range(50 * wanted):
