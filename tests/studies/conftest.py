@@ -11,6 +11,8 @@ from studies.runner import ALL_WORLDS
 
 STUDIES = {"infeasible_start": infeasible_start, "loss_ablation": loss_ablation, "closed_loop": closed_loop,
            "runtime": runtime}
+# The smoke runs cover every registered world; a rerun compared with one names them too.
+EVERY_WORLD = ["--worlds", *ALL_WORLDS]
 
 
 @pytest.fixture(scope="session")
@@ -21,7 +23,7 @@ def smoke_runs(study_cache, tmp_path_factory) -> dict[str, Path]:
     runs = {}
     for name, module in STUDIES.items():
         out = tmp_path_factory.mktemp(name)
-        worlds = [] if module is runtime else ["--worlds", *ALL_WORLDS]
+        worlds = [] if module is runtime else EVERY_WORLD
         code = module.main(["--profile", "smoke", "--out", str(out), "--cache", str(cache), "--quiet",
                             "--executor", "serial", *worlds])
         assert code == 0, name

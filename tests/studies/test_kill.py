@@ -27,12 +27,13 @@ from sims.datasets import build_dataset
 from studies import infeasible_start
 from studies.models import _stored_images, model_key
 from studies.profiles import training_setup
-from studies.runner import ALL_WORLDS
 from studies.results import without_timing
+
+from .conftest import EVERY_WORLD
 
 ROOT = Path(__file__).resolve().parents[2]
 # Progress bars on: they say when to kill. Every world, as the smoke runs compared with.
-ARGUMENTS = ["--profile", "smoke", "--executor", "serial", "--worlds", *ALL_WORLDS]
+ARGUMENTS = ["--profile", "smoke", "--executor", "serial", *EVERY_WORLD]
 WAIT_LIMIT_S = 300  # a run that never shows the progress looked for fails the test instead of hanging
 
 
