@@ -29,17 +29,20 @@ from dcil_opt.atomic import atomic_path, file_sha256, write_atomic
 
 from .driver import DriverConfig
 from .environment import Environment, Outcome
-from .perturbation import ControlPerturbation, LabelSource, PerturbedExpert, expert_future
+from .on_policy import LearnerInTheLoop, OnPolicyEpisodes
+from .perturbation import ControlPerturbation, PerturbedExpert, expert_future
 from .raster import RasterSpec
 from .robot import RobotEpisodeConfig
-from .simulator import Decision, SimulatorConfig, run_episode
+from .simulator import Controller, Decision, SimulatorConfig, run_episode
 from .worlds import SIM_WORLDS
 
 FORMAT_VERSION = 2  # 2: training images stored as uint8 (no data set or image file of format 1 is reused)
 SPLIT_FRACTIONS = (10 / 12, 1 / 12, 1 / 12)  # paper: 83.3 / 8.3 / 8.3 %, by episode
 # Fields added to DatasetSpec after FORMAT_VERSION 2, with their defaults: a field enters the cache
 # key only when it differs from its default, so the data sets cached before it stay valid.
-_KEYED_WHEN_SET = {"start_spread": (0.0, 0.0)}
+_KEYED_WHEN_SET: dict[str, Any] = {"start_spread": (0.0, 0.0), "on_policy": None}
+# Builds the learner of a data set's on-policy episodes (the studies load it from their cache).
+LearnerFactory = Callable[[OnPolicyEpisodes], Controller]
 
 
 @dataclass(frozen=True)
@@ -64,6 +67,8 @@ class DatasetSpec:
     # ±start_spread[0] m sideways and ±start_spread[1] rad in heading (its expert drives it back),
     # so that the data holds slow, off-centre states; the driver's noise barely moves a slow car.
     start_spread: tuple[float, float] = (0.0, 0.0)
+    # DAgger: episodes driven by a trained model, after the n_episodes expert ones (sims.on_policy).
+    on_policy: OnPolicyEpisodes | None = None
 
     def __post_init__(self) -> None:
         if self.world not in SIM_WORLDS:
@@ -75,12 +80,17 @@ class DatasetSpec:
                 raise ValueError(f"DatasetSpec.{name} must be an integer >= {minimum}, got {value!r}")
 
     @property
+    def total_episodes(self) -> int:
+        """The expert episodes and the on-policy ones after them."""
+        return self.n_episodes + (self.on_policy.n_episodes if self.on_policy is not None else 0)
+
+    @property
     def raster_spec(self) -> RasterSpec:
         return self.raster or SIM_WORLDS[self.world].default_raster
 
     def key(self) -> str:
         fields = {name: value for name, value in asdict(self).items()
-                  if name not in _KEYED_WHEN_SET or tuple(value) != _KEYED_WHEN_SET[name]}
+                  if name not in _KEYED_WHEN_SET or _differs(value, _KEYED_WHEN_SET[name])}
         content = {"format": FORMAT_VERSION, "spec": fields}
         extras = SIM_WORLDS[self.world].dataset_key_extras(self)
         if extras:  # e.g. the driving towns' layout parameters
@@ -89,11 +99,15 @@ class DatasetSpec:
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
+def _differs(value: Any, default: Any) -> bool:
+    return (tuple(value) if isinstance(value, (list, tuple)) else value) != default
+
+
 class _Recorder:
     """Wraps an expert: stores the NLP parameters and measurement it acted on at every step, and a
     copy of the environment there (to continue the clean expert from any recorded state)."""
 
-    def __init__(self, expert: PerturbedExpert):
+    def __init__(self, expert: PerturbedExpert | LearnerInTheLoop):
         self.expert = expert
         self.parameters: list[np.ndarray] = []
         self.measurements: list[np.ndarray] = []
@@ -112,24 +126,35 @@ class _Recorder:
         return self.expert.act(env, state, previous_control, time_s)
 
 
-def _episode(spec: DatasetSpec, i: int) -> tuple[Environment, PerturbedExpert]:
-    """(environment, perturbed expert) of episode ``i``, seeded from the spec."""
-    env, expert = SIM_WORLDS[spec.world].data_episode(spec, i)
-    return env, PerturbedExpert(expert, spec.perturbation, seed=spec.seed * 15_485_863 + i)
+def _episode(spec: DatasetSpec, i: int,
+             learner: LearnerFactory | None = None) -> tuple[Environment, PerturbedExpert | LearnerInTheLoop]:
+    """(environment, driver) of episode ``i``, seeded from the spec: the perturbed expert, or for
+    an on-policy episode (``i >= n_episodes``) the learner with the clean expert beside it."""
+    suite = SIM_WORLDS[spec.world]
+    env, expert = suite.data_episode(spec, i)
+    seed = spec.seed * 15_485_863 + i
+    if i < spec.n_episodes:
+        return env, PerturbedExpert(expert, spec.perturbation, seed=seed)
+    if spec.on_policy is None or learner is None:
+        raise ValueError(f"DatasetSpec.on_policy: episode {i} is on-policy; building it needs the learner's factory")
+    return env, LearnerInTheLoop(suite.label_expert(spec, i), learner(spec.on_policy), spec.on_policy.expert_share,
+                                 seed)
 
 
-def _rollout_samples(env: Environment, expert: PerturbedExpert, keep_every: int = 1,
+def _rollout_samples(env: Environment, expert: PerturbedExpert | LearnerInTheLoop, keep_every: int = 1,
                      label_tail: bool = False) -> dict[str, np.ndarray] | None:
-    """The samples of one expert episode (every ``keep_every``-th step), or None if it failed.
+    """The samples of one episode (every ``keep_every``-th step), or None if it failed and its
+    driver keeps only successful ones (an expert's).
 
     A sample's label is the expert's next H planner steps. The executed episode holds them only up
     to H·dt before its end; with ``label_tail`` the last steps are labelled too, by the clean
     expert's roll-out continued past the end (otherwise a learner never sees the final approach).
+    A learner's episode is labelled by the clean expert's roll-outs alone, at every step.
     """
     recorder = _Recorder(expert)
     config = SimulatorConfig()
     record = run_episode(env, recorder, config)
-    if record.outcome is not Outcome.GOAL:
+    if record.outcome is not Outcome.GOAL and not expert.keeps_failed_episodes:
         return None  # only successful demonstrations are imitated
     world = env.world
     stride = int(round(world.dt / env.sim_dt))
@@ -138,13 +163,13 @@ def _rollout_samples(env: Environment, expert: PerturbedExpert, keep_every: int 
     states = np.vstack([np.array([s.state for s in record.steps]), record.final_state[None]])
     controls = np.array([s.control for s in record.steps])
     complete = len(record.steps) + 1 - world.horizon * stride  # steps whose executed future is complete
-    kept = np.arange(0, len(record.steps) if label_tail else complete, keep_every)
+    whole = label_tail or expert.keeps_failed_episodes
+    kept = np.arange(0, len(record.steps) if whole else complete, keep_every)
     if kept.size == 0:
         return None
     offsets = stride * np.arange(world.horizon + 1)
-    # DART labels every sample with the clean expert's roll-out from the state actually reached.
-    dart = expert.perturbation.active and expert.perturbation.labels is LabelSource.EXPERT
-    executed = kept[kept < complete] if not dart else kept[:0]
+    # DART and DAgger label every sample with the clean expert's roll-out from the state reached.
+    executed = kept[kept < complete] if not expert.labels_from_expert else kept[:0]
     future_states, future_controls = [states[executed[:, None] + offsets]], [controls[executed[:, None] + offsets[:-1]]]
     for i in kept[len(executed):]:
         rolled_states, rolled_controls = expert_future(
@@ -238,17 +263,18 @@ EpisodeMap = Callable[[Callable[[int], Any], Sequence[int]], list]
 
 
 def build_dataset(spec: DatasetSpec, cache_dir: str | Path, progress: Callable[[int, int], None] | None = None,
-                  map_episodes: EpisodeMap | None = None) -> DatasetSplits:
+                  map_episodes: EpisodeMap | None = None, learner: LearnerFactory | None = None) -> DatasetSplits:
     """Load the data set from the cache, or roll the experts out and store it. ``map_episodes``
     maps a function over the episode indices and returns the results in order (e.g. a study's
     executor, in parallel); None runs them here one after another, reporting ``progress``. Every
-    episode is seeded from the spec and its index alone, so the data set is the same either way."""
+    episode is seeded from the spec and its index alone, so the data set is the same either way.
+    ``learner`` (picklable) builds the driver of the spec's on-policy episodes, if it has any."""
     cache_dir = Path(cache_dir)
     key = spec.key()
     arrays = _load_verified(cache_dir, key, spec.world)
     hit = arrays is not None
     if arrays is None:
-        arrays = _build_arrays(spec, progress, map_episodes)
+        arrays = _build_arrays(spec, progress, map_episodes, learner)
         _store(cache_dir, key, arrays)
     if arrays["parameters"].shape[0] == 0:
         raise ValueError(f"data set {key}: no expert episode reached its goal; nothing to learn from")
@@ -272,24 +298,26 @@ def _cached_arrays(spec: DatasetSpec, cache_dir: str) -> dict[str, np.ndarray]:
     return arrays
 
 
-def episode_samples(spec: DatasetSpec, i: int) -> tuple[dict[str, np.ndarray] | None, dict[str, np.ndarray]]:
+def episode_samples(spec: DatasetSpec, i: int, learner: LearnerFactory | None = None
+                    ) -> tuple[dict[str, np.ndarray] | None, dict[str, np.ndarray]]:
     """Episode ``i`` of the data set rolled out: its samples (None when the expert did not reach
     the goal) and the world's scene arrays of it (kept either way)."""
-    env, expert = _episode(spec, i)
+    env, expert = _episode(spec, i, learner)
     samples = _rollout_samples(env, expert, spec.sample_every, spec.label_tail)
     return samples, SIM_WORLDS[spec.world].episode_scene(env)
 
 
-def _build_arrays(spec: DatasetSpec, progress, map_episodes: EpisodeMap | None) -> dict[str, np.ndarray]:
-    run = partial(episode_samples, spec)  # picklable, for executors
+def _build_arrays(spec: DatasetSpec, progress, map_episodes: EpisodeMap | None,
+                  learner: LearnerFactory | None) -> dict[str, np.ndarray]:
+    run = partial(episode_samples, spec, learner=learner)  # picklable, for executors
     if map_episodes is not None:
-        results = map_episodes(run, list(range(spec.n_episodes)))
+        results = map_episodes(run, list(range(spec.total_episodes)))
     else:
         results = []
-        for i in range(spec.n_episodes):
+        for i in range(spec.total_episodes):
             results.append(run(i))
             if progress is not None:
-                progress(i + 1, spec.n_episodes)
+                progress(i + 1, spec.total_episodes)
     chunks = []
     for i, (chunk, _) in enumerate(results):
         if chunk is not None:

@@ -69,6 +69,11 @@ class DrivingSim(SimWorld):
         driver = RuleBasedDriver(DriverConfig(**{**asdict(spec.driver), "seed": spec.seed * 7919 + index}))
         return DrivingEnvironment(data_route(spec, index)), driver
 
+    def label_expert(self, spec: DataSpec, index: int) -> Controller:
+        # The driver's own noise is part of its demonstrations, not of what it would do.
+        return RuleBasedDriver(DriverConfig(**{**asdict(spec.driver), "acceleration_noise": 0.0,
+                                               "steering_noise": 0.0}))
+
     def sample_image(self, spec: DataSpec, episode: int, scene: Mapping[str, np.ndarray], arclength_m: float,
                      time_s: float, state: np.ndarray) -> np.ndarray:
         route, vehicle = _route(spec, episode), self.structure().vehicle

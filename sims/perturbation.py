@@ -74,6 +74,13 @@ class PerturbedExpert:
         self._rng = np.random.default_rng(seed)
         self._noise = np.zeros(len(perturbation.control_std))
 
+    keeps_failed_episodes = False  # only successful demonstrations are imitated
+
+    @property
+    def labels_from_expert(self) -> bool:
+        """Whether a sample's label is the clean expert's roll-out from it (DART), not the executed future."""
+        return self.perturbation.active and self.perturbation.labels is LabelSource.EXPERT
+
     def reset(self, env: Environment) -> None:
         self.expert.reset(env)
         self.snapshots = []

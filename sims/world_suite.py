@@ -56,6 +56,11 @@ class SimWorld(ABC):
         """Expert episode ``index`` of a data set: its environment and its (unperturbed) expert,
         seeded from the spec and the index alone."""
 
+    def label_expert(self, spec: DataSpec, index: int) -> Controller:
+        """The expert that labels on-policy episode ``index`` (``sims.on_policy``): the episode's
+        expert without the noise of its own demonstrations (none by default)."""
+        return self.data_episode(spec, index)[1]
+
     def episode_scene(self, env: Environment) -> dict[str, np.ndarray]:
         """The :attr:`scene_arrays` of one finished data-set episode."""
         return {}

@@ -23,13 +23,14 @@ from typing import Any, Sequence
 from dcil_opt.atomic import write_atomic
 from dcil_opt.methods import TRAINED_METHODS
 from dcil_opt.validation import one_line
+from sims.on_policy import OnPolicyEpisodes
 from sims.perturbation import ControlPerturbation, LabelSource
 from sims.town import TOWN_FAMILIES
 
 from .collect import failure_counts
-from .episodes import EpisodeTask, Scenario, run_episode_task
+from .episodes import EpisodeTask, Scenario, learner_factory, run_episode_task
 from .executors import Executor
-from .models import DEFAULT_CACHE, TrainingJob, prepare_training_data, train_job
+from .models import DEFAULT_CACHE, TrainedModel, TrainingJob, prepare_training_data, train_job
 from .profiles import TrainingSetup, training_setup
 from .results import summarise_rows
 from .runner import EXIT_USAGE, OneLineParser, UsageError
@@ -69,6 +70,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--parameter-features", choices=("on", "off"), default=None,
                         help="the network also sees the world's features of p (driving: the lane centre ahead and "
                              "the stop-line distance in the ego frame; default: the profile's)")
+    parser.add_argument("--dagger", type=int, metavar="EPISODES",
+                        help="one DAgger iteration: each trained model drives EPISODES more data episodes, the clean "
+                             "expert labels every state reached, and the method is trained again on both")
+    parser.add_argument("--dagger-expert-share", type=float, default=0.0, metavar="BETA",
+                        help="with --dagger: probability that a step executes the expert's control (default 0)")
     parser.add_argument("--epochs", type=int, help="training epochs (default: the profile's)")
     parser.add_argument("--scenarios", type=int, default=12, help="closed-loop episodes / routes (default 12)")
     parser.add_argument("--eval-route-length", type=float, default=200.0, help="driving: test route length in m")
@@ -124,14 +130,39 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        for flag in ("scenarios", "workers"):
+        for flag in ("scenarios", "workers", "dagger"):
             if getattr(args, flag) is not None and getattr(args, flag) < 1:
                 raise UsageError(f"--{flag}: must be >= 1, got {getattr(args, flag)}")
+        if not 0.0 <= args.dagger_expert_share < 1.0:
+            raise UsageError(f"--dagger-expert-share: must be in [0, 1), got {args.dagger_expert_share}")
         setups = [setup_of(args, method) for method in args.methods]
         return _run(args, setups)
     except (UsageError, ValueError) as error:  # bad flags, or a data set too small to train on
         print(f"error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE
+
+
+def _dagger_models(args: argparse.Namespace, setups: Sequence[TrainingSetup], models: Sequence[TrainedModel],
+                   cache: Path, executor: Executor) -> list[TrainedModel]:
+    """One DAgger iteration per method: its model drives ``--dagger`` new episodes, and the
+    method is trained again, from scratch, on its expert episodes plus those."""
+    started, dagger_setups = time.perf_counter(), []
+    for setup, model in zip(setups, models):
+        on_policy = OnPolicyEpisodes(model.method, model.key, args.dagger, args.dagger_expert_share)
+        setup = TrainingSetup(dataclasses.replace(setup.dataset, on_policy=on_policy), setup.training)
+        splits = prepare_training_data(setup.dataset, cache, executor=executor,
+                                       learner=learner_factory(cache, args.world))
+        print(f"dagger data {model.method} {splits.key}: train {len(splits.train)} / validation "
+              f"{len(splits.validation)} samples", flush=True)
+        dagger_setups.append(setup)
+    print(f"dagger data {(time.perf_counter() - started) / 60:.1f} min", flush=True)
+    started = time.perf_counter()
+    trained = executor.map(train_job, [TrainingJob(s, str(cache)) for s in dagger_setups], "train dagger")
+    for model in trained:
+        best = min(model.log, key=lambda entry: entry["val_loss"])
+        print(f"{model.method}/dagger: best validation {best['val_loss']:.4g} at epoch {int(best['epoch'])}", flush=True)
+    print(f"dagger training {(time.perf_counter() - started) / 60:.1f} min", flush=True)
+    return trained
 
 
 def _run(args: argparse.Namespace, setups: Sequence[TrainingSetup]) -> int:
@@ -155,13 +186,17 @@ def _run_on(args: argparse.Namespace, setups: Sequence[TrainingSetup], executor:
         print(f"{model.method}: {len(model.log)} epochs, best validation {best['val_loss']:.4g} at epoch "
               f"{int(best['epoch'])}{errors}{' (cached)' if model.cache_hit else ''}", flush=True)
     print(f"training {train_s / 60:.1f} min", flush=True)
+    variants = {"": models}
+    if args.dagger is not None:
+        variants["dagger"] = _dagger_models(args, setups, models, cache, executor)
     starts = scenarios(args)
     tasks = [EpisodeTask(s, "expert", {}) for s in starts]
-    tasks += [EpisodeTask(s, m.method, {m.method: str(m.path)}, args.seed) for m in models for s in starts]
+    tasks += [EpisodeTask(s, m.method, {m.method: str(m.path)}, args.seed, variant)
+              for variant, trained in variants.items() for m in trained for s in starts]
     started = time.perf_counter()
     results = executor.map(run_episode_task, tasks, "episodes")
     print(f"episodes {(time.perf_counter() - started) / 60:.1f} min", flush=True)
-    by_method: dict[str, list[dict[str, Any]]] = {}
+    by_method: dict[str, list[dict[str, Any]]] = {}  # by label: METHOD or METHOD/dagger
     for result in results:
         by_method.setdefault(result.row["method"], []).append(result.row)
     for method, rows in by_method.items():
@@ -169,7 +204,8 @@ def _run_on(args: argparse.Namespace, setups: Sequence[TrainingSetup], executor:
     if args.out is not None:
         document = {"flags": dict(vars(args)), "dataset": splits.key,
                     "samples": {"train": len(splits.train), "validation": len(splits.validation)},
-                    "logs": {m.method: list(m.log) for m in models},
+                    "logs": {(f"{m.method}/{v}" if v else m.method): list(m.log)
+                             for v, trained in variants.items() for m in trained},
                     "rows": {method: [{k: v for k, v in row.items() if k != "timing"} for row in rows]
                              for method, rows in by_method.items()}}
         write_atomic(Path(args.out), json.dumps(document, indent=1, default=str))

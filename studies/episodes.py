@@ -10,20 +10,24 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
 from dcil_opt import SolveStatus
 from dcil_opt.methods import METHODS, PLANNER_METHODS, SolverOptions, method_spec
+from sims.datasets import LearnerFactory
 from sims.environment import EpisodeRecord, Outcome
 from sims.metrics import recovery
+from sims.on_policy import OnPolicyEpisodes
 from sims.render import write_animation
 from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, run_episode
 from sims.worlds import sim_world
 from solvers import IpoptOptions, QpOptions, make_planner
 
-from .models import load_policy
+from .models import load_policy, model_path
 from .records import EpisodeRow, EpisodeTiming
 from .scenario import Scenario
 from .worlds import study_world
@@ -99,8 +103,28 @@ def controller(task: EpisodeTask):
     trained = MODEL_OF.get(task.method)
     if trained is not None and trained not in task.models:
         raise ValueError(f"method {task.method!r} needs a trained {trained!r} model")
-    planner = study_planner(task.method, None if trained is None else load_policy(task.models[trained]))
-    return PlannerController(planner, suite.tracker(), FailurePolicy.BRAKE)
+    return planner_controller(task.scenario.world, task.method, trained and task.models[trained])
+
+
+def planner_controller(world: str, method: str, model_path: str | None = None):
+    """``method``'s planner (on the model at ``model_path``, if it plans with one) with the world's
+    tracker, braking when a step fails: the studies' closed-loop controller."""
+    planner = study_planner(method, None if model_path is None else load_policy(model_path))
+    return PlannerController(planner, sim_world(world).tracker(), FailurePolicy.BRAKE)
+
+
+def learner_factory(cache: str | Path, world: str) -> LearnerFactory:
+    """What builds the learner of a data set's on-policy episodes: the trained model that
+    :class:`~sims.on_policy.OnPolicyEpisodes` names, from the cache, in the closed loop of the
+    studies (picklable, for the executors' workers)."""
+    return partial(_learner, str(cache), world)
+
+
+def _learner(cache: str, world: str, episodes: OnPolicyEpisodes):
+    path = model_path(cache, episodes.method, episodes.model_key)
+    if not path.exists():
+        raise ValueError(f"DatasetSpec.on_policy: no {episodes.method!r} model {episodes.model_key} in the cache {cache}")
+    return planner_controller(world, episodes.method, str(path))
 
 
 def study_planner(method: str, policy=None):

@@ -24,7 +24,7 @@ from dcil_opt import WORLDS, World
 from dcil_opt.atomic import atomic_path, file_sha256, write_atomic
 from dcil_opt.policy import Policy
 from dcil_opt.training import CHECKPOINT_FORMAT, TrainingConfig, TrainingData, load_checkpoint, save_checkpoint, train
-from sims.datasets import Dataset, DatasetSpec, DatasetSplits, build_dataset, cached_split
+from sims.datasets import Dataset, DatasetSpec, DatasetSplits, LearnerFactory, build_dataset, cached_split
 
 from .executors import Executor
 from .profiles import TrainingSetup, observation_spec
@@ -54,6 +54,11 @@ def model_key(dataset_key: str, training: TrainingConfig) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
+def model_path(cache: str | Path, method: str, key: str) -> Path:
+    """Where the cache keeps ``method``'s model of cache key ``key``."""
+    return Path(cache) / "models" / f"{method}-{key}.pt"
+
+
 @dataclass(frozen=True)
 class TrainedModel:
     """Where a trained model lives in the cache, and how it trained."""
@@ -74,17 +79,19 @@ class TrainingJob:
 
 
 def prepare_training_data(spec: DatasetSpec, cache: Path, progress: bool = False,
-                          executor: Executor | None = None) -> DatasetSplits:
+                          executor: Executor | None = None, learner: LearnerFactory | None = None) -> DatasetSplits:
     """Build (or load) the data set and render (or load) its training and validation images, so
     that training jobs running in parallel find everything in the cache. With ``executor``, the
-    expert episodes and the image chunks run on it; the data are the same as without."""
+    expert episodes and the image chunks run on it; the data are the same as without. ``learner``
+    builds the driver of the spec's on-policy episodes (``studies.episodes.learner_factory``)."""
     description = f"{spec.world} expert episodes"
     if executor is None:
-        bar = tqdm(total=spec.n_episodes, desc=description, disable=not progress, leave=False)
-        splits = build_dataset(spec, cache, lambda done, total: bar.update(done - bar.n))
+        bar = tqdm(total=spec.total_episodes, desc=description, disable=not progress, leave=False)
+        splits = build_dataset(spec, cache, lambda done, total: bar.update(done - bar.n), learner=learner)
         bar.close()
     else:
-        splits = build_dataset(spec, cache, map_episodes=lambda run, episodes: executor.map(run, episodes, description))
+        splits = build_dataset(spec, cache, map_episodes=lambda run, episodes: executor.map(run, episodes, description),
+                               learner=learner)
     for split, name in ((splits.train, "train"), (splits.validation, "validation")):
         rendered_data(split, name, Path(cache), progress, executor)
     return splits
@@ -186,7 +193,7 @@ def trained_model(setup: TrainingSetup, cache: Path, progress: bool = False) -> 
     cache = Path(cache)
     splits = build_dataset(setup.dataset, cache)
     key = model_key(splits.key, setup.training)
-    path = cache / "models" / f"{setup.training.method}-{key}.pt"
+    path = model_path(cache, setup.training.method, key)
     world = world_of(setup.dataset.world)
     if path.exists():
         try:

@@ -57,7 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_USAGE
     setup = training_setup(args.world, args.method, args.profile, args.seed, args.device)
     progress = not args.quiet
-    bar = tqdm(total=setup.dataset.n_episodes, desc="expert episodes", disable=not progress, leave=False)
+    bar = tqdm(total=setup.dataset.total_episodes, desc="expert episodes", disable=not progress, leave=False)
     splits = build_dataset(setup.dataset, args.cache, progress=lambda done, total: bar.update(done - bar.n))
     bar.close()
     if len(splits.train) < 2 or len(splits.validation) < 1:

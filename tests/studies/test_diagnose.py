@@ -3,10 +3,17 @@ studies.train refuse bad flags with one line and exit 2."""
 
 from __future__ import annotations
 
+import dataclasses
+
+import numpy as np
 import pytest
 
+from sims.datasets import build_dataset
+from sims.on_policy import OnPolicyEpisodes
 from sims.perturbation import LabelSource
 from studies.diagnose import build_parser, main, scenarios, setup_of
+from studies.episodes import learner_factory
+from studies.models import trained_model
 from studies.profiles import training_setup
 from studies.train import main as train_main
 
@@ -39,7 +46,10 @@ def test_scenarios_are_test_town_routes():
 @pytest.mark.parametrize("argv, field", [(["--world", "boat"], "--world"), ([], "--world"),
                                          (["--world", "driving", "--measurement-inputs", "x"], "--measurement-inputs"),
                                          (["--world", "driving", "--dart", "0.8", "0.04"], "perturbation"),
-                                         (["--world", "robot", "--scenarios", "0"], "--scenarios")])
+                                         (["--world", "robot", "--scenarios", "0"], "--scenarios"),
+                                         (["--world", "robot", "--dagger", "0"], "--dagger"),
+                                         (["--world", "robot", "--dagger", "4", "--dagger-expert-share", "1"],
+                                          "--dagger-expert-share")])
 def test_bad_flags_are_one_line_and_exit_2(argv, field, capsys):
     # A DART perturbation beside the driver's own noise is refused by DatasetSpec, naming the field.
     assert main(argv) == 2
@@ -53,3 +63,17 @@ def test_studies_train_bad_flags_are_one_line_and_exit_2(argv, field, capsys):
     assert train_main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1 and field in err
+
+
+def test_dagger_episodes_are_driven_by_the_trained_model_from_the_cache(study_cache):
+    setup = training_setup("robot", "sl", "smoke", 0)
+    model = trained_model(setup, study_cache)
+    learner = learner_factory(study_cache, "robot")
+    on_policy = OnPolicyEpisodes("sl", model.key, n_episodes=1)
+    assert learner(on_policy).planner.name == "sl"
+    spec = dataclasses.replace(setup.dataset, sample_every=40, on_policy=on_policy)
+    splits = build_dataset(spec, study_cache, learner=learner)
+    episodes = np.concatenate([split.episodes for split in (splits.train, splits.validation, splits.test)])
+    assert spec.n_episodes in episodes  # the learner's episode is in the data set
+    with pytest.raises(ValueError, match="no 'sl' model"):
+        learner(dataclasses.replace(on_policy, model_key="0" * 20))

@@ -1,0 +1,112 @@
+"""On-policy data (DAgger): the learner's closed loop executes, the clean expert labels."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from sims import RobotEnvironment, generate_robot_episode
+from sims.datasets import DatasetSpec, build_dataset, episode_samples
+from sims.driver import RuleBasedDriver
+from sims.worlds import sim_world
+from sims.dwa import DwaExpert
+from sims.on_policy import LearnerInTheLoop, OnPolicyEpisodes
+from sims.simulator import Decision, run_episode
+
+SPEED = 1.0  # m/s: it hits an obstacle or the arena's edge within seconds
+ON_POLICY = OnPolicyEpisodes("sl", "0123456789abcdef0123", n_episodes=2)
+
+
+class Creeper:
+    """A learner that is known to fail: it drives straight ahead, whatever it sees."""
+
+    name = "creeper"
+
+    def reset(self, env) -> None:
+        pass
+
+    def act(self, env, state, previous_control, time_s) -> Decision:
+        return Decision(np.array([SPEED, 0.0]))
+
+
+def _robot(seed: int = 3) -> RobotEnvironment:
+    return RobotEnvironment(generate_robot_episode(seed))
+
+
+def test_the_learner_executes_and_the_expert_is_kept_before_every_step():
+    driver = LearnerInTheLoop(DwaExpert(), Creeper(), expert_share=0.0, seed=0)
+    record = run_episode(_robot(), driver)
+    alone = run_episode(_robot(), Creeper())  # the same episode as the learner's own closed loop
+    assert record.outcome is alone.outcome
+    np.testing.assert_array_equal([s.control for s in record.steps], [s.control for s in alone.steps])
+    assert len(driver.snapshots) == len(record.steps)
+
+
+def test_the_expert_share_mixes_per_step_and_is_seeded():
+    controls = []
+    for seed in (0, 0, 1):
+        driver = LearnerInTheLoop(DwaExpert(), Creeper(), expert_share=0.5, seed=seed)
+        record = run_episode(_robot(), driver)
+        controls.append(np.array([s.control for s in record.steps[:80]]))
+    np.testing.assert_array_equal(controls[0], controls[1])
+    creeping = np.array([s.control for s in run_episode(_robot(), Creeper()).steps[:80]])
+    assert not np.array_equal(controls[0], creeping)  # the expert's steps moved it
+    assert not np.array_equal(controls[0], np.array([s.control for s in run_episode(_robot(), DwaExpert()).steps[:80]]))
+    assert not np.array_equal(controls[0], controls[2])
+
+
+def test_a_learner_that_is_the_expert_gives_the_expert_labels(tmp_path):
+    """Known answer: when the learner is the (deterministic) expert itself, every on-policy label
+    is the executed future of the expert's own episode, which the expert episode holds."""
+    spec = DatasetSpec("robot", n_episodes=1, seed=2, sample_every=4, on_policy=ON_POLICY)
+    on_policy, _ = episode_samples(spec, 1, learner=lambda episodes: DwaExpert())
+    expert, _ = episode_samples(dataclasses.replace(spec, n_episodes=2, on_policy=None), 1)
+    assert on_policy is not None and expert is not None and len(on_policy["parameters"]) > len(expert["parameters"])
+    shared = len(expert["parameters"])  # the on-policy episode labels its last H·dt too
+    np.testing.assert_array_equal(on_policy["parameters"][:shared], expert["parameters"])
+    np.testing.assert_allclose(on_policy["targets"][:shared], expert["targets"], atol=1e-12)
+
+
+def test_a_failing_learner_keeps_its_states_with_expert_labels(tmp_path):
+    # Few samples: the creeper's episode runs to its time limit (900 steps), each label is a roll-out.
+    spec = DatasetSpec("robot", n_episodes=1, seed=2, sample_every=30, on_policy=ON_POLICY)
+    samples, _ = episode_samples(spec, 1, learner=lambda episodes: Creeper())
+    assert samples is not None
+    nlp = _robot().world.nlp()
+    states, controls = nlp.variables.split(samples["targets"])
+    initial = samples["parameters"][:, nlp.parameters.slice("initial_state")]
+    np.testing.assert_allclose(states[:, 0], initial, atol=1e-12)  # each label starts where the learner was
+    assert not np.allclose(controls[:, 0], [SPEED, 0.0])  # and is the expert's, not the creeper's
+
+
+def test_a_data_set_with_on_policy_episodes_holds_both(tmp_path):
+    spec = DatasetSpec("robot", n_episodes=3, seed=1, sample_every=30, on_policy=ON_POLICY)
+    splits = build_dataset(spec, tmp_path, learner=lambda episodes: Creeper())
+    episodes = np.unique(np.concatenate([s.episodes for s in (splits.train, splits.validation, splits.test)]))
+    assert set(episodes) == {0, 1, 2, 3, 4}
+    assert build_dataset(spec, tmp_path).cache_hit  # once cached, loading it needs no learner
+    with pytest.raises(ValueError, match="DatasetSpec.on_policy"):  # building one does
+        build_dataset(dataclasses.replace(spec, n_episodes=1, seed=4), tmp_path)
+
+
+def test_on_policy_episodes_are_keyed_only_when_set_and_checked():
+    plain = DatasetSpec("driving", n_episodes=2)
+    assert DatasetSpec("driving", n_episodes=2, on_policy=None).key() == plain.key()
+    keyed = DatasetSpec("driving", n_episodes=2, on_policy=ON_POLICY).key()
+    other_model = dataclasses.replace(ON_POLICY, model_key="ffffffffffffffffffff")
+    assert len({plain.key(), keyed, DatasetSpec("driving", n_episodes=2, on_policy=other_model).key()}) == 3
+    assert DatasetSpec("driving", n_episodes=2, on_policy=ON_POLICY).total_episodes == 4
+    for field, value in (("n_episodes", 0), ("expert_share", 1.0), ("expert_share", -0.1), ("model_key", ""),
+                         ("method", "")):
+        with pytest.raises(ValueError, match=f"OnPolicyEpisodes.{field}"):
+            dataclasses.replace(ON_POLICY, **{field: value})
+
+
+def test_the_driving_labeller_is_the_driver_without_its_noise():
+    spec = DatasetSpec("driving", n_episodes=2)
+    assert spec.driver.acceleration_noise > 0  # the demonstrations' driver is noisy
+    labeller = sim_world("driving").label_expert(spec, 1)
+    assert isinstance(labeller, RuleBasedDriver)
+    assert (labeller.config.acceleration_noise, labeller.config.steering_noise) == (0.0, 0.0)
