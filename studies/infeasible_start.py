@@ -54,7 +54,9 @@ def run(run: StudyRun) -> list[str]:
     section = worlds_section(grouped, before=START_METRICS)
     config = {"scenarios": starts, "methods": ALL_METHODS, "trained": TRAINED,
               "models": {f"{w}/seed{s}/{m}": p for (w, s, m), p in paths.items()},
-              "training": {f"{s.dataset.world}/{s.training.method}": s.training for s in setups[:len(TRAINED) * 2]},
+              # Each world's and method's training configuration (the first seed's: only the seed differs).
+              "training": {f"{s.dataset.world}/{s.training.method}": s.training for s in setups
+                           if s.training.seed == options.seeds[0]},
               "recovery": "violation <= 1e-3 m from then on, held >= 1 s (or to the goal)"}
     result = document(run, section, config)
     report = Report("Robustness to infeasible initial states", title_facts(result))

@@ -86,11 +86,12 @@ def test_ipopt_completes_robot_episodes():
 
 def test_ipopt_completes_driving_episodes():
     planner = make_planner("ipopt")
-    for route_seed in range(2):
-        env = DrivingEnvironment(DrivingEpisode("test", 0, route_seed, route_length_m=60.0))
-        record = run_episode(env, PlannerController(planner, VehiclePidTracker()))
-        assert record.outcome is Outcome.GOAL, driving_episode_metrics(record)
-        assert driving_episode_metrics(record).infractions["collision_layout"] == 0
+    # Route 1's first 60 m hold a junction turn (its heading turns by 2 rad); IPOPT replans at every
+    # 0.05 s step, 60-120 ms each, so one such route is the test.
+    env = DrivingEnvironment(DrivingEpisode("test", 0, 1, route_length_m=60.0))
+    record = run_episode(env, PlannerController(planner, VehiclePidTracker()))
+    assert record.outcome is Outcome.GOAL, driving_episode_metrics(record)
+    assert driving_episode_metrics(record).infractions["collision_layout"] == 0
 
 
 def test_wrong_lane_start_is_reported_not_crashed():

@@ -6,13 +6,32 @@ from pathlib import Path
 
 import pytest
 
+from typing import Any
+
 from studies import closed_loop, infeasible_start, loss_ablation, runtime
+from studies.results import without_timing
 from studies.runner import ALL_WORLDS
 
 STUDIES = {"infeasible_start": infeasible_start, "loss_ablation": loss_ablation, "closed_loop": closed_loop,
            "runtime": runtime}
-# The smoke runs cover every registered world; a rerun compared with one names them too.
+# The smoke runs cover every registered world.
 EVERY_WORLD = ["--worlds", *ALL_WORLDS]
+# A rerun that checks a study's machinery (a kill, a resume, an executor) runs one world and is
+# compared with that world's part of the shared smoke run: every world goes through the same
+# machinery, and running them all again would only cost time.
+RERUN_WORLD = "robot"
+RERUN_WORLDS = ["--worlds", RERUN_WORLD]
+
+
+def world_part(document: dict[str, Any], world: str = RERUN_WORLD) -> dict[str, Any]:
+    """A results.json document without its timing fields, narrowed to ``world``: its section, and
+    its scenarios, models and training entries in the config."""
+    document = without_timing(document)
+    config = dict(document["config"])
+    config["scenarios"] = [s for s in config["scenarios"] if s["world"] == world]
+    for name in ("models", "training"):
+        config[name] = {key: value for key, value in config[name].items() if key.split("/")[0] == world}
+    return {**document, "config": config, "worlds": {world: document["worlds"][world]}}
 
 
 @pytest.fixture(scope="session")

@@ -12,10 +12,8 @@ import studies.episodes
 from studies import infeasible_start
 from studies.collect import error_lines, group, worlds_section
 from studies.executors import Executor, PersistedTask, run_persisted
-from studies.results import without_timing
-from studies.runner import ALL_WORLDS
 
-from .conftest import EVERY_WORLD
+from .conftest import RERUN_WORLDS, world_part
 
 
 def square(x: int) -> int:
@@ -83,7 +81,7 @@ class Interrupted(Exception):
 
 
 def test_an_interrupted_study_resumes_with_the_same_results(smoke_runs, study_cache, tmp_path, monkeypatch):
-    cache, arguments = study_cache, ["--profile", "smoke", "--quiet", "--executor", "serial", *EVERY_WORLD]
+    cache, arguments = study_cache, ["--profile", "smoke", "--quiet", "--executor", "serial", *RERUN_WORLDS]
     reference = smoke_runs["infeasible_start"]
     original, calls = studies.episodes.run_episode_task, []
 
@@ -106,10 +104,10 @@ def test_an_interrupted_study_resumes_with_the_same_results(smoke_runs, study_ca
 
     monkeypatch.setattr(studies.episodes, "run_episode_task", counting)
     assert infeasible_start.main(arguments + ["--out", str(out), "--cache", str(cache)]) == 0
-    # One smoke start per world.
-    total = len(json.loads((reference / "config.json").read_text())["config"]["methods"]) * len(ALL_WORLDS)
+    # One smoke start in the one world.
+    total = len(json.loads((reference / "config.json").read_text())["config"]["methods"])
     assert len(calls) == total  # 5 before the interruption, the rest after: none twice
-    assert without_timing(json.loads((out / "results.json").read_text())) == without_timing(
+    assert world_part(json.loads((out / "results.json").read_text())) == world_part(
         json.loads((reference / "results.json").read_text()))
     assert not (out / ".work").exists()
 
@@ -118,8 +116,8 @@ def test_an_interrupted_study_resumes_with_the_same_results(smoke_runs, study_ca
 def test_parallel_executors_give_the_serial_results(kind, smoke_runs, study_cache, tmp_path):
     serial = smoke_runs["infeasible_start"]  # run with --executor serial
     assert infeasible_start.main(["--profile", "smoke", "--quiet", "--executor", kind, "--workers", "2",
-                                  "--out", str(tmp_path), "--cache", str(study_cache), *EVERY_WORLD]) == 0
-    assert without_timing(json.loads((tmp_path / "results.json").read_text())) == without_timing(
+                                  "--out", str(tmp_path), "--cache", str(study_cache), *RERUN_WORLDS]) == 0
+    assert world_part(json.loads((tmp_path / "results.json").read_text())) == world_part(
         json.loads((serial / "results.json").read_text()))
 
 

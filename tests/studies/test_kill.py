@@ -1,5 +1,6 @@
 """A study killed (SIGKILL) while it builds a data set or trains a model resumes on rerun and ends
-with the results of an uninterrupted run (results.json without its timing fields).
+with the results of an uninterrupted run (the robot world's part of results.json, without its timing
+fields: the killed work is the robot's).
 
 Each test starts from a copy of the session's smoke cache with one entry removed (the robot data
 set, or the first model the study trains), so the killed run reaches that work within seconds; it
@@ -27,13 +28,11 @@ from sims.datasets import build_dataset
 from studies import infeasible_start
 from studies.models import _stored_images, model_key
 from studies.profiles import training_setup
-from studies.results import without_timing
-
-from .conftest import EVERY_WORLD
+from .conftest import RERUN_WORLDS, world_part
 
 ROOT = Path(__file__).resolve().parents[2]
-# Progress bars on: they say when to kill. Every world, as the smoke runs compared with.
-ARGUMENTS = ["--profile", "smoke", "--executor", "serial", *EVERY_WORLD]
+# Progress bars on: they say when to kill. The robot world's work is killed and compared.
+ARGUMENTS = ["--profile", "smoke", "--executor", "serial", *RERUN_WORLDS]
 WAIT_LIMIT_S = 300  # a run that never shows the progress looked for fails the test instead of hanging
 
 
@@ -85,10 +84,10 @@ def smoke_copy(study_cache: Path, tmp_path: Path) -> Path:
 
 
 def results(out: Path, cache: Path) -> dict:
-    """results.json of ``out`` without timing fields, the cache folder's name replaced (the model
-    paths in its config name it)."""
+    """The robot part of results.json of ``out`` without timing fields, the cache folder's name
+    replaced (the model paths in its config name it)."""
     text = (out / "results.json").read_text().replace(str(cache), "CACHE")
-    return without_timing(json.loads(text))
+    return world_part(json.loads(text))
 
 
 def rerun_matches(reference: Path, reference_cache: Path, out: Path, cache: Path) -> None:

@@ -52,6 +52,8 @@ def test_infeasible_start_reports_hard_ipopt_failing(smoke_runs):
         assert all(row["start_violation_m"] > 0 for row in ipopt["episodes"])  # the starts really are infeasible
         soft = methods["ipopt-soft"]
         assert soft["metrics"]["first_step_failed"]["mean"] == 0.0
+    # Every world's training configuration is recorded (the third world's once went missing).
+    assert set(result["config"]["training"]) == {f"{w}/{m}" for w in ALL_WORLDS for m in infeasible_start.TRAINED}
 
 
 def test_loss_ablation_pairs_both_norms(smoke_runs):
