@@ -18,7 +18,7 @@ from ..constraints import (
     control_rates,
 )
 from ..dynamics import KinematicBicycle
-from ..geometry import Footprint, into_frame, signed_distance_to_line, signed_distance_to_polyline
+from ..geometry import into_frame, signed_distance_to_line, signed_distance_to_polyline
 from ..limits import DRIVING_LIMITS, check_structure
 from ..ops import ArrayOps
 from ..rendering import corridor_bev
@@ -34,6 +34,7 @@ from ..validation import (
     read_rows,
 )
 from .base import COMMON_FIELDS, World, padded_obstacles
+from .car import CarBody
 
 DRIVING_FIELDS = {"lane_left", "lane_right", "stop_line", "v_max", "obstacles"}
 # Parameter features (DrivingWorld.parameter_features): lengths are divided by this, and a stop line
@@ -43,7 +44,7 @@ STOP_LINE_REACH_M = 60.0
 
 
 @dataclass(frozen=True)
-class DrivingWorld(World):
+class DrivingWorld(CarBody, World):
     """Structure of the driving NLP; defaults are the paper's numbers (Lincoln MKZ, H = 20)."""
 
     name: ClassVar[str] = "driving"
@@ -75,22 +76,13 @@ class DrivingWorld(World):
 
     def __post_init__(self) -> None:
         self._check_structure()
-        if not isinstance(self.vehicle, KinematicBicycle):
-            raise ValueError(f"DrivingWorld.vehicle must be a KinematicBicycle, got {type(self.vehicle).__name__}")
+        self._check_vehicle()
         check_dataclass_fields(
             self, integers={"n_footprint_circles": 1, "n_segments": 1, "n_obstacles": 0},
             positive=("speed_limit", "far_stop_line_distance"),
             nonnegative=("obstacle_margin", "lateral_weight", "speed_weight", "acceleration_weight", "steering_weight",
                          "jerk_weight", "steering_rate_weight", "collision_alpha", "stop_line_alpha", "kinematic_alpha"),
             pairs=("acceleration_bounds", "steering_bounds"))
-
-    @property
-    def dynamics(self) -> KinematicBicycle:
-        return self.vehicle
-
-    @property
-    def footprint(self) -> Footprint:
-        return Footprint.vehicle(self.vehicle.length, self.vehicle.width, self.n_footprint_circles)
 
     def build_nlp(self) -> TrajectoryNLP:
         footprint = self.footprint

@@ -24,6 +24,7 @@ from ..transcription import TrajectoryNLP
 from ..types import Observation, ProblemInstance
 from ..validation import InstanceError, check_dataclass_fields, check_known_fields, read_rows, read_vector
 from .base import COMMON_FIELDS, DUMMY_OBSTACLE_DISTANCE, World
+from .car import CarBody
 
 # The clearance's distance is sqrt(ex^2 + ey^2 + s^2) - s outside a box: exact to within s (m),
 # and differentiable where the exact one is not (on the box's surface).
@@ -98,7 +99,7 @@ def compact_car() -> KinematicBicycle:
 
 
 @dataclass(frozen=True)
-class ParkingWorld(World):
+class ParkingWorld(CarBody, World):
     """Structure of the parking NLP: a compact car, H = 15 steps of 0.2 s, four boxes."""
 
     name: ClassVar[str] = "parking"
@@ -126,22 +127,13 @@ class ParkingWorld(World):
 
     def __post_init__(self) -> None:
         self._check_structure()
-        if not isinstance(self.vehicle, KinematicBicycle):
-            raise ValueError(f"ParkingWorld.vehicle must be a KinematicBicycle, got {type(self.vehicle).__name__}")
+        self._check_vehicle()
         check_dataclass_fields(
             self, integers={"n_footprint_circles": 1, "n_obstacles": 0},
             nonnegative=("obstacle_margin", "terminal_speed", "position_weight", "heading_weight",
                          "acceleration_weight", "steering_weight"),
             pairs=("speed_bounds", "acceleration_bounds", "steering_bounds", "acceleration_rate_bounds",
                    "steering_rate_bounds"))
-
-    @property
-    def dynamics(self) -> KinematicBicycle:
-        return self.vehicle
-
-    @property
-    def footprint(self) -> Footprint:
-        return Footprint.vehicle(self.vehicle.length, self.vehicle.width, self.n_footprint_circles)
 
     def build_nlp(self) -> TrajectoryNLP:
         controls, v = self.dynamics.control_names, self.dynamics.index("v")
