@@ -300,8 +300,9 @@ def _cached_arrays(spec: DatasetSpec, cache_dir: str) -> dict[str, np.ndarray]:
 
 def episode_samples(spec: DatasetSpec, i: int, learner: LearnerFactory | None = None
                     ) -> tuple[dict[str, np.ndarray] | None, dict[str, np.ndarray]]:
-    """Episode ``i`` of the data set rolled out: its samples (None when the expert did not reach
-    the goal) and the world's scene arrays of it (kept either way)."""
+    """Episode ``i`` of the data set rolled out: its samples (None when an expert's episode did not
+    reach the goal; a learner's are kept whatever its outcome) and the world's scene arrays of it
+    (kept either way). ``learner`` builds the driver of an on-policy episode."""
     env, expert = _episode(spec, i, learner)
     samples = _rollout_samples(env, expert, spec.sample_every, spec.label_tail)
     return samples, SIM_WORLDS[spec.world].episode_scene(env)
