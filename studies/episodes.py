@@ -106,10 +106,10 @@ def controller(task: EpisodeTask):
     return planner_controller(task.scenario.world, task.method, trained and task.models[trained])
 
 
-def planner_controller(world: str, method: str, model_path: str | None = None):
-    """``method``'s planner (on the model at ``model_path``, if it plans with one) with the world's
-    tracker, braking when a step fails: the studies' closed-loop controller."""
-    planner = study_planner(method, None if model_path is None else load_policy(model_path))
+def planner_controller(world: str, method: str, checkpoint: str | None = None):
+    """``method``'s planner (on the model at path ``checkpoint``, if it plans with one) with the
+    world's tracker, braking when a step fails: the studies' closed-loop controller."""
+    planner = study_planner(method, None if checkpoint is None else load_policy(checkpoint))
     return PlannerController(planner, sim_world(world).tracker(), FailurePolicy.BRAKE)
 
 

@@ -26,7 +26,7 @@ from pathlib import Path
 from dcil_opt.training import load_checkpoint
 from sims.datasets import build_dataset
 from studies import infeasible_start
-from studies.models import _stored_images, model_key
+from studies.models import _stored_images, model_key, model_path
 from studies.profiles import training_setup
 from .conftest import RERUN_WORLDS, world_part
 
@@ -112,7 +112,7 @@ def test_killed_while_building_a_data_set(smoke_runs, study_cache, tmp_path):
 def test_killed_while_training(smoke_runs, study_cache, tmp_path):
     cache = smoke_copy(study_cache, tmp_path)
     setup = training_setup("robot", infeasible_start.TRAINED[0], "smoke")  # the study's first training job
-    path = cache / "models" / f"{setup.training.method}-{model_key(setup.dataset.key(), setup.training)}.pt"
+    path = model_path(cache, setup.training.method, model_key(setup.dataset.key(), setup.training))
     path.unlink()
     others = {p: p.stat().st_mtime_ns for p in (cache / "models").glob("*.pt")}
     out = tmp_path / "out"
