@@ -26,9 +26,10 @@ from sims.simulator import SimulatorConfig, run_episode
 from solvers import MODEL_METHODS, make_planner
 
 from .episodes import MODEL_OF, EpisodeTask, Scenario, controller, environment, measure
-from .models import DEFAULT_CACHE, trained_model
+from .models import DEFAULT_CACHE
 from .profiles import PROFILES, training_setup
 from .runner import EXIT_USAGE
+from .train import trained_stages
 
 STUDIES = ("infeasible_start", "loss_ablation", "closed_loop", "runtime")
 TRAINABLE = TRAINED_METHODS  # dkm-corr and qp plan with the dkm model, the hybrids with dcil's
@@ -53,13 +54,14 @@ def solve(instance: ProblemInstance | Mapping[str, Any] | str | Path, method: st
 def train_model(world: str, method: str, profile: str = "default", seed: int = 0,
                 cache: str | Path = DEFAULT_CACHE, device: str = "cpu", progress: bool = False) -> Path:
     """Train (or find in the cache) one model of ``method`` for ``world`` at ``profile``'s sizes and
-    return its checkpoint's path (the data set is built first when it is not cached)."""
+    return its checkpoint's path (the data set is built first when it is not cached; where the
+    profile has a DAgger stage, the path is that stage's model)."""
     if method not in TRAINABLE:
         raise ValueError(f"method: expected one of {TRAINABLE}, got {method!r}")
     if profile not in PROFILES:
         raise ValueError(f"profile: expected one of {PROFILES}, got {profile!r}")
     setup = training_setup(world, method, profile, seed, device)
-    return trained_model(setup, Path(cache), progress).path
+    return trained_stages(setup, cache, progress)[-1].path
 
 
 @dataclass(frozen=True)

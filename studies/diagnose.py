@@ -23,7 +23,6 @@ from typing import Any, Sequence
 from dcil_opt.atomic import write_atomic
 from dcil_opt.methods import TRAINED_METHODS
 from dcil_opt.validation import one_line
-from sims.on_policy import OnPolicyEpisodes
 from sims.perturbation import ControlPerturbation, LabelSource
 from sims.town import TOWN_FAMILIES
 
@@ -31,7 +30,7 @@ from .collect import failure_counts
 from .episodes import EpisodeTask, Scenario, learner_factory, run_episode_task
 from .executors import Executor
 from .models import DEFAULT_CACHE, TrainedModel, TrainingJob, prepare_training_data, train_job
-from .profiles import TrainingSetup, training_setup
+from .profiles import DaggerStage, TrainingSetup, training_setup
 from .results import summarise_rows
 from .runner import EXIT_USAGE, OneLineParser, UsageError
 from .worlds import STUDY_WORLDS, study_world
@@ -72,9 +71,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "the stop-line distance in the ego frame; default: the profile's)")
     parser.add_argument("--dagger", type=int, metavar="EPISODES",
                         help="one DAgger iteration: each trained model drives EPISODES more data episodes, the clean "
-                             "expert labels every state reached, and the method is trained again on both")
-    parser.add_argument("--dagger-expert-share", type=float, default=0.0, metavar="BETA",
-                        help="with --dagger: probability that a step executes the expert's control (default 0)")
+                             "expert labels every state reached, and the method is trained again on both; both "
+                             "stages' models are judged (0: none; default: the profile's)")
+    parser.add_argument("--dagger-expert-share", type=float, default=None, metavar="BETA",
+                        help="the DAgger stage's probability that a step executes the expert's control (default 0)")
     parser.add_argument("--epochs", type=int, help="training epochs (default: the profile's)")
     parser.add_argument("--scenarios", type=int, default=12, help="closed-loop episodes / routes (default 12)")
     parser.add_argument("--eval-route-length", type=float, default=200.0, help="driving: test route length in m")
@@ -109,7 +109,15 @@ def setup_of(args: argparse.Namespace, method: str) -> TrainingSetup:
         training["parameter_features"] = args.parameter_features == "on"
     if args.measurement_inputs != "profile":
         training["measurement_inputs"] = args.measurement_inputs
-    return TrainingSetup(dataclasses.replace(base.dataset, **data), dataclasses.replace(base.training, **training))
+    dagger = base.dagger
+    if args.dagger is not None:
+        dagger = DaggerStage(args.dagger) if args.dagger > 0 else None
+    if args.dagger_expert_share is not None:
+        if dagger is None:
+            raise UsageError("--dagger-expert-share: there is no DAgger stage (--dagger 0, or none in the profile)")
+        dagger = dataclasses.replace(dagger, expert_share=args.dagger_expert_share)
+    return TrainingSetup(dataclasses.replace(base.dataset, **data), dataclasses.replace(base.training, **training),
+                         dagger)
 
 
 def scenarios(args: argparse.Namespace) -> list[Scenario]:
@@ -130,11 +138,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        for flag in ("scenarios", "workers", "dagger"):
+        for flag in ("scenarios", "workers"):
             if getattr(args, flag) is not None and getattr(args, flag) < 1:
                 raise UsageError(f"--{flag}: must be >= 1, got {getattr(args, flag)}")
-        if not 0.0 <= args.dagger_expert_share < 1.0:
-            raise UsageError(f"--dagger-expert-share: must be in [0, 1), got {args.dagger_expert_share}")
+        if args.dagger is not None and args.dagger < 0:
+            raise UsageError(f"--dagger: must be >= 0, got {args.dagger}")
+        share = args.dagger_expert_share
+        if share is not None and not 0.0 <= share < 1.0:
+            raise UsageError(f"--dagger-expert-share: must be in [0, 1), got {share}")
         setups = [setup_of(args, method) for method in args.methods]
         return _run(args, setups)
     except (UsageError, ValueError) as error:  # bad flags, or a data set too small to train on
@@ -144,12 +155,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _dagger_models(args: argparse.Namespace, setups: Sequence[TrainingSetup], models: Sequence[TrainedModel],
                    cache: Path, executor: Executor) -> list[TrainedModel]:
-    """One DAgger iteration per method: its model drives ``--dagger`` new episodes, and the
-    method is trained again, from scratch, on its expert episodes plus those."""
+    """The setups' DAgger stages: each method's first model drives the stage's new episodes, and
+    the method is trained again, from scratch, on its expert episodes plus those."""
     started, dagger_setups = time.perf_counter(), []
     for setup, model in zip(setups, models):
-        on_policy = OnPolicyEpisodes(model.method, model.key, args.dagger, args.dagger_expert_share)
-        setup = TrainingSetup(dataclasses.replace(setup.dataset, on_policy=on_policy), setup.training)
+        setup = setup.dagger_stage(model.key)
         splits = prepare_training_data(setup.dataset, cache, executor=executor,
                                        learner=learner_factory(cache, args.world))
         print(f"dagger data {model.method} {splits.key}: train {len(splits.train)} / validation "
@@ -178,7 +188,7 @@ def _run_on(args: argparse.Namespace, setups: Sequence[TrainingSetup], executor:
     print(f"data {splits.key}: train {len(splits.train)} / validation {len(splits.validation)} samples, "
           f"{data_s / 60:.1f} min", flush=True)
     started = time.perf_counter()
-    models = executor.map(train_job, [TrainingJob(s, str(cache)) for s in setups], "train")
+    models = executor.map(train_job, [TrainingJob(s.first_stage, str(cache)) for s in setups], "train")
     train_s = time.perf_counter() - started
     for model in models:
         best = min(model.log, key=lambda entry: entry["val_loss"])
@@ -187,7 +197,7 @@ def _run_on(args: argparse.Namespace, setups: Sequence[TrainingSetup], executor:
               f"{int(best['epoch'])}{errors}{' (cached)' if model.cache_hit else ''}", flush=True)
     print(f"training {train_s / 60:.1f} min", flush=True)
     variants = {"": models}
-    if args.dagger is not None:
+    if setups[0].dagger is not None:  # the flags give every method the same stages
         variants["dagger"] = _dagger_models(args, setups, models, cache, executor)
     starts = scenarios(args)
     tasks = [EpisodeTask(s, "expert", {}) for s in starts]

@@ -57,6 +57,7 @@ class ModelEstimate:
     train_samples: int
     epochs: int
     epoch_s: float  # training steps of one epoch over the estimated training split
+    stage: str = "expert"  # "expert": on the expert's episodes; "dagger": the DAgger stage after it
 
     @property
     def total_s(self) -> float:
@@ -92,15 +93,20 @@ class TrainingEstimator:
         self._samples: dict[str, int] = {}
         self._rates: dict[str, float] = {}
 
-    def estimate(self, setup: TrainingSetup) -> ModelEstimate:
-        """The estimate of the model ``setup`` trains."""
+    def estimates(self, setup: TrainingSetup) -> list[ModelEstimate]:
+        """The estimates of the models ``setup`` trains: its first stage's, and its DAgger stage's
+        where it has one (that model's training split counted as the expert episodes' scaled by
+        the episodes it adds; the on-policy roll-outs themselves are not timed)."""
         spec, training = setup.dataset, setup.training
         key = spec.key()
         if key not in self._samples:
             self._samples[key] = estimated_train_samples(spec)
-        samples = self._samples[key]
-        return ModelEstimate(spec.world, training.method, training.seed, training.loss.norm, samples,
-                             training.epochs, samples / self.rate(setup))
+        stages = [("expert", self._samples[key])]
+        if setup.dagger is not None:
+            stages.append(("dagger", int(round(self._samples[key] * (1 + setup.dagger.episodes / spec.n_episodes)))))
+        epoch_s = 1.0 / self.rate(setup)  # per sample
+        return [ModelEstimate(spec.world, training.method, training.seed, training.loss.norm, samples,
+                              training.epochs, samples * epoch_s, stage) for stage, samples in stages]
 
     def rate(self, setup: TrainingSetup) -> float:
         """Training samples/s of ``setup``'s configuration (measured on its first request)."""
@@ -133,17 +139,18 @@ def placeholder_model(setup: TrainingSetup) -> TrainedModel:
 
 def estimate_lines(estimates: Sequence[ModelEstimate], device: str) -> list[str]:
     """The dry run's table (one row per model), the study's total and how the rates were measured."""
-    lines = [f"{'world':<8} {'method':<6} {'seed':>4} {'norm':<9} {'est. train samples':>18} {'epochs':>6} "
-             f"{'per-epoch [s]':>13} {'model total [min]':>17}"]
+    lines = [f"{'world':<8} {'method':<6} {'stage':<6} {'seed':>4} {'norm':<9} {'est. train samples':>18} "
+             f"{'epochs':>6} {'per-epoch [s]':>13} {'model total [min]':>17}"]
     for e in estimates:
-        lines.append(f"{e.world:<8} {e.method:<6} {e.seed:>4} {e.norm:<9} {e.train_samples:>18,} {e.epochs:>6} "
-                     f"{e.epoch_s:>13.1f} {e.total_s / 60:>17.1f}")
+        lines.append(f"{e.world:<8} {e.method:<6} {e.stage:<6} {e.seed:>4} {e.norm:<9} {e.train_samples:>18,} "
+                     f"{e.epochs:>6} {e.epoch_s:>13.1f} {e.total_s / 60:>17.1f}")
     total = sum(e.total_s for e in estimates) / 60
     lines += [f"study total: {total:.1f} min ({total / 60:.1f} h) of training for {len(estimates)} models, one "
               "after another (the executor's workers train several at once)",
               f"per-epoch time: training steps only, at the samples/s measured on {device} (as the studies "
               f"train), an epoch of {RATE_SAMPLES} samples (the smoke data set's labels, random images of the "
               "model's size) after a warm-up one",
-              f"train samples: {ROLLOUTS} expert episodes of each data set, scaled to its training split; "
+              f"train samples: {ROLLOUTS} expert episodes of each data set, scaled to its training split (a "
+              "DAgger stage's also by the episodes it adds; its on-policy roll-outs are not in the estimate); "
               "early stopping may end a model sooner"]
     return lines

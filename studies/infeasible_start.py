@@ -57,6 +57,9 @@ def run(run: StudyRun) -> list[str]:
               # Each world's and method's training configuration (the first seed's: only the seed differs).
               "training": {f"{s.dataset.world}/{s.training.method}": s.training for s in setups
                            if s.training.seed == options.seeds[0]},
+              # The DAgger stage of each world and method that has one (the evaluated model is its).
+              "dagger": {f"{s.dataset.world}/{s.training.method}": s.dagger for s in setups
+                         if s.dagger is not None and s.training.seed == options.seeds[0]},
               "recovery": "violation <= 1e-3 m from then on, held >= 1 s (or to the goal)"}
     result = document(run, section, config)
     report = Report("Robustness to infeasible initial states", title_facts(result))

@@ -8,6 +8,7 @@ from dcil_opt.correction import CorrectionConfig
 from dcil_opt.observation import ObservationSpec
 from dcil_opt.training import TrainingConfig
 from sims.datasets import DatasetSpec
+from sims.on_policy import OnPolicyEpisodes
 
 from .worlds import study_world
 
@@ -15,9 +16,43 @@ PROFILES = ("smoke", "default", "paper")
 
 
 @dataclass(frozen=True)
+class DaggerStage:
+    """One DAgger iteration after the first training: the first model drives ``episodes`` more
+    data episodes in its own closed loop, the clean expert labels every state it reaches, and the
+    method is trained again, from scratch, on the expert episodes plus these."""
+
+    episodes: int
+    expert_share: float = 0.0  # β: probability that a step of those episodes executes the expert's control
+
+    def __post_init__(self) -> None:
+        # Checked here too, not only by OnPolicyEpisodes: a dry run never builds that.
+        if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or self.episodes < 1:
+            raise ValueError(f"DaggerStage.episodes must be an integer >= 1, got {self.episodes!r}")
+        if not 0.0 <= self.expert_share < 1.0:
+            raise ValueError(f"DaggerStage.expert_share must be in [0, 1), got {self.expert_share!r}")
+
+
+@dataclass(frozen=True)
 class TrainingSetup:
+    """What makes one trained model: its data set, its training, and an optional DAgger stage."""
+
     dataset: DatasetSpec
     training: TrainingConfig
+    dagger: DaggerStage | None = None
+
+    @property
+    def first_stage(self) -> TrainingSetup:
+        """The setup of the model trained on the expert's data alone (the whole setup without DAgger)."""
+        return replace(self, dagger=None)
+
+    def dagger_stage(self, first_model_key: str) -> TrainingSetup:
+        """The setup of the DAgger stage, whose on-policy episodes the first stage's model (cache
+        key ``first_model_key``) drives."""
+        if self.dagger is None:
+            raise ValueError("TrainingSetup.dagger: this setup has no DAgger stage")
+        on_policy = OnPolicyEpisodes(self.training.method, first_model_key, self.dagger.episodes,
+                                     self.dagger.expert_share)
+        return TrainingSetup(replace(self.dataset, on_policy=on_policy), self.training)
 
 
 def training_setup(world: str, method: str, profile: str, seed: int = 0, device: str = "cpu") -> TrainingSetup:
@@ -33,7 +68,8 @@ def training_setup(world: str, method: str, profile: str, seed: int = 0, device:
     training = TrainingConfig(method, epochs=sizes.epochs, batch_size=batch_size, learning_rate=1e-3, seed=seed,
                               loss=suite.loss, correction=CorrectionConfig(step_size=suite.correction_step, n_steps=5),
                               device=device, **suite.network(profile))
-    return TrainingSetup(dataset, training)
+    dagger = DaggerStage(sizes.dagger_episodes) if sizes.dagger_episodes else None
+    return TrainingSetup(dataset, training, dagger)
 
 
 def observation_spec(setup: TrainingSetup) -> ObservationSpec:

@@ -81,8 +81,9 @@ def build_parser(study: str, description: str, default_seeds: Mapping[str, int],
     parser = OneLineParser(prog=f"python -m studies.{study}", description=description,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--profile", choices=PROFILES, default="default",
-                        help="smoke: plumbing check in <= 60 s; default: meaningful results in minutes on a "
-                             "laptop; paper: the paper's sizes (hours on a CPU). Default: default")
+                        help="smoke: plumbing check in about a minute; default: the smallest sizes measured to give "
+                             "learners that do their task (hours on a 2-core laptop; --dry-run estimates them); "
+                             "paper: the paper's sizes (for a GPU). Default: default")
     parser.add_argument("--out", type=file_path, default=None,
                         help=f"output folder (default: results/{study}-PROFILE); holds report.pdf, figures/, "
                              "tables/, results.json, config.json")
@@ -176,18 +177,28 @@ class StudyRun:
         return with_norm(base, norm)
 
     def train(self, setups: Sequence[TrainingSetup]) -> list[TrainedModel]:
-        """Trained models of ``setups`` (from the cache where they are there): data sets and their
-        images are prepared first (expert episodes and image chunks on the executor); the training
-        jobs then run on the executor. A dry run estimates each setup instead and returns models
-        that cannot be loaded."""
+        """Trained models of ``setups`` (from the cache where they are there), one per setup: its
+        DAgger stage's model where it has one. Each stage first prepares its data sets and images
+        (expert and on-policy episodes and image chunks on the executor), then runs its training
+        jobs on the executor. A dry run estimates each setup instead and returns models that cannot
+        be loaded."""
         if self.options.dry_run:
-            self.estimates += [self.estimator.estimate(setup) for setup in setups]
+            self.estimates += [estimate for setup in setups for estimate in self.estimator.estimates(setup)]
             return [placeholder_model(setup) for setup in setups]
+        models = self._train_stage([setup.first_stage for setup in setups])
+        if not any(setup.dagger for setup in setups):
+            return models
+        return self._train_stage([setup.dagger_stage(model.key) if setup.dagger else setup.first_stage
+                                  for setup, model in zip(setups, models)])  # the others: cache hits
+
+    def _train_stage(self, setups: Sequence[TrainingSetup]) -> list[TrainedModel]:
+        cache = self.options.cache
         with self.phase("data"):
             for spec in dict.fromkeys(s.dataset for s in setups):
-                prepare_training_data(spec, self.options.cache, self.options.progress, self.executor)
+                prepare_training_data(spec, cache, self.options.progress, self.executor,
+                                      learner=episode_module.learner_factory(cache, spec.world))
         with self.phase("training"):
-            jobs = [TrainingJob(setup, str(self.options.cache)) for setup in setups]
+            jobs = [TrainingJob(setup, str(cache)) for setup in setups]
             return self.executor.map(train_job, jobs, "training")
 
     @property

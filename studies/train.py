@@ -1,8 +1,9 @@
 """Train one learned planner: ``python -m studies.train --world robot --method dcil --out DIR``.
 
 Builds (or reuses from the cache) the expert data set of the profile, renders its images, trains
-the method (paper Algorithm 1) and writes ``DIR/METHOD.pt`` with its training log (also as
-``DIR/METHOD.log.json``). ``python -m solvers METHOD --model DIR/METHOD.pt --instance FILE`` then
+the method (paper Algorithm 1), then its DAgger stage where the profile has one, and writes the
+final model as ``DIR/METHOD.pt`` with its training log (also as ``DIR/METHOD.log.json``). Every
+stage's model is kept in the cache, where the studies find it. ``python -m solvers METHOD --model DIR/METHOD.pt --instance FILE`` then
 plans with it.
 """
 
@@ -10,20 +11,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
-from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
-from tqdm import tqdm
-
 from dcil_opt.methods import TRAINED_METHODS
-from dcil_opt.training import save_checkpoint, train
 from dcil_opt.validation import file_path, one_line
-from sims.datasets import build_dataset
 
-from .models import DEFAULT_CACHE, rendered_data, world_of
-from .profiles import PROFILES, observation_spec, training_setup
+from .episodes import learner_factory
+from .models import DEFAULT_CACHE, TrainedModel, prepare_training_data, trained_model
+from .profiles import PROFILES, TrainingSetup, training_setup
 from .runner import EXIT_USAGE, OneLineParser, UsageError
 from .worlds import STUDY_WORLDS
 
@@ -57,26 +55,40 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_USAGE
     setup = training_setup(args.world, args.method, args.profile, args.seed, args.device)
     progress = not args.quiet
-    bar = tqdm(total=setup.dataset.total_episodes, desc="expert episodes", disable=not progress, leave=False)
-    splits = build_dataset(setup.dataset, args.cache, progress=lambda done, total: bar.update(done - bar.n))
-    bar.close()
-    if len(splits.train) < 2 or len(splits.validation) < 1:
-        print(f"error: --profile: data set {splits.key} is too small to train on", file=sys.stderr)
+    try:
+        models = trained_stages(setup, args.cache, progress)
+    except ValueError as error:  # e.g. "profile: data set ... is too small to train on"
+        print(f"error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE
-    world = world_of(args.world)
-    training = replace(setup.training, progress=progress)
-    policy, log = train(world, training, rendered_data(splits.train, "train", args.cache, progress),
-                        rendered_data(splits.validation, "validation", args.cache, progress))
     out = Path(args.out)
-    extra = {"dataset_key": splits.key, "profile": args.profile, "seed": args.seed,
-             "raster": setup.dataset.raster_spec.__dict__}
-    save_checkpoint(out / f"{args.method}.pt", policy, world, log, extra, observation=observation_spec(setup))
-    (out / f"{args.method}.log.json").write_text(json.dumps({"log": log, **extra}, indent=1))
-    best = min(entry["val_loss"] for entry in log)
-    print(f"{args.method} ({args.world}, {args.profile}): {len(splits.train)} training samples, "
-          f"validation loss {log[0]['val_loss']:.4f} after epoch 1 -> best {best:.4f}; wrote {out / (args.method + '.pt')}")
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(models[-1].path, out / f"{args.method}.pt")
+    extra = {"model_key": models[-1].key, "profile": args.profile, "seed": args.seed,
+             "raster": setup.dataset.raster_spec.__dict__, "stages": [m.key for m in models]}
+    (out / f"{args.method}.log.json").write_text(json.dumps({"log": list(models[-1].log), **extra}, indent=1))
+    log = models[-1].log
+    stages = " after its DAgger stage" if len(models) > 1 else ""
+    print(f"{args.method} ({args.world}, {args.profile}){stages}: validation loss {log[0]['val_loss']:.4f} after "
+          f"epoch 1 -> best {min(entry['val_loss'] for entry in log):.4f}"
+          f"{' (cached)' if models[-1].cache_hit else ''}; wrote {out / (args.method + '.pt')}")
     return 0
 
+
+def trained_stages(setup: TrainingSetup, cache: str | Path, progress: bool = False) -> list[TrainedModel]:
+    """The models of ``setup``'s stages, in this process: the first stage's, then its DAgger
+    stage's where it has one. Each comes from the cache or is trained now, its data and images
+    prepared first (with progress bars if ``progress``)."""
+    cache = Path(cache)
+    learner = learner_factory(cache, setup.dataset.world)
+
+    def stage(stage_setup: TrainingSetup) -> TrainedModel:
+        prepare_training_data(stage_setup.dataset, cache, progress, learner=learner)
+        return trained_model(stage_setup, cache, progress)
+
+    models = [stage(setup.first_stage)]
+    if setup.dagger is not None:
+        models.append(stage(setup.dagger_stage(models[0].key)))
+    return models
 
 if __name__ == "__main__":
     sys.exit(main())

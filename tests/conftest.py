@@ -29,12 +29,29 @@ def _counting(test_id: str, inner):
 
 def pytest_collection_modifyitems(items) -> None:
     """Wrap the body of every hypothesis test (``test.hypothesis.inner_test``, the hook hypothesis
-    offers plugins) so that each generated case is counted."""
+    offers plugins) so that each generated case is counted. Under pytest-xdist (the suite's
+    ``-n``), the tests of the shared smoke runs go to one worker, which then runs them once."""
     for item in items:
+        if "smoke_runs" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("smoke_runs"))
         handle = getattr(getattr(item, "obj", None), "hypothesis", None)
         if handle is not None and not getattr(handle.inner_test, "_counts_cases", False):
             handle.inner_test = _counting(item.nodeid, handle.inner_test)
             handle.inner_test._counts_cases = True
+
+
+def pytest_sessionfinish(session) -> None:
+    """An xdist worker hands its counts of generated cases to the controller (``workeroutput``)."""
+    output = getattr(session.config, "workeroutput", None)
+    if output is not None:
+        output["generated_cases"] = dict(GENERATED_CASES)
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node, error) -> None:
+    """On the xdist controller: add a finished worker's counts of generated cases."""
+    for test_id, count in getattr(node, "workeroutput", {}).get("generated_cases", {}).items():
+        GENERATED_CASES[test_id] = GENERATED_CASES.get(test_id, 0) + count
 
 
 def pytest_terminal_summary(terminalreporter) -> None:

@@ -29,6 +29,8 @@ class ProfileSizes:
     sample_every: int  # simulator steps between samples
     image_px: int  # side of the raster
     epochs: int
+    # One DAgger iteration (studies.profiles.DaggerStage) with this many on-policy episodes; 0: none.
+    dagger_episodes: int = 0
 
 
 def mean_line(summary: Mapping[str, Any], scale: float = 1.0) -> str:

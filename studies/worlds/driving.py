@@ -23,8 +23,12 @@ class DrivingStudy(StudyWorld):
     # samples: at the paper's 1e-3 the five steps amplify errors ~1e10-fold (gradient norm 1.4e9
     # against 7e3 without correction) and training diverges. 1e-5 keeps gamma * lambda_max near 1.
     correction_step = 1e-5
+    # default: the only configuration measured so far in which a learner drives (README "Why the
+    # driving learners fail", R16): 120 expert routes sampled every 5th step, then one DAgger
+    # iteration of 60 routes driven by the first model, with the parameter features. The same 120
+    # routes without DAgger (R14) gave SL 1 success in 12 test routes, 180 expert routes (R17) none.
     sizes: ClassVar[dict[str, ProfileSizes]] = {"smoke": ProfileSizes(3, 4, 48, 3),
-                                                "default": ProfileSizes(12, 2, 96, 10),
+                                                "default": ProfileSizes(120, 5, 96, 10, dagger_episodes=60),
                                                 "paper": ProfileSizes(120, 1, 192, 50)}
     metrics = ("success", "driving_score", "route_completion_percent", "infraction_penalty_percent",
                "collision", "distance_km", "planner_error")
@@ -46,7 +50,7 @@ class DrivingStudy(StudyWorld):
         if profile == "paper":
             return dict(encoder="resnet", measurement_hidden=64, resnet_width=64, resnet_blocks=(2, 2, 2, 2))
         return dict(encoder="resnet", measurement_hidden=64, resnet_width=8 if profile == "smoke" else 16,
-                    resnet_blocks=(1, 1, 1, 1))
+                    resnet_blocks=(1, 1, 1, 1), parameter_features=profile == "default")
 
     def dataset_fields(self, profile: str) -> dict[str, Any]:
         return {"route_length_m": 80.0 if profile == "smoke" else 200.0}
@@ -57,13 +61,12 @@ class DrivingStudy(StudyWorld):
         return DrivingEnvironment(episode)
 
     def closed_loop_scenarios(self, profile: str) -> list[Scenario]:
-        # About twice the expert's time (15-31 s per 100 m, with the lights): a stuck car ends by
-        # timeout instead of idling through the world's own blocked window (45 s).
+        # The test routes of studies.diagnose (where the profile's sizes were measured), each with the
+        # world's own time limit: the route at half the speed limit plus 60 s.
         if profile == "smoke":
             return [Scenario("driving", 0, route_length_m=30.0, time_limit_s=1.5)]
-        routes, length, limit = (4, 80.0, 35.0) if profile == "default" else (25, 300.0, None)
-        return [Scenario("driving", r, town_seed=r % 2, route_length_m=length, time_limit_s=limit)
-                for r in range(routes)]
+        routes, length = (12, 200.0) if profile == "default" else (25, 300.0)
+        return [self.test_scenario(r, length_m=length) for r in range(routes)]
 
     def infeasible_starts(self, profile: str) -> list[Scenario]:
         if profile == "smoke":

@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,10 +13,10 @@ from dcil_opt.training import save_checkpoint
 from sims import RobotEnvironment, generate_robot_episode
 from solvers import LearnedPlanner, make_planner
 from solvers.cli import main
+from studies.train import main as train_main
 
 from ..learned_fixtures import trained
 
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def robot_step(seed: int = 11, start=None):
@@ -117,26 +114,21 @@ def test_cli_plans_with_a_model(tmp_path, capsys):
     assert "--model" in capsys.readouterr().err
 
 
-def test_studies_train_writes_a_checkpoint_the_cli_uses(tmp_path):
-    out = tmp_path / "models"
-    cache = tmp_path / "cache"
-    trained_run = subprocess.run(
-        [sys.executable, "-m", "studies.train", "--world", "robot", "--method", "dkm", "--profile", "smoke",
-         "--out", str(out), "--cache", str(cache), "--quiet"],
-        capture_output=True, text=True, cwd=ROOT, timeout=300)
-    assert trained_run.returncode == 0, trained_run.stderr
+def test_studies_train_writes_a_checkpoint_the_cli_uses(tmp_path, capsys):
+    out, cache = tmp_path / "models", tmp_path / "cache"
+    argv = ["--world", "robot", "--method", "dkm", "--profile", "smoke", "--out", str(out), "--cache", str(cache),
+            "--quiet"]
+    assert train_main(argv) == 0
     assert (out / "dkm.pt").exists() and json.loads((out / "dkm.log.json").read_text())["log"]
-    again = subprocess.run(
-        [sys.executable, "-m", "studies.train", "--world", "robot", "--method", "dkm", "--profile", "smoke",
-         "--out", str(out), "--cache", str(cache), "--quiet"], capture_output=True, text=True, cwd=ROOT, timeout=300)
-    assert again.returncode == 0
+    first = (out / "dkm.pt").read_bytes()
+    capsys.readouterr()
+    assert train_main(argv) == 0  # the second run finds the model in the cache
+    assert "(cached)" in capsys.readouterr().out and (out / "dkm.pt").read_bytes() == first
     _, instance = robot_step()
     step = tmp_path / "step.json"
     step.write_text(json.dumps(instance_to_json(instance)))
-    solved = subprocess.run([sys.executable, "-m", "solvers", "dkm-corr", "--model", str(out / "dkm.pt"),
-                             "--instance", str(step)], capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert solved.returncode == 0, solved.stderr
-    assert json.loads(solved.stdout)["iterations"] == 5  # n_grad correction steps at test time
+    assert main(["dkm-corr", "--model", str(out / "dkm.pt"), "--instance", str(step)]) == 0
+    assert json.loads(capsys.readouterr().out)["iterations"] == 5  # n_grad correction steps at test time
 
 
 def test_hybrid_uses_the_multipliers_of_a_previous_solution():

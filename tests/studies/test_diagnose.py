@@ -14,7 +14,7 @@ from sims.perturbation import LabelSource
 from studies.diagnose import build_parser, main, scenarios, setup_of
 from studies.episodes import learner_factory
 from studies.models import trained_model
-from studies.profiles import training_setup
+from studies.profiles import DaggerStage, training_setup
 from studies.train import main as train_main
 
 
@@ -36,6 +36,9 @@ def test_each_flag_changes_its_field_only():
     dart = _setup("--dart", "0.8", "0.04", "--driver-noise", "0", "0").dataset
     assert dart.perturbation.control_std == (0.8, 0.04) and dart.perturbation.labels is LabelSource.EXPERT
     assert (dart.driver.acceleration_noise, dart.driver.steering_noise) == (0.0, 0.0)
+    assert base.dagger == DaggerStage(60)  # the driving default's
+    assert _setup("--dagger", "0").dagger is None and _setup("--dagger", "30").dagger == DaggerStage(30)
+    assert _setup("--dagger-expert-share", "0.2").dagger == DaggerStage(60, expert_share=0.2)
 
 
 def test_scenarios_are_test_town_routes():
@@ -47,8 +50,11 @@ def test_scenarios_are_test_town_routes():
                                          (["--world", "driving", "--measurement-inputs", "x"], "--measurement-inputs"),
                                          (["--world", "driving", "--dart", "0.8", "0.04"], "perturbation"),
                                          (["--world", "robot", "--scenarios", "0"], "--scenarios"),
-                                         (["--world", "robot", "--dagger", "0"], "--dagger"),
+                                         (["--world", "robot", "--dagger", "-1"], "--dagger"),
                                          (["--world", "robot", "--dagger", "4", "--dagger-expert-share", "1"],
+                                          "--dagger-expert-share"),
+                                         # the robot's default profile has no DAgger stage to give a share
+                                         (["--world", "robot", "--dagger-expert-share", "0.5"],
                                           "--dagger-expert-share")])
 def test_bad_flags_are_one_line_and_exit_2(argv, field, capsys):
     # A DART perturbation beside the driver's own noise is refused by DatasetSpec, naming the field.

@@ -11,7 +11,8 @@ from sims.datasets import build_dataset
 from studies import estimate, infeasible_start, loss_ablation, runner
 from studies.profiles import training_setup
 
-ROW = re.compile(r"^(robot|driving)\s+(il|sl|dkm|dcil)\s+(\d+)\s+(unsquared|squared)\s+[\d,]+\s+\d+\s+[\d.]+\s+[\d.]+$")
+ROW = re.compile(r"^(robot|driving)\s+(il|sl|dkm|dcil)\s+expert\s+(\d+)\s+(unsquared|squared)\s+[\d,]+\s+\d+\s+"
+                 r"[\d.]+\s+[\d.]+$")  # smoke: no DAgger stage
 
 
 @pytest.fixture(scope="module")
