@@ -73,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="one DAgger iteration: each trained model drives EPISODES more data episodes, the clean "
                              "expert labels every state reached, and the method is trained again on both; both "
                              "stages' models are judged (0: none; default: the profile's)")
+    parser.add_argument("--dagger-driver", choices=METHODS, default=None, metavar="METHOD",
+                        help="the DAgger stage's episodes are driven by this method's first model for every method "
+                             "(one of --methods; default: each method drives its own)")
     parser.add_argument("--dagger-expert-share", type=float, default=None, metavar="BETA",
                         help="the DAgger stage's probability that a step executes the expert's control (default 0)")
     parser.add_argument("--epochs", type=int, help="training epochs (default: the profile's)")
@@ -116,6 +119,8 @@ def setup_of(args: argparse.Namespace, method: str) -> TrainingSetup:
         if dagger is None:
             raise UsageError("--dagger-expert-share: there is no DAgger stage (--dagger 0, or none in the profile)")
         dagger = dataclasses.replace(dagger, expert_share=args.dagger_expert_share)
+    if args.dagger_driver is not None and dagger is None:
+        raise UsageError("--dagger-driver: there is no DAgger stage (--dagger 0, or none in the profile)")
     return TrainingSetup(dataclasses.replace(base.dataset, **data), dataclasses.replace(base.training, **training),
                          dagger)
 
@@ -143,6 +148,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise UsageError(f"--{flag}: must be >= 1, got {getattr(args, flag)}")
         if args.dagger is not None and args.dagger < 0:
             raise UsageError(f"--dagger: must be >= 0, got {args.dagger}")
+        if args.dagger_driver is not None and args.dagger_driver not in args.methods:
+            raise UsageError(f"--dagger-driver: {args.dagger_driver!r} is not one of --methods {args.methods}")
         share = args.dagger_expert_share
         if share is not None and not 0.0 <= share < 1.0:
             raise UsageError(f"--dagger-expert-share: must be in [0, 1), got {share}")
@@ -158,8 +165,9 @@ def _dagger_models(args: argparse.Namespace, setups: Sequence[TrainingSetup], mo
     """The setups' DAgger stages: each method's first model drives the stage's new episodes, and
     the method is trained again, from scratch, on its expert episodes plus those."""
     started, dagger_setups = time.perf_counter(), []
+    first_keys = {model.method: model.key for model in models}
     for setup, model in zip(setups, models):
-        setup = setup.dagger_stage(model.key)
+        setup = setup.dagger_stage(first_keys[args.dagger_driver or model.method], args.dagger_driver)
         splits = prepare_training_data(setup.dataset, cache, executor=executor,
                                        learner=learner_factory(cache, args.world))
         print(f"dagger data {model.method} {splits.key}: train {len(splits.train)} / validation "

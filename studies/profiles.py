@@ -45,12 +45,13 @@ class TrainingSetup:
         """The setup of the model trained on the expert's data alone (the whole setup without DAgger)."""
         return replace(self, dagger=None)
 
-    def dagger_stage(self, first_model_key: str) -> TrainingSetup:
+    def dagger_stage(self, first_model_key: str, driver: str | None = None) -> TrainingSetup:
         """The setup of the DAgger stage, whose on-policy episodes the first stage's model (cache
-        key ``first_model_key``) drives."""
+        key ``first_model_key``) drives; with ``driver``, another method's first model of that key
+        drives them instead (``studies.diagnose --dagger-driver``: whose states, not whose model)."""
         if self.dagger is None:
             raise ValueError("TrainingSetup.dagger: this setup has no DAgger stage")
-        on_policy = OnPolicyEpisodes(self.training.method, first_model_key, self.dagger.episodes,
+        on_policy = OnPolicyEpisodes(driver or self.training.method, first_model_key, self.dagger.episodes,
                                      self.dagger.expert_share)
         return TrainingSetup(replace(self.dataset, on_policy=on_policy), self.training)
 

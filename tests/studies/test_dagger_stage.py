@@ -32,6 +32,8 @@ def test_the_dagger_stage_drives_on_the_first_stages_model():
     assert stage.dagger is None and stage.training == setup.training
     on_policy = stage.dataset.on_policy
     assert (on_policy.method, on_policy.model_key, on_policy.n_episodes, on_policy.expert_share) == ("sl", "abc123", 2, 0.25)
+    shared = setup.dagger_stage("def456", driver="il").dataset.on_policy  # another method's model drives
+    assert (shared.method, shared.model_key) == ("il", "def456")
     with pytest.raises(ValueError, match="no DAgger stage"):
         setup.first_stage.dagger_stage("abc123")
     for bad in ({"episodes": 0}, {"episodes": 1, "expert_share": 1.0}):

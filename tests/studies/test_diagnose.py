@@ -55,7 +55,11 @@ def test_scenarios_are_test_town_routes():
                                           "--dagger-expert-share"),
                                          # the robot's default profile has no DAgger stage to give a share
                                          (["--world", "robot", "--dagger-expert-share", "0.5"],
-                                          "--dagger-expert-share")])
+                                          "--dagger-expert-share"),
+                                         (["--world", "driving", "--methods", "dcil", "--dagger-driver", "sl"],
+                                          "--dagger-driver"),
+                                         (["--world", "robot", "--methods", "sl", "--dagger-driver", "sl"],
+                                          "--dagger-driver")])
 def test_bad_flags_are_one_line_and_exit_2(argv, field, capsys):
     # A DART perturbation beside the driver's own noise is refused by DatasetSpec, naming the field.
     assert main(argv) == 2
