@@ -3,8 +3,8 @@
 Builds (or reuses from the cache) the expert data set of the profile, renders its images, trains
 the method (paper Algorithm 1), then its DAgger stage where the profile has one, and writes the
 final model as ``DIR/METHOD.pt`` with its training log (also as ``DIR/METHOD.log.json``). Every
-stage's model is kept in the cache, where the studies find it. ``python -m solvers METHOD --model DIR/METHOD.pt --instance FILE`` then
-plans with it.
+stage's model is kept in the cache, where the studies find it. ``python -m solvers METHOD --model
+DIR/METHOD.pt --instance FILE`` then plans with it.
 """
 
 from __future__ import annotations
