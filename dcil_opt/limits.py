@@ -58,13 +58,14 @@ def check_list_length(value: object, field: str, limit: int, what: str) -> None:
 
 
 def check_structure(world: str, horizon: int, obstacles: int, segments: int = 0,
-                    boundary_field: str = "lane_left") -> None:
+                    boundary_field: str = "lane_left", obstacle_field: str = "obstacles") -> None:
     """The products of the world's sizes (each field's own limit is checked where it is read);
-    ``boundary_field`` is the boundary a breach of the corridor terms is reported on."""
+    ``boundary_field`` is the boundary a breach of the corridor terms is reported on, and
+    ``obstacle_field`` the instance field that holds the obstacles (parking: ``boxes``)."""
     limits = LIMITS[world]
     if limits.obstacle_rows is not None and obstacles:
-        check_count("obstacles", horizon * obstacles, limits.obstacle_rows,
-                    f"obstacle rows (horizon {horizon} x {obstacles} obstacles)")
+        check_count(obstacle_field, horizon * obstacles, limits.obstacle_rows,
+                    f"obstacle rows (horizon {horizon} x {obstacles} {obstacle_field})")
     if limits.corridor_terms is not None and segments:
         check_count(boundary_field, horizon * segments, limits.corridor_terms,
                     f"corridor terms (horizon {horizon} x {segments} boundary segments)")

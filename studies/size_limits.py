@@ -7,8 +7,8 @@ CasADi graph and IPOPT's ``nlpsol``) and IPOPT's solve, through the world constr
 apply no limit; then how long the same instance as JSON takes to be refused where it breaks a
 limit. Sizes are swept one at a time from the world's defaults: the horizon and the obstacle
 count of the robot, the horizon, the boundary segments (polyline points - 1) and the obstacle
-count of driving, and the side of a one-channel ``image`` given as nested lists (its "build" is
-decoding and reading it).
+count of driving, the horizon and the box count of parking, and the side of a one-channel
+``image`` given as nested lists (its "build" is decoding and reading it).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from dcil_opt import DrivingWorld, InstanceError, ProblemInstance, RobotWorld, p
 from dcil_opt.limits import MAX_IMAGE_CHANNELS
 from dcil_opt.validation import read_image
 from dcil_opt.worlds.base import _cached_nlp
+from dcil_opt.worlds.parking import ParkingWorld
 
 SWEEPS: dict[str, tuple[int, ...]] = {
     "robot horizon": (10, 50, 100, 200, 400),
@@ -32,6 +33,8 @@ SWEEPS: dict[str, tuple[int, ...]] = {
     "driving horizon": (20, 30, 40, 60),
     "driving boundary segments": (10, 20, 40, 60),
     "driving obstacles": (0, 10, 20, 40),
+    "parking horizon": (15, 40, 100, 150),
+    "parking boxes": (4, 10, 30, 50),
     "image side (px)": (64, 192, 512, 1024),
 }
 QUICK_SWEEPS: dict[str, tuple[int, ...]] = {name: sizes[:3] for name, sizes in SWEEPS.items()}
@@ -52,6 +55,14 @@ def driving_instance(horizon: int = 20, segments: int = 10, obstacles: int = 0) 
             "obstacles": rows}
 
 
+def parking_instance(horizon: int = 15, boxes: int = 4) -> dict[str, Any]:
+    """A parking instance: the bay 10 m ahead, ``boxes`` small boxes (0.6 m square) to the left of
+    the way there."""
+    rows = [[2.0 + 8.0 * i / max(boxes, 1), 3.0 + (i % 5), 0.3, 0.3] for i in range(boxes)]
+    return {"world": "parking", "horizon": horizon, "state": [0.0, 0.0, 0.0, 0.0], "goal": [10.0, 0.0, 0.0],
+            "boxes": rows}
+
+
 def image_instance(side: int) -> dict[str, Any]:
     """A robot instance carrying a one-channel ``side`` x ``side`` image as nested lists."""
     return {**robot_instance(), "image": np.zeros((1, side, side)).tolist(), "image_px_per_m": 10.0,
@@ -69,15 +80,22 @@ def _driving_unchecked(data: dict[str, Any], obstacles: np.ndarray) -> ProblemIn
     return world.instance(data["state"], left, right, obstacles=obstacles)
 
 
-# The limits swept here are the built-in worlds' own (dcil_opt.limits), on their instance schemas.
-UNCHECKED_BUILDERS: dict[str, Callable[[dict[str, Any], np.ndarray], ProblemInstance]] = {
-    "robot": _robot_unchecked, "driving": _driving_unchecked}
+def _parking_unchecked(data: dict[str, Any], boxes: np.ndarray) -> ProblemInstance:
+    world = ParkingWorld(horizon=data["horizon"], n_obstacles=max(4, len(boxes)))
+    return world.instance(data["state"], data["goal"], boxes)
+
+
+# The limits swept here are the built-in worlds' own (dcil_opt.limits), on their instance schemas:
+# per world, the builder and the field that holds its obstacles (rows of 3 or 4 numbers).
+UNCHECKED_BUILDERS: dict[str, tuple[Callable[[dict[str, Any], np.ndarray], ProblemInstance], str, int]] = {
+    "robot": (_robot_unchecked, "obstacles", 3), "driving": (_driving_unchecked, "obstacles", 3),
+    "parking": (_parking_unchecked, "boxes", 4)}
 
 
 def unchecked_instance(data: dict[str, Any]) -> ProblemInstance:
     """The instance of ``data`` built through the world constructors, which apply no size limit."""
-    obstacles = np.array(data.get("obstacles", []), float).reshape(-1, 3)
-    return UNCHECKED_BUILDERS[data["world"]](data, obstacles)
+    build, field, width = UNCHECKED_BUILDERS[data["world"]]
+    return build(data, np.array(data.get(field, []), float).reshape(-1, width))
 
 
 def refusal_s(data: dict[str, Any]) -> float | None:
@@ -126,6 +144,8 @@ def sweep_cases(sweeps: dict[str, tuple[int, ...]]) -> list[tuple[str, int, Call
         "driving horizon": lambda n: time_step(driving_instance(horizon=n)),
         "driving boundary segments": lambda n: time_step(driving_instance(segments=n)),
         "driving obstacles": lambda n: time_step(driving_instance(obstacles=n)),
+        "parking horizon": lambda n: time_step(parking_instance(horizon=n)),
+        "parking boxes": lambda n: time_step(parking_instance(boxes=n)),
         "image side (px)": time_image,
     }
     return [(name, size, lambda make=makers[name], size=size: make(size))

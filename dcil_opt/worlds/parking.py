@@ -185,7 +185,7 @@ class ParkingWorld(CarBody, World):
         check_known_fields(data, COMMON_FIELDS | {"goal", "boxes"})
         boxes = read_boxes(data.get("boxes", []), PARKING_LIMITS.obstacles)
         world = cls().structure_from_fields(data, n_obstacles=max(cls.n_obstacles, len(boxes)))
-        check_structure(cls.name, world.horizon, len(boxes))
+        check_structure(cls.name, world.horizon, len(boxes), obstacle_field="boxes")
         common = world.common_fields(data)
         if data.get("goal") is None:
             raise InstanceError("goal", "is required (the bay's pose [x m, y m, psi rad])")

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from dcil_opt import SolveStatus, parse_instance
-from dcil_opt.limits import DRIVING_LIMITS, MAX_IMAGE_SIDE_PX, MAX_INSTANCE_BYTES, ROBOT_LIMITS
+from dcil_opt.limits import DRIVING_LIMITS, MAX_IMAGE_SIDE_PX, MAX_INSTANCE_BYTES, PARKING_LIMITS, ROBOT_LIMITS
 from solvers import deadline
 from solvers.cli import main
 from solvers.ipopt import IpoptOptions, IpoptPlanner
@@ -40,6 +40,10 @@ BREACHES = {  # limit -> (instance, the field the error names)
     "driving obstacles": (sizes.driving_instance(obstacles=DRIVING_LIMITS.obstacles + 1), "obstacles"),
     "driving obstacle rows": (sizes.driving_instance(horizon=40, obstacles=DRIVING_LIMITS.obstacle_rows // 40 + 1),
                               "obstacles"),
+    "parking horizon": (sizes.parking_instance(horizon=PARKING_LIMITS.horizon + 1), "horizon"),
+    "parking boxes": (sizes.parking_instance(boxes=PARKING_LIMITS.obstacles + 1), "boxes"),
+    "parking obstacle rows": (sizes.parking_instance(horizon=40, boxes=PARKING_LIMITS.obstacle_rows // 40 + 1),
+                              "boxes"),
     "image side": (image_of(MAX_IMAGE_SIDE_PX + 1), "image"),
     "image channels": (image_of(8, channels=4), "image"),
 }
@@ -67,7 +71,9 @@ def test_each_limit_alone_is_accepted(tmp_path):
     """At each limit (the others at their defaults) the instance parses: the limits are inclusive."""
     at_limits = (sizes.robot_instance(horizon=H), sizes.robot_instance(obstacles=N),
                  sizes.driving_instance(horizon=DRIVING_LIMITS.horizon, segments=10),
-                 sizes.driving_instance(horizon=10, segments=P - 1), image_of(MAX_IMAGE_SIDE_PX))
+                 sizes.driving_instance(horizon=10, segments=P - 1), image_of(MAX_IMAGE_SIDE_PX),
+                 sizes.parking_instance(horizon=PARKING_LIMITS.horizon), sizes.parking_instance(boxes=10),
+                 sizes.parking_instance(horizon=40, boxes=PARKING_LIMITS.obstacle_rows // 40))
     for data in at_limits:
         assert parse_instance(data).world is not None
 
