@@ -49,7 +49,8 @@ def test_a_study_trains_the_dagger_stage_after_the_first(smoke_with_dagger, stud
     first = trained_model(setup.first_stage, study_cache)  # a cache hit: the study trained it
     assert first.cache_hit and model.key != first.key
     stage = setup.dagger_stage(first.key)
-    assert trained_model(stage, study_cache).key == model.key
+    stage_model = trained_model(stage, study_cache)
+    assert stage_model.cache_hit and stage_model.key == model.key  # the study trained it, not this line
     splits = build_dataset(stage.dataset, study_cache)  # the study built it
     expert = build_dataset(setup.dataset, study_cache)
     assert len(splits.train) + len(splits.validation) > len(expert.train) + len(expert.validation)
@@ -63,7 +64,8 @@ def test_studies_train_trains_both_stages(smoke_with_dagger, study_cache, tmp_pa
     setup = training_setup("robot", "sl", "smoke")
     first = trained_model(setup.first_stage, study_cache)
     assert log["stages"] == [first.key, log["model_key"]]
-    assert log["model_key"] == trained_model(setup.dagger_stage(first.key), study_cache).key
+    second = trained_model(setup.dagger_stage(first.key), study_cache)
+    assert second.cache_hit and log["model_key"] == second.key
 
 
 def test_the_dry_run_estimates_the_dagger_stage_from_the_episodes_it_adds(smoke_with_dagger, study_cache):
