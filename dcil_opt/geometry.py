@@ -109,23 +109,34 @@ def signed_distance_to_polyline(
     start_ny = ny + ops.concatenate([ny[..., :1], ny[..., :-1]], axis=-1)
     end_nx = nx + ops.concatenate([nx[..., 1:], nx[..., -1:]], axis=-1)
     end_ny = ny + ops.concatenate([ny[..., 1:], ny[..., -1:]], axis=-1)
-    # Points on axis -2, segments on axis -1.
+    # Points on axis -2, segments on axis -1: the squared distance to every segment (a key only,
+    # never differentiated, so the plain Euclidean form) picks the closest one.
     segment = lambda a: a[..., None, :]  # noqa: E731
-    rel_x = px[..., :, None] - segment(ax)
-    rel_y = py[..., :, None] - segment(ay)
+    rel_x, rel_y = px[..., :, None] - segment(ax), py[..., :, None] - segment(ay)
     length_sq = ops.maximum(segment(dx * dx + dy * dy), SEGMENT_LENGTH_EPS)
-    raw_along = (rel_x * segment(dx) + rel_y * segment(dy)) / length_sq
+    along = ops.clip((rel_x * segment(dx) + rel_y * segment(dy)) / length_sq, 0.0, 1.0)
+    off_x, off_y = rel_x - along * segment(dx), rel_y - along * segment(dy)
+    # The closest segment's geometry, then its signed distance alone: the point enters the
+    # selection only through comparisons, so derivatives (IPOPT's Jacobian and Hessian, the
+    # correction's gradient) go through one segment's formula instead of every segment's.
+    ax, ay, dx, dy, start_nx, start_ny, end_nx, end_ny = ops.select_at_min(
+        off_x * off_x + off_y * off_y, [segment(a) for a in (ax, ay, dx, dy, start_nx, start_ny, end_nx, end_ny)])
+    length = ops.hypot(dx, dy)
+    nx, ny = -dy / length, dx / length
+    rel_x, rel_y = px - ax, py - ay
+    length_sq = ops.maximum(dx * dx + dy * dy, SEGMENT_LENGTH_EPS)
+    raw_along = (rel_x * dx + rel_y * dy) / length_sq
     along = ops.clip(raw_along, 0.0, 1.0)
-    inside_side = segment(nx) * rel_x + segment(ny) * rel_y
+    inside_side = nx * rel_x + ny * rel_y
     # Where the point projects inside the segment the distance is the perpendicular |n . rel|,
     # linear in the point: the Euclidean form has the same value but a Hessian that blows up as
     # the point nears the line, and the training-time correction differentiates through it.
-    end_distance = ops.hypot(rel_x - along * segment(dx), rel_y - along * segment(dy))
+    end_distance = ops.hypot(rel_x - along * dx, rel_y - along * dy)
     inside_distance = ops.where_nonnegative(inside_side, inside_side, -inside_side)
     distance = ops.where_nonnegative(-raw_along, end_distance,
                                      ops.where_nonnegative(raw_along - 1.0, end_distance, inside_distance))
-    start_side = segment(start_nx) * rel_x + segment(start_ny) * rel_y
-    end_side = segment(end_nx) * (rel_x - segment(dx)) + segment(end_ny) * (rel_y - segment(dy))
+    start_side = start_nx * rel_x + start_ny * rel_y
+    end_side = end_nx * (rel_x - dx) + end_ny * (rel_y - dy)
     side = ops.where_nonnegative(-raw_along, start_side, ops.where_nonnegative(raw_along - 1.0, end_side, inside_side))
-    signed = ops.where_nonnegative(side, distance, -distance)
-    return ops.select_at_min(distance, signed)
+    return ops.where_nonnegative(side, distance, -distance)
+

@@ -92,8 +92,9 @@ class ArrayOps(ABC):
     def sum(self, x: Array, axis: int = -1, keepdims: bool = False) -> Array: ...
 
     @abstractmethod
-    def select_at_min(self, keys: Array, values: Array) -> Array:
-        """``values`` at the position of the smallest ``keys`` along the last axis (first on ties)."""
+    def select_at_min(self, keys: Array, values: Sequence[Array]) -> tuple[Array, ...]:
+        """Each array of ``values`` at the position of the smallest ``keys`` along the last axis
+        (first on ties); the arrays broadcast against ``keys``."""
 
     @abstractmethod
     def flatten_trailing(self, x: Array, n_axes: int) -> Array:
@@ -147,9 +148,8 @@ class NumpyOps(ArrayOps):
         return np.sum(x, axis=axis, keepdims=keepdims)
 
     def select_at_min(self, keys, values):
-        keys, values = np.broadcast_arrays(keys, values)
         index = np.argmin(keys, axis=-1)[..., None]
-        return np.take_along_axis(values, index, axis=-1)[..., 0]
+        return tuple(np.take_along_axis(np.broadcast_to(v, keys.shape), index, axis=-1)[..., 0] for v in values)
 
     def flatten_trailing(self, x, n_axes):
         return np.reshape(x, x.shape[: x.ndim - n_axes] + (-1,))
@@ -192,9 +192,9 @@ class TorchOps(ArrayOps):
         return torch.sum(x, dim=axis, keepdim=keepdims)
 
     def select_at_min(self, keys, values):
-        keys, values = torch.broadcast_tensors(keys, values)
         index = torch.argmin(keys, dim=-1, keepdim=True)
-        return torch.gather(values, -1, index).squeeze(-1)
+        return tuple(torch.gather(torch.as_tensor(v, dtype=keys.dtype, device=keys.device).expand_as(keys), -1, index)
+                     .squeeze(-1) for v in values)
 
     def flatten_trailing(self, x, n_axes):
         return x.reshape(*x.shape[: x.dim() - n_axes], -1)
@@ -232,6 +232,7 @@ class CasadiOps(ArrayOps):
     maximum = staticmethod(_elementwise(ca.fmax, 2))
     minimum = staticmethod(_elementwise(ca.fmin, 2))
     _less = staticmethod(_elementwise(operator.lt, 2))
+    _equal = staticmethod(_elementwise(operator.eq, 2))
     _if_else = staticmethod(_elementwise(ca.if_else, 3))
 
     def where_nonnegative(self, condition, a, b):
@@ -247,14 +248,22 @@ class CasadiOps(ArrayOps):
         return as_object_array(np.sum(x, axis=axis, keepdims=keepdims))
 
     def select_at_min(self, keys, values):
-        keys, values = np.broadcast_arrays(as_object_array(keys), as_object_array(values))
-        best_key, best_value = keys[..., 0], values[..., 0]
+        keys = as_object_array(keys)
+        best_key, best_index = keys[..., 0], np.zeros(keys.shape[:-1], dtype=object)
         # Strict "<" keeps the first minimum, like numpy/torch argmin.
         for j in range(1, keys.shape[-1]):
             better = self._less(keys[..., j], best_key)
             best_key = self._if_else(better, keys[..., j], best_key)
-            best_value = self._if_else(better, values[..., j], best_value)
-        return as_object_array(best_value)
+            best_index = self._if_else(better, float(j), best_index)
+        # Each value as a sum of one-hot terms (exact: the other terms are zeros), one comparison
+        # per position shared by all values; chained if_else per value cost twice the instructions.
+        chosen = [self._equal(best_index, float(j)) for j in range(keys.shape[-1])]
+        selected = []
+        for value in values:
+            value = np.broadcast_to(as_object_array(value), keys.shape)
+            terms = [self._if_else(chosen[j], value[..., j], 0.0) for j in range(keys.shape[-1])]
+            selected.append(as_object_array(sum(terms[1:], terms[0])))
+        return tuple(selected)
 
     def flatten_trailing(self, x, n_axes):
         return np.reshape(x, x.shape[: x.ndim - n_axes] + (-1,))
