@@ -37,8 +37,8 @@ BACKENDS = ("auto", "generated", "autograd")
 # CasADi instructions. The CasADi VM costs ~3 ns per instruction and sample, torch's batched graph
 # mostly per operation, so the generated path wins on small NLPs and loses on large ones. Forward +
 # backward of the five steps at batch 64 on one core, generated over autograd time: the robot's
-# (9.0e3 instructions) 0.2-0.25, the driving one's (1.05e6: 10 segments x 2 boundaries x 80 circle
-# positions in the lane corridor) 1.6-2.3. Interpolated, the two break even at 2e5-3e5.
+# (9.0e3 instructions) 0.2-0.25; the driving one's (4.3e5 since the closest segment is chosen before
+# the distance is evaluated, 1.05e6 before) 1.45 (2.9 before). The limit stays below both.
 GENERATED_INSTRUCTION_LIMIT = 100_000
 
 
