@@ -87,6 +87,9 @@ class VehiclePidTracker:
     speed_lookahead_s: float = 0.3
     lookahead_min_m: float = 3.0
     lookahead_time_s: float = 0.4
+    # Add the plan's own acceleration on the current segment to the speed loop's command. Without
+    # it the proportional loop applies about kp * speed_lookahead_s = 0.6 of a planned braking.
+    acceleration_feedforward: bool = False
     _speed_integral: float = field(default=0.0, init=False, repr=False)
     _previous_heading_error: float | None = field(default=None, init=False, repr=False)
 
@@ -100,6 +103,9 @@ class VehiclePidTracker:
         self._speed_integral = float(np.clip(self._speed_integral + speed_error * sim_dt, -5.0, 5.0))
         g = self.longitudinal
         acceleration = g.kp * speed_error + g.ki * self._speed_integral
+        if self.acceleration_feedforward:
+            k = _segment(plan_states, plan_dt, elapsed_s)
+            acceleration += float(plan_states[k + 1, 3] - plan_states[k, 3]) / plan_dt
         target = self._lookahead_point(plan_states, state)
         heading_error = float(wrap_angle(np.arctan2(target[1] - state[1], target[0] - state[0]) - state[2]))
         derivative = 0.0 if self._previous_heading_error is None else (

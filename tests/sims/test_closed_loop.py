@@ -44,6 +44,21 @@ def test_flatness_tracker_recovers_planned_controls():
         np.testing.assert_allclose(got, controls[k], atol=1e-9)
 
 
+def test_vehicle_tracker_feeds_the_planned_braking_forward():
+    """On a plan that brakes at 3 m/s^2 and a state on it, the feed-forward tracker commands the
+    plan's -3 m/s^2 (its speed loop has nothing to correct); without it the loop commands about
+    0.6 of it, the lag the option removes."""
+    dt, n = 0.2, 21
+    speeds = 10.0 - 3.0 * dt * np.arange(n)
+    positions = np.cumsum(np.concatenate([[0.0], speeds[:-1] * dt - 1.5 * dt * dt]))
+    plan = np.column_stack([positions, np.zeros(n), np.zeros(n), speeds])
+    state = plan[3]
+    fed = VehiclePidTracker(acceleration_feedforward=True, speed_lookahead_s=0.0)
+    assert fed.control(plan, dt, 3 * dt, state, 0.1)[0] == pytest.approx(-3.0, abs=1e-6)
+    # The default loop: speed error -0.9 m/s at 0.3 s ahead, kp 2, ki 0.1 on one 0.1 s step of it.
+    assert VehiclePidTracker().control(plan, dt, 3 * dt, state, 0.1)[0] == pytest.approx(2.0 * -0.9 + 0.1 * -0.09, abs=1e-6)
+
+
 def test_dwa_expert_reaches_95_percent_of_100_goals():
     outcomes = [run_episode(RobotEnvironment(generate_robot_episode(seed)), DwaExpert()).outcome for seed in range(100)]
     assert outcomes.count(Outcome.GOAL) >= 95
