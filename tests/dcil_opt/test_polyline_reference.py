@@ -12,7 +12,7 @@ import math
 import casadi as ca
 import numpy as np
 import torch
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from dcil_opt import CASADI, NUMPY, TORCH
@@ -51,8 +51,7 @@ coordinate = st.floats(-30, 30, allow_nan=False)
        px=coordinate, py=coordinate)
 def test_the_closest_segment_form_equals_the_every_segment_reference(points, px, py):
     polyline = np.array(points, float)
-    if not np.all(np.hypot(*np.diff(polyline, axis=0).T) > 1e-2):
-        return  # degenerate segments are refused at validation
+    assume(np.all(np.hypot(*np.diff(polyline, axis=0).T) > 1e-2))  # degenerate ones are refused at validation
     got = signed_distance_to_polyline(np.array([px]), np.array([py]), polyline, NUMPY)[0]
     expected = reference_signed_distance(px, py, polyline)
     # Two segments equally close may both be chosen (the reference compares smoothed norms, the
