@@ -89,6 +89,8 @@ class VehiclePidTracker:
     lookahead_time_s: float = 0.4
     # Add the plan's own acceleration on the current segment to the speed loop's command. Without
     # it the proportional loop applies about kp * speed_lookahead_s = 0.6 of a planned braking.
+    # Use it with speed_lookahead_s = 0: the loop then only corrects the error to the plan's speed
+    # now (with a look-ahead as well, the two would add up to more than the plan's braking).
     acceleration_feedforward: bool = False
     _speed_integral: float = field(default=0.0, init=False, repr=False)
     _previous_heading_error: float | None = field(default=None, init=False, repr=False)
