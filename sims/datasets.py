@@ -32,6 +32,7 @@ from .environment import Environment, Outcome
 from .on_policy import LearnerInTheLoop, OnPolicyEpisodes
 from .perturbation import ControlPerturbation, PerturbedExpert, expert_future
 from .raster import RasterSpec
+from .trackers import tracker_settings
 from .robot import RobotEpisodeConfig
 from .simulator import Controller, Decision, SimulatorConfig, run_episode
 from .worlds import SIM_WORLDS
@@ -95,6 +96,8 @@ class DatasetSpec:
         extras = SIM_WORLDS[self.world].dataset_key_extras(self)
         if extras:  # e.g. the driving towns' layout parameters
             content["world"] = extras
+        if self.on_policy is not None:  # the learner's closed loop runs through the world's tracker
+            content["tracker"] = tracker_settings(SIM_WORLDS[self.world].tracker())
         text = json.dumps(content, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 

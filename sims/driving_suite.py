@@ -84,7 +84,9 @@ class DrivingSim(SimWorld):
         return RuleBasedDriver(DriverConfig())
 
     def tracker(self) -> Tracker:
-        return VehiclePidTracker()
+        # The plan's acceleration is fed forward: the proportional speed loop alone applied about
+        # 0.6 of a planned braking, and learned plans then ran red lights (README, R19 and R20).
+        return VehiclePidTracker(acceleration_feedforward=True, speed_lookahead_s=0.0)
 
     def gym_environment(self, seed: int, town_family: str = "train", town_seed: int = 0,
                         route_length_m: float = 200.0) -> Environment:

@@ -6,8 +6,8 @@ controls), so the comparison between planners is fair.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Protocol
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -23,6 +23,13 @@ class Tracker(Protocol):
                 state: np.ndarray, sim_dt: float) -> np.ndarray:
         """The control for ``state``, ``elapsed_s`` after the plan was made."""
         ...
+
+
+def tracker_settings(tracker: Tracker) -> dict[str, Any]:
+    """A tracker's type and its constructor settings (gains, look-aheads; not its loop state): what
+    a cache key and a study's config record of the closed loop's tracker."""
+    settings = asdict(tracker)  # type: ignore[call-overload]
+    return {"type": type(tracker).__name__, **{f.name: settings[f.name] for f in fields(tracker) if f.init}}
 
 
 def _segment(plan_states: np.ndarray, plan_dt: float, elapsed_s: float) -> int:

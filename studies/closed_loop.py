@@ -78,7 +78,7 @@ def run(run: StudyRun) -> list[str]:
                       "Closed-loop scores per method: robot goal reaching rate and driving score (mean over "
                       "episodes and seeds; error bars: 95 % CI, Wilson for the rate, Student t for the score; "
                       "none where fewer than 2 episodes leave it undefined).")
-    write_outputs(run, result, config, report)
+    write_outputs(run, result, report)
     summaries = [line for world in section for line in study_world(world).summary_lines(section[world])]
     return error_lines(section) + summaries
 

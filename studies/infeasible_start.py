@@ -86,7 +86,7 @@ def run(run: StudyRun) -> list[str]:
         [study_world(world).start_offset_label for world in section],
         "recovery rate [%]", ylim=(-5, 105)),
         "Recovery rate against how far outside the feasible set the start is.")
-    write_outputs(run, result, config, report)
+    write_outputs(run, result, report)
     return error_lines(section) + _summary(section)
 
 

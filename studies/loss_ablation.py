@@ -63,7 +63,7 @@ def run(run: StudyRun) -> list[str]:
         report.add_figure(f"training_curves_{world}", _curve_figure(curves[world]),
                           f"Training curves, {world} world: validation loss and mean inequality violation per "
                           "epoch, mean over seeds (bands: min-max). Solid: unsquared norm; dashed: squared.")
-    write_outputs(run, result, config, report)
+    write_outputs(run, result, report)
     return error_lines(section) + _summary(comparisons)
 
 

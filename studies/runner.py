@@ -25,6 +25,7 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 from dcil_opt.atomic import write_atomic
 from dcil_opt.validation import file_path, one_line
 from reports import Report
+from sims.trackers import tracker_settings
 
 from . import episodes as episode_module
 from .estimate import (DryRunFinished, ModelEstimate, TrainingEstimator, device_description, estimate_lines,
@@ -33,7 +34,7 @@ from .executors import EXECUTORS, Executor, PersistedTask, run_persisted
 from .models import DEFAULT_CACHE, TrainedModel, TrainingJob, prepare_training_data, train_job
 from .profiles import PROFILES, TrainingSetup, training_setup, with_norm
 from .results import SCHEMA_VERSION, git_commit, plain, software_versions, validate
-from .worlds import STUDY_WORLDS
+from .worlds import STUDY_WORLDS, study_world
 
 EXIT_USAGE = 2
 
@@ -243,7 +244,9 @@ def document(run: StudyRun, worlds: Mapping[str, Any], config: Mapping[str, Any]
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "git_commit": git_commit(),
         "versions": software_versions(),
-        "config": plain(config),
+        # The closed loop's tracker is part of every figure: recorded with the study's own settings.
+        "config": plain({**config, "trackers": {world: tracker_settings(study_world(world).sim.tracker())
+                                                for world in worlds}}),
         "worlds": plain(worlds),
         "timing": plain(run.timing),
     }
@@ -275,7 +278,7 @@ def _planner_errors(worlds: Mapping[str, Any]) -> str:
     return "; ".join(counts) if counts else "none"
 
 
-def write_outputs(run: StudyRun, result: dict[str, Any], config: Mapping[str, Any], report: Report) -> list[Path]:
+def write_outputs(run: StudyRun, result: dict[str, Any], report: Report) -> list[Path]:
     out = run.options.out
     with run.phase("report"):
         files = report.write(out)
@@ -285,7 +288,7 @@ def write_outputs(run: StudyRun, result: dict[str, Any], config: Mapping[str, An
     files.append(_write_json(out / "config.json", {"study": run.options.study, "profile": run.options.profile,
                                                    "options": plain({k: str(v) if isinstance(v, Path) else v for k, v
                                                                      in dataclasses.asdict(run.options).items()}),
-                                                   "config": plain(config)}))
+                                                   "config": result["config"]}))
     return files
 
 

@@ -23,7 +23,6 @@ from dcil_opt import Plan, ProblemInstance
 from dcil_opt.methods import TRAINED_METHODS
 from reports import Bar, Report, Table, bar_chart, method_label
 from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, run_episode
-from sims.trackers import UnicycleFlatnessTracker, VehiclePidTracker
 from solvers import make_planner
 
 from .episodes import (ALL_METHODS, MODEL_OF, STUDY_IPOPT, EpisodeTask, Scenario, environment,
@@ -134,7 +133,7 @@ def _run(run: StudyRun) -> list[str]:
                   for m, e in section[world]["methods"].items()]) for world in section], "wall time per step [ms]"),
         "Wall time of one plan() call per backend: bar p50, whisker up to p95 (one core, first steps of unseen "
         "episodes). Learned methods include the network on the image; the hybrids include DCIL.")
-    write_outputs(run, result, config, report)
+    write_outputs(run, result, report)
     return [f"{name}: {r['measured']:.3f} (target {'>=' if r.get('higher_is_better') else '<='} {r['target']})"
             f" -> {_verdict_text(r)}" for name, r in ratios.items()]
 
@@ -212,7 +211,7 @@ def _closed_loop_route_ipopt(route_length_m: float, max_steps: int) -> np.ndarra
     """Wall time (s) of every ipopt plan() call while driving a test-town route in the closed loop."""
     planner = _RecordingPlanner(make_planner("ipopt", options=STUDY_IPOPT))
     env = environment(Scenario("driving", 0, town_seed=0, route_length_m=route_length_m))
-    run_episode(env, PlannerController(planner, VehiclePidTracker(), FailurePolicy.BRAKE),
+    run_episode(env, PlannerController(planner, study_world("driving").sim.tracker(), FailurePolicy.BRAKE),
                 SimulatorConfig(max_steps=max_steps))
     return np.array([plan.solve_time_s for _, _, plan in planner.steps])
 
@@ -265,7 +264,7 @@ def _closed_loop_hybrid(policy, episodes: int, steps: int) -> tuple[float, float
     cold = make_planner("ipopt", options=STUDY_IPOPT)
     for k in range(episodes):
         env = environment(Scenario("robot", k))
-        run_episode(env, PlannerController(hybrid, UnicycleFlatnessTracker(), FailurePolicy.BRAKE),
+        run_episode(env, PlannerController(hybrid, study_world("robot").sim.tracker(), FailurePolicy.BRAKE),
                     SimulatorConfig(max_steps=steps))
     warm = [(instance, plan) for instance, start, plan in hybrid.steps
             if start is not None and start.dual is not None and plan.status.is_success]

@@ -104,6 +104,18 @@ def test_on_policy_episodes_are_keyed_only_when_set_and_checked():
             dataclasses.replace(ON_POLICY, **{field: value})
 
 
+def test_on_policy_data_are_keyed_by_the_worlds_tracker(monkeypatch):
+    # The learner's roll-outs go through the world's tracker: another tracker makes other data.
+    from sims.driving_suite import DrivingSim
+    from sims.trackers import VehiclePidTracker
+
+    expert_only, on_policy = DatasetSpec("driving", n_episodes=2), DatasetSpec("driving", n_episodes=2,
+                                                                              on_policy=ON_POLICY)
+    before = (expert_only.key(), on_policy.key())
+    monkeypatch.setattr(DrivingSim, "tracker", lambda self: VehiclePidTracker(lookahead_min_m=4.0))
+    assert expert_only.key() == before[0] and on_policy.key() != before[1]
+
+
 def test_the_driving_labeller_is_the_driver_without_its_noise():
     spec = DatasetSpec("driving", n_episodes=2)
     assert spec.driver.acceleration_noise > 0  # the demonstrations' driver is noisy

@@ -25,11 +25,11 @@ RERUN_WORLDS = ["--worlds", RERUN_WORLD]
 
 def world_part(document: dict[str, Any], world: str = RERUN_WORLD) -> dict[str, Any]:
     """A results.json document without its timing fields, narrowed to ``world``: its section, and
-    its scenarios, models and training entries in the config."""
+    its scenarios, models, training and tracker entries in the config."""
     document = without_timing(document)
     config = dict(document["config"])
     config["scenarios"] = [s for s in config["scenarios"] if s["world"] == world]
-    for name in ("models", "training"):
+    for name in ("models", "training", "trackers"):
         config[name] = {key: value for key, value in config[name].items() if key.split("/")[0] == world}
     return {**document, "config": config, "worlds": {world: document["worlds"][world]}}
 
