@@ -18,6 +18,7 @@ from __future__ import annotations
 import warnings
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import osqp
@@ -134,7 +135,8 @@ class OsqpQp(LinearisedQp):
         lower, upper = self._bounds(data)
         # A call's time limit is what remains of its caller's deadline: updated, not a reason to set up anew.
         setup_key = replace(settings, time_limit_s=0.0)
-        if self._solver is None or setup_key != self._setup_key:
+        set_up = self._solver is None or setup_key != self._setup_key
+        if set_up:
             a = self.constraints.matrix(values)
             self._solver = osqp.OSQP()
             self._solver.setup(sp.identity(self.n_y, format="csc") * 2.0, q, a, lower, upper, verbose=False,
@@ -145,23 +147,24 @@ class OsqpQp(LinearisedQp):
             self._solver.update(q=q, l=lower, u=upper, Ax=self.constraints.data(values))
             self._solver.update_settings(time_limit=settings.time_limit_s)
         result = self._solver.solve(raise_error=False)
-        iterations, own_time = result.info.iter, _own_time(result.info)
+        iterations, own_time = result.info.iter, _own_time(result.info, set_up)
         if settings.polish and result.info.status_polish != 1 and result.info.status_val == osqp.SolverStatus.OSQP_SOLVED:
             # Polishing guessed the active set wrong (ADMM stopped early): go on from here at a
             # hundredth of the tolerance, so the answer is as exact as a polished one.
             self._solver.update_settings(eps_abs=settings.eps_abs / 100, eps_rel=settings.eps_rel / 100)
             result = self._solver.solve(raise_error=False)
             self._solver.update_settings(eps_abs=settings.eps_abs, eps_rel=settings.eps_rel)
-            iterations, own_time = iterations + result.info.iter, own_time + _own_time(result.info)
+            iterations, own_time = iterations + result.info.iter, own_time + _own_time(result.info, False)
         info = result.info
         status = OSQP_STATUS.get(osqp.SolverStatus(info.status_val), SolveStatus.NUMERICAL_ERROR)
         y = np.array(result.x, float) if status.is_success else None
         return QpAnswer(status, str(info.status), y, int(iterations), own_time)
 
 
-def _own_time(info) -> float:
-    """OSQP's own seconds of one call: setup or update, solve and polish."""
-    return float(info.setup_time + info.update_time + info.solve_time + info.polish_time)
+def _own_time(info: Any, set_up: bool) -> float:
+    """OSQP's own seconds of one solve: its setup (only when it was set up for it; OSQP keeps
+    reporting the first setup's time after every update) or its update, then solve and polish."""
+    return float((info.setup_time if set_up else info.update_time) + info.solve_time + info.polish_time)
 
 
 class CvxpyQp(LinearisedQp):

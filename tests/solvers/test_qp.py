@@ -142,3 +142,14 @@ def test_osqp_called_directly_equals_the_cvxpy_reference(fixture, request):
         y_b = nlp.variables.join(b.states, b.controls, NUMPY)
         assert np.abs(y_a - y_b).max() <= 1e-6
         assert a.diagnostics["solver_time_s"] > 0
+
+
+def test_osqp_own_time_counts_its_setup_only_on_the_call_that_set_it_up():
+    # OSQP keeps reporting the first setup's time in every later result's info.
+    from types import SimpleNamespace
+
+    from solvers.qp_backends import _own_time
+
+    info = SimpleNamespace(setup_time=3.0, update_time=0.5, solve_time=0.25, polish_time=0.125)
+    assert _own_time(info, set_up=True) == 3.375
+    assert _own_time(info, set_up=False) == 0.875
