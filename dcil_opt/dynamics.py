@@ -24,6 +24,12 @@ class Dynamics(ABC):
 
     state_names: ClassVar[tuple[str, ...]]
     control_names: ClassVar[tuple[str, ...]]
+    # Groups of state components in an order where each group's derivative depends only on the
+    # controls and on the groups before it (the unicycle: phi, then x and y). Explicit Euler is
+    # then one running sum per group over the horizon: a few array operations instead of a few
+    # per step (torch's graph of DCIL's correction was mostly the step-by-step unroll). None:
+    # :meth:`unroll` steps.
+    integration_stages: ClassVar[tuple[tuple[int, ...], ...] | None] = None
 
     @property
     def n_x(self) -> int:
@@ -50,6 +56,28 @@ class Dynamics(ABC):
     def step(self, state: Array, control: Array, dt: float, ops: ArrayOps | None = None) -> Array:
         """One explicit Euler step of length ``dt`` (s): the planner's transition ``f``."""
         return state + dt * self.derivative(state, control, ops)
+
+    def unroll(self, initial_state: Array, controls: Array, dt: float, ops: ArrayOps | None = None) -> Array:
+        """States ``(..., H + 1, n_x)`` from x_0 ``(..., n_x)`` and controls ``(..., H, n_u)``: the
+        same numbers as ``H`` applications of :meth:`step` (the same additions in the same order)."""
+        ops = ops or ops_for(controls)
+        if self.integration_stages is None:
+            states = [initial_state]
+            for k in range(controls.shape[-2]):
+                states.append(self.step(states[-1], controls[..., k, :], dt, ops))
+            return ops.stack(states, axis=-2)
+        inputs = tuple(controls[..., i] for i in range(self.n_u))  # (..., H) each
+        # Every component at steps 0..H-1, as far as it is known; a component not integrated yet
+        # stands in as its initial value, which no derivative evaluated before its stage reads.
+        start = _split(initial_state, self.n_x)  # (..., 1) each
+        current = list(start)
+        trajectories: list[Array] = list(start)
+        for stage in self.integration_stages:
+            derivative = self.derivative_components(tuple(current), inputs, ops)
+            for i in stage:
+                trajectories[i] = ops.cumsum(ops.concatenate([start[i], dt * derivative[i]], axis=-1), axis=-1)
+                current[i] = trajectories[i][..., :-1]
+        return ops.stack(trajectories, axis=-1)
 
     def index(self, state_name: str) -> int:
         """Position of a named state component, with a clear error for an unknown name."""
@@ -78,6 +106,7 @@ class Unicycle(Dynamics):
 
     state_names: ClassVar[tuple[str, ...]] = ("x", "y", "phi")
     control_names: ClassVar[tuple[str, ...]] = ("v", "omega")
+    integration_stages: ClassVar[tuple[tuple[int, ...], ...] | None] = ((2,), (0, 1))
 
     def derivative_components(self, state, control, ops):
         _, _, phi = state
@@ -95,6 +124,7 @@ class KinematicBicycle(Dynamics):
 
     state_names: ClassVar[tuple[str, ...]] = ("x", "y", "psi", "v")
     control_names: ClassVar[tuple[str, ...]] = ("a", "delta")
+    integration_stages: ClassVar[tuple[tuple[int, ...], ...] | None] = ((3,), (2,), (0, 1))  # v, psi, x and y
 
     length: float = 4.909  # m
     width: float = 2.112  # m

@@ -92,6 +92,10 @@ class ArrayOps(ABC):
     def sum(self, x: Array, axis: int = -1, keepdims: bool = False) -> Array: ...
 
     @abstractmethod
+    def cumsum(self, x: Array, axis: int = -1) -> Array:
+        """Running sums along ``axis``, added in order (as a loop of additions would be)."""
+
+    @abstractmethod
     def select_at_min(self, keys: Array, values: Sequence[Array]) -> tuple[Array, ...]:
         """Each array of ``values`` at the position of the smallest ``keys`` along the last axis
         (first on ties); the arrays broadcast against ``keys``."""
@@ -147,6 +151,9 @@ class NumpyOps(ArrayOps):
     def sum(self, x, axis=-1, keepdims=False):
         return np.sum(x, axis=axis, keepdims=keepdims)
 
+    def cumsum(self, x, axis=-1):
+        return np.cumsum(x, axis=axis)
+
     def select_at_min(self, keys, values):
         index = np.argmin(keys, axis=-1)[..., None]
         return tuple(np.take_along_axis(np.broadcast_to(v, keys.shape), index, axis=-1)[..., 0] for v in values)
@@ -190,6 +197,9 @@ class TorchOps(ArrayOps):
 
     def sum(self, x, axis=-1, keepdims=False):
         return torch.sum(x, dim=axis, keepdim=keepdims)
+
+    def cumsum(self, x, axis=-1):
+        return torch.cumsum(x, dim=axis)
 
     def select_at_min(self, keys, values):
         index = torch.argmin(keys, dim=-1, keepdim=True)
@@ -246,6 +256,9 @@ class CasadiOps(ArrayOps):
 
     def sum(self, x, axis=-1, keepdims=False):
         return as_object_array(np.sum(x, axis=axis, keepdims=keepdims))
+
+    def cumsum(self, x, axis=-1):
+        return as_object_array(np.cumsum(as_object_array(x), axis=axis))
 
     def select_at_min(self, keys, values):
         keys = as_object_array(keys)

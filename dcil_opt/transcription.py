@@ -125,11 +125,7 @@ class TrajectoryNLP:
     def unroll(self, initial_state: Array, controls: Array, ops: ArrayOps | None = None) -> Array:
         """Completion: states ``(..., H + 1, n_x)`` from x_init ``(..., n_x)`` and controls
         ``(..., H, n_u)`` by iterating the discrete dynamics (differentiable in torch)."""
-        ops = ops or ops_for(controls)
-        states = [initial_state]
-        for k in range(self.horizon):
-            states.append(self.dynamics.step(states[-1], controls[..., k, :], self.dt, ops))
-        return ops.stack(states, axis=-2)
+        return self.dynamics.unroll(initial_state, controls, self.dt, ops)
 
     def equalities(self, y: Array, p: Array) -> Array:
         """h(y, p): ``x_0 - x_init`` then ``x_{k+1} - f(x_k, u_k)``, shape ``(..., n_h)``."""
