@@ -51,9 +51,22 @@ def displacement_errors(nlp: TrajectoryNLP, y_hat: torch.Tensor, y_true: torch.T
     return error.mean(dim=-1), error[..., -1]
 
 
+def other_state_error(nlp: TrajectoryNLP, y_hat: torch.Tensor, y_true: torch.Tensor) -> torch.Tensor:
+    """Squared error over k = 1..H of the state components d leaves out (those after the position
+    and the heading: the car's speed; none for the unicycle), per sample ``(B,)``."""
+    states_hat, _ = nlp.variables.split(y_hat)
+    states_true, _ = nlp.variables.split(y_true)
+    return torch.sum((states_hat[..., 1:, 3:] - states_true[..., 1:, 3:]) ** 2, dim=(-2, -1))
+
+
 def soft_loss(nlp: TrajectoryNLP, y_hat: torch.Tensor, y_true: torch.Tensor, p: torch.Tensor,
-              alpha: torch.Tensor, config: SoftLossConfig) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-    """Mean soft loss over the batch and its per-term means (for the training log)."""
+              alpha: torch.Tensor, config: SoftLossConfig,
+              lambda_x: float = 0.0) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """Mean soft loss over the batch and its per-term means (for the training log).
+
+    ``lambda_x`` > 0 adds the :func:`other_state_error` term (logged as ``states``): for a method
+    whose network outputs the states and whose loss has no dynamics term (IL), nothing else
+    trains those components, yet the tracker follows the planned speed."""
     distance = label_distance(nlp, y_hat, y_true)
     violation = torch.relu(alpha * nlp.inequalities(y_hat, p))
     residual = nlp.equalities(y_hat, p)
@@ -68,4 +81,8 @@ def soft_loss(nlp: TrajectoryNLP, y_hat: torch.Tensor, y_true: torch.Tensor, p: 
     loss = distance + config.lambda_g * g_term + config.lambda_h * h_term + config.lambda_u * u_term
     terms = {"distance": distance.mean(), "inequality": g_term.mean(), "equality": h_term.mean(),
              "controls": u_term.mean()}
+    if lambda_x > 0:
+        x_term = other_state_error(nlp, y_hat, y_true)
+        loss = loss + lambda_x * x_term
+        terms["states"] = x_term.mean()
     return loss.mean(), terms

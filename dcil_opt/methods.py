@@ -54,6 +54,9 @@ class MethodSpec:
     output: PolicyOutput | None = None
     soft_loss: bool = False
     corrects: bool = False
+    # Raised when a change to the method's training makes its earlier models wrong: it enters the
+    # model cache key (from 1), so none of them is reused. IL 1: it regresses the car's speed too.
+    training_revision: int = 0
 
     @property
     def needs_model(self) -> bool:
@@ -73,7 +76,8 @@ METHODS: dict[str, MethodSpec] = {spec.name: spec for spec in (
     MethodSpec("ipopt-soft", Family.DIRECT, "IPOPT (soft)", "#88CCEE", _IPOPT, options=SolverOptions.IPOPT),
     MethodSpec("qp", Family.SAFETY_LAYER, "QP on DKM", "#DDCC77", "solvers.qp", trained_model="dkm",
                model_optional=True, options=SolverOptions.QP),
-    MethodSpec("il", Family.LEARNED, "IL", "#CC6677", _LEARNED, trained_model="il", output=PolicyOutput.TRAJECTORY),
+    MethodSpec("il", Family.LEARNED, "IL", "#CC6677", _LEARNED, trained_model="il", output=PolicyOutput.TRAJECTORY,
+               training_revision=1),
     MethodSpec("sl", Family.LEARNED, "SL", "#AA4499", _LEARNED, trained_model="sl", output=PolicyOutput.TRAJECTORY,
                soft_loss=True),
     MethodSpec("dkm", Family.LEARNED, "DKM", "#999933", _LEARNED, trained_model="dkm", output=PolicyOutput.CONTROLS),

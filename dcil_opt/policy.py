@@ -1,13 +1,13 @@
 """The five learned planners of the paper as one module: what the network outputs and how it is
 turned into a plan (docs/design.md §5, paper §V "Baselines").
 
-| method     | network output                       | training loss | correction        |
-|------------|--------------------------------------|---------------|-------------------|
-| il         | the full y (ego frame)               | d (+ u term)  | none              |
-| sl         | the full y (ego frame)               | soft loss     | none              |
-| dkm        | sigmoid-bounded controls, unrolled   | d (+ u term)  | none              |
-| dkm-corr   | as dkm (the same trained weights)    | d (+ u term)  | at test time only |
-| dcil       | sigmoid-bounded controls, unrolled   | soft loss     | training and test |
+| method     | network output                       | training loss        | correction        |
+|------------|--------------------------------------|----------------------|-------------------|
+| il         | the full y (ego frame)               | d + speed (+ u term) | none              |
+| sl         | the full y (ego frame)               | soft loss            | none              |
+| dkm        | sigmoid-bounded controls, unrolled   | d (+ u term)         | none              |
+| dkm-corr   | as dkm (the same trained weights)    | d (+ u term)         | at test time only |
+| dcil       | sigmoid-bounded controls, unrolled   | soft loss            | training and test |
 """
 
 from __future__ import annotations
@@ -58,10 +58,22 @@ class PolicyConfig:
 
     @property
     def training_loss(self) -> SoftLossConfig:
-        """IL, DKM and DKM<= learn d (and the control term) only; SL and DCIL the soft loss."""
+        """IL, DKM and DKM<= learn d (and the control term; IL also its other states, below) only;
+        SL and DCIL the soft loss."""
         if self.method in SOFT_LOSS_METHODS:
             return self.loss
         return SoftLossConfig(lambda_g=0.0, lambda_h=0.0, lambda_u=self.loss.lambda_u, norm=self.loss.norm)
+
+    @property
+    def regresses_states(self) -> bool:
+        return regresses_states(self.method)
+
+
+def regresses_states(method: str) -> bool:
+    """IL outputs the states and has no dynamics term in its loss: the state components d leaves
+    out (the car's speed) are regressed directly, with unit weight like the position."""
+    spec = CATALOGUE[method]
+    return spec.output is PolicyOutput.TRAJECTORY and not spec.soft_loss
 
 
 def output_size(method: str, nlp: TrajectoryNLP) -> int:
@@ -181,7 +193,8 @@ class Policy(nn.Module):
         return self.decode(self.raw_output(image, measurement, p), p, correct_now, create_graph=training_step)
 
     def loss(self, y_hat: torch.Tensor, y_true: torch.Tensor, p: torch.Tensor):
-        return soft_loss(self.nlp, y_hat, y_true, p, self.alpha.to(p.dtype), self.config.training_loss)
+        return soft_loss(self.nlp, y_hat, y_true, p, self.alpha.to(p.dtype), self.config.training_loss,
+                         lambda_x=1.0 if self.config.regresses_states else 0.0)
 
 
 def normalisation_from(nlp: TrajectoryNLP, method: str, images: np.ndarray, measurements: np.ndarray,

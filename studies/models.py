@@ -22,6 +22,7 @@ from tqdm import tqdm
 
 from dcil_opt import WORLDS, World
 from dcil_opt.atomic import atomic_path, file_sha256, write_atomic
+from dcil_opt.methods import METHODS
 from dcil_opt.policy import Policy
 from dcil_opt.training import CHECKPOINT_FORMAT, TrainingConfig, TrainingData, load_checkpoint, save_checkpoint, train
 from sims.datasets import Dataset, DatasetSpec, DatasetSplits, LearnerFactory, build_dataset, cached_split
@@ -49,8 +50,11 @@ def world_of(name: str) -> World:
 def model_key(dataset_key: str, training: TrainingConfig) -> str:
     """The cache key of the model ``training`` makes from the data set ``dataset_key``."""
     config = {k: v for k, v in dataclasses.asdict(training).items() if k != "progress"}
-    text = json.dumps({"dataset": dataset_key, "training": config, "checkpoint": CHECKPOINT_FORMAT,
-                       "format": MODEL_FORMAT}, sort_keys=True, default=str)
+    content = {"dataset": dataset_key, "training": config, "checkpoint": CHECKPOINT_FORMAT, "format": MODEL_FORMAT}
+    revision = METHODS[training.method].training_revision
+    if revision:  # only from the first revision on, so the other methods' models stay valid
+        content["method_revision"] = revision
+    text = json.dumps(content, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 

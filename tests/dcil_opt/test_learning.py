@@ -199,3 +199,36 @@ def test_bad_measurement_inputs_are_refused_naming_the_field(inputs):
     train_data, _, _ = smoke_data("robot")
     with pytest.raises(ValueError, match="TrainingConfig.measurement_inputs"):
         TrainingConfig("dcil", measurement_inputs=inputs).policy_config(RobotWorld(), train_data)
+
+
+@pytest.mark.parametrize("method", ["il", "sl", "dkm", "dcil"])
+def test_only_il_regresses_the_speed_that_its_loss_otherwise_leaves_untrained(method):
+    # IL outputs the states and has no dynamics term: without the states term its planned speed,
+    # which the vehicle tracker follows, would get no gradient at all.
+    from dcil_opt.policy import regresses_states
+
+    nlp, p, controls = driving_batch(n=3)
+    p_t = torch.tensor(p)
+    y_true = complete(nlp, p_t[:, nlp.parameters.slice("initial_state")], torch.tensor(controls))
+    states, planned_controls = nlp.variables.split(y_true)
+    states = states.clone()
+    states[..., 1:, 3] += 0.5  # every planned speed 0.5 m/s off, positions and headings exact
+    y_hat = nlp.variables.join(states, planned_controls, TORCH).requires_grad_(True)
+    alpha = torch.as_tensor(alpha_vector(nlp))
+    config = SoftLossConfig(lambda_g=0.0, lambda_h=0.0)
+    loss, terms = soft_loss(nlp, y_hat, y_true, p_t, alpha, config, lambda_x=1.0 if regresses_states(method) else 0.0)
+    (gradient,) = torch.autograd.grad(loss, y_hat)
+    speed_gradient = nlp.variables.split(gradient)[0][..., 1:, 3]
+    if method == "il":
+        assert terms["states"].item() == pytest.approx(nlp.horizon * 0.25)
+        assert torch.all(speed_gradient > 0)
+    else:
+        assert "states" not in terms and torch.all(speed_gradient == 0)
+
+
+def test_the_other_state_error_is_zero_for_the_unicycle():
+    from dcil_opt.losses import other_state_error
+
+    nlp = RobotWorld().nlp()
+    y = torch.randn(2, nlp.n_y, dtype=torch.float64)
+    assert torch.all(other_state_error(nlp, y, torch.zeros_like(y)) == 0)

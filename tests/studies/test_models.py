@@ -88,3 +88,18 @@ def test_episodes_and_image_chunks_on_a_process_pool_give_the_serial_data(splits
     # The chunks written by the workers: the serial rendering, image for image.
     images = models.rendered_data(parallel.train, "train", tmp_path).images
     np.testing.assert_array_equal(images, np.stack([serial.train.image(i) for i in range(len(serial.train))]))
+
+
+def test_a_methods_training_revision_keys_its_models_and_only_its_own(monkeypatch):
+    import dataclasses
+
+    from dcil_opt import methods
+    from studies.models import model_key
+    from studies.profiles import training_setup
+
+    setups = {m: training_setup("driving", m, "smoke") for m in ("il", "sl", "dcil")}
+    before = {m: model_key(s.dataset.key(), s.training) for m, s in setups.items()}
+    assert methods.METHODS["il"].training_revision >= 1  # IL regresses the speed since revision 1
+    monkeypatch.setitem(methods.METHODS, "sl", dataclasses.replace(methods.METHODS["sl"], training_revision=1))
+    after = {m: model_key(s.dataset.key(), s.training) for m, s in setups.items()}
+    assert after["sl"] != before["sl"] and after["il"] == before["il"] and after["dcil"] == before["dcil"]
