@@ -64,10 +64,6 @@ class PolicyConfig:
             return self.loss
         return SoftLossConfig(lambda_g=0.0, lambda_h=0.0, lambda_u=self.loss.lambda_u, norm=self.loss.norm)
 
-    @property
-    def regresses_states(self) -> bool:
-        return regresses_states(self.method)
-
 
 def regresses_states(method: str) -> bool:
     """IL outputs the states and has no dynamics term in its loss: the state components d leaves
@@ -194,7 +190,7 @@ class Policy(nn.Module):
 
     def loss(self, y_hat: torch.Tensor, y_true: torch.Tensor, p: torch.Tensor):
         return soft_loss(self.nlp, y_hat, y_true, p, self.alpha.to(p.dtype), self.config.training_loss,
-                         lambda_x=1.0 if self.config.regresses_states else 0.0)
+                         lambda_x=1.0 if regresses_states(self.method) else 0.0)
 
 
 def normalisation_from(nlp: TrajectoryNLP, method: str, images: np.ndarray, measurements: np.ndarray,

@@ -32,9 +32,9 @@ from .environment import Environment, Outcome
 from .on_policy import LearnerInTheLoop, OnPolicyEpisodes
 from .perturbation import ControlPerturbation, PerturbedExpert, expert_future
 from .raster import RasterSpec
-from .trackers import tracker_settings
 from .robot import RobotEpisodeConfig
 from .simulator import Controller, Decision, SimulatorConfig, run_episode
+from .trackers import tracker_settings
 from .worlds import SIM_WORLDS
 
 FORMAT_VERSION = 2  # 2: training images stored as uint8 (no data set or image file of format 1 is reused)
