@@ -16,6 +16,7 @@ from typing import Mapping
 import matplotlib.pyplot as plt
 from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
+from matplotlib.transforms import Bbox
 
 from dcil_opt.atomic import atomic_path, write_atomic
 
@@ -23,6 +24,8 @@ from .style import report_style
 from .tables import Table
 
 PAGE_SIZE_IN = (8.27, 11.69)  # A4 portrait
+FIGURE_PAD_IN = 0.1  # white space around a loose figure file (Matplotlib's own for "tight")
+PAGE_PAD_IN = 0.3  # and around a report page
 
 
 @dataclass
@@ -53,26 +56,37 @@ class Report:
         return 1 + len(self.items)
 
     def write(self, out: str | Path) -> list[Path]:
-        """Write the PDF report, the figure files and the table files; returns their paths."""
+        """Write the PDF report, the figure files and the table files; returns their paths.
+
+        Each figure is drawn once per file: its tight bounding box is computed once, before its
+        two saves (the loose file and the report page), and handed to both, where
+        ``bbox_inches="tight"`` would lay it out again for each save."""
         out = Path(out)
         written: list[Path] = []
         with report_style():
+            content_boxes: list[Bbox | None] = []
             for item in self.items:
                 if isinstance(item, Table):
                     written.append(write_atomic(out / "tables" / f"{item.name}.tex", item.to_latex()))
                     written.append(write_atomic(out / "tables" / f"{item.name}.csv", item.to_csv()))
+                    content_boxes.append(None)  # a table's page is drawn afresh
                 else:
-                    written.append(_atomic_figure(out / "figures" / f"{item.name}.pdf", item.figure))
+                    # Figure.tight_layout() leaves a placeholder layout engine behind, and with any
+                    # engine set, each save draws the whole figure once more before drawing it.
+                    item.figure.set_layout_engine(None)
+                    content_boxes.append(item.figure.get_tightbbox())
+                    written.append(_atomic_figure(out / "figures" / f"{item.name}.pdf", item.figure,
+                                                  content_boxes[-1].padded(FIGURE_PAD_IN)))
             target = out / "report.pdf"
             with atomic_path(target) as temporary:
                 with PdfPages(temporary, metadata={"Title": self.title, "Creator": "dcil-opt reports"}) as pdf:
                     title_page = self._title_page()
                     pdf.savefig(title_page)
                     plt.close(title_page)
-                    for item in self.items:
-                        page = _page(item.figure() if isinstance(item, Table) else item.figure,
-                                     item.caption, getattr(item, "name", ""))
-                        pdf.savefig(page, bbox_inches="tight", pad_inches=0.3)
+                    for item, box in zip(self.items, content_boxes):
+                        content = item.figure() if isinstance(item, Table) else item.figure
+                        page, page_box = _page(content, box or content.get_tightbbox(), item.caption, item.name)
+                        pdf.savefig(page, bbox_inches=page_box)
                         plt.close(page)
             written.append(target)
         for item in self.items:
@@ -94,16 +108,19 @@ class Report:
         return page
 
 
-def _page(content: Figure, caption: str, name: str) -> Figure:
-    """``content`` with its caption underneath; the page is cropped to both when saved (the loose
-    figure file was written before, without the caption)."""
+def _page(content: Figure, content_box: Bbox, caption: str, name: str) -> tuple[Figure, Bbox]:
+    """``content`` with its caption underneath, and the box (inches) the page is cropped to: the
+    content's tight box (``content_box``) and the caption's (the loose figure file was written
+    before, without the caption)."""
     width, _ = content.get_size_inches()
     lines = textwrap.wrap((f"{name}: " if name else "") + caption, int(width * 15))
-    content.text(0.0, -0.03, "\n".join(lines), fontsize=8, va="top", ha="left", transform=content.transFigure)
-    return content
+    text = content.text(0.0, -0.03, "\n".join(lines), fontsize=8, va="top", ha="left",
+                        transform=content.transFigure)
+    caption_box = text.get_window_extent().transformed(content.dpi_scale_trans.inverted())
+    return content, Bbox.union([content_box, caption_box]).padded(PAGE_PAD_IN)
 
 
-def _atomic_figure(target: Path, figure: Figure) -> Path:
+def _atomic_figure(target: Path, figure: Figure, box: Bbox) -> Path:
     with atomic_path(target) as temporary:
-        figure.savefig(temporary, format="pdf", bbox_inches="tight")
+        figure.savefig(temporary, format="pdf", bbox_inches=box)
     return target

@@ -76,6 +76,26 @@ def test_report_pdf_has_title_page_pages_captions_and_vector_figures(tmp_path):
     assert not list(tmp_path.rglob("*.tmp"))
 
 
+def test_each_figure_is_drawn_once_per_file_and_cropped_as_tight_would(tmp_path):
+    """The report computes each figure's crop once (the fast path) instead of letting every save
+    lay the figure out again ("tight", the reference): one draw per file, and the crop holds what
+    "tight" would keep."""
+    figure = bar_chart([("robot", [Bar("dcil", "dcil", 1.0, 0.2), Bar("il", "il", 2.0)])], "rate [%]")
+    figure.savefig(tmp_path / "tight.pdf", bbox_inches="tight")
+    draws = []
+    figure.canvas.mpl_connect("draw_event", draws.append)
+    report = Report("A study", {"study": "demo"})
+    report.add_figure("bars", figure, "A caption.")
+    report.write(tmp_path / "report")
+    assert len(draws) == 2  # the loose file and the report page
+    tight = pypdf.PdfReader(tmp_path / "tight.pdf").pages[0].mediabox
+    loose = pypdf.PdfReader(tmp_path / "report" / "figures" / "bars.pdf").pages[0].mediabox
+    page = pypdf.PdfReader(tmp_path / "report" / "report.pdf").pages[1].mediabox
+    for size in ("width", "height"):
+        assert float(getattr(tight, size)) - 1.0 <= float(getattr(loose, size)) <= float(getattr(tight, size)) + 6.0
+    assert float(page.height) > float(loose.height)  # the caption sits under the figure on its page
+
+
 def _image_count(reader: pypdf.PdfReader) -> int:
     count = 0
     for page in reader.pages:
