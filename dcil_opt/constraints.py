@@ -246,9 +246,12 @@ class LaneCorridor(ConstraintGroup):
     def evaluate(self, trajectory, params, ops):
         cx, cy = self.footprint.centres(trajectory.future_state(0), trajectory.future_state(1), trajectory.future_state(2), ops)
         px, py = ops.flatten_trailing(cx, 2), ops.flatten_trailing(cy, 2)
-        inside_left = -signed_distance_to_polyline(px, py, params["lane_left"], ops)
-        inside_right = signed_distance_to_polyline(px, py, params["lane_right"], ops)
-        values = ops.stack([self.footprint.radius - inside_left, self.footprint.radius - inside_right])
+        # Both boundaries in one call, on a new axis of polylines: half the array operations (the
+        # training-time correction differentiates this group twice per step, op by op).
+        boundaries = ops.stack([params["lane_left"], params["lane_right"]], axis=-3)
+        distance = signed_distance_to_polyline(px[..., None, :], py[..., None, :], boundaries, ops)
+        # Inside the lane is right of the left boundary (distance < 0) and left of the right one.
+        values = ops.stack([self.footprint.radius + distance[..., 0, :], self.footprint.radius - distance[..., 1, :]])
         return ops.flatten_trailing(values, 2)
 
 
