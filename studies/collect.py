@@ -36,7 +36,7 @@ def worlds_section(grouped: Mapping[str, Mapping[str, Sequence[EpisodeResult]]],
         section[world] = {"methods": {}}
         for method, results in methods.items():
             rows = [r.row for r in results]
-            section[world]["methods"][method] = {"metrics": summarise_rows(rows, metrics),
+            section[world]["methods"][method] = {"metrics": summarise_rows(rows, metrics, study_world(world).value_ranges),
                                                  "failures": failure_counts(rows), "episodes": rows}
     return section
 

@@ -132,7 +132,7 @@ def scenarios(args: argparse.Namespace) -> list[Scenario]:
 
 def summary_line(method: str, rows: Sequence[dict[str, Any]], world: str) -> str:
     rate, score = study_world(world).rate, study_world(world).score
-    summary = summarise_rows(rows, (rate, score, "collision"))
+    summary = summarise_rows(rows, (rate, score, "collision"), study_world(world).value_ranges)
     r, s, c = summary[rate], summary[score], summary["collision"]
     interval = "undefined" if r["ci95_low"] is None else f"[{100 * r['ci95_low']:.0f}, {100 * r['ci95_high']:.0f}]"
     return (f"{method:6s} {rate} {100 * r['mean']:.0f} % {interval}  {score} {s['mean']:.1f}  "

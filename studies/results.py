@@ -7,7 +7,9 @@ measure time on this machine live under keys named ``timing`` (and the creation 
 results" compares.
 
 Intervals: a rate (values that are all booleans) gets the Wilson score interval, a continuous
-metric the Student-t one, a paired difference of rates Newcombe's hybrid score interval (1998,
+metric the Student-t one (``"student-t-in-range"``: intersected with the range the metric's values
+can take, e.g. [0, 100] for a driving score; the true mean lies inside that range, so the
+intersection keeps the interval's coverage and only drops impossible values), a paired difference of rates Newcombe's hybrid score interval (1998,
 method 10) and a paired difference of continuous values the t interval on the differences. Each
 summary names its method under ``interval``; with fewer than 2 samples it is ``"undefined"`` and
 the bounds are None (one sample says nothing about the spread).
@@ -30,10 +32,11 @@ from scipy import stats
 from dcil_opt import WORLDS
 
 SCHEMA_PATH = Path(__file__).with_name("results.schema.json")
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3  # 3: the student-t-in-range interval
 PACKAGES = ("casadi", "torch", "cvxpy", "osqp", "numpy", "scipy", "matplotlib", "gymnasium")
 Kind = Literal["auto", "rate", "continuous"]
 Summary = dict[str, float | int | str | None]
+ValueRange = tuple[float, float]  # (lowest, highest) value a metric can take; +-inf for no bound
 Z95 = float(stats.norm.ppf(0.975))
 MIN_SAMPLES = 2  # below this every interval is reported as undefined
 
@@ -124,13 +127,15 @@ def _t_bounds(values: np.ndarray) -> tuple[float, float] | None:
     return mean - half, mean + half
 
 
-def summarise(values: Iterable[float | bool | None], kind: Kind = "auto") -> Summary:
+def summarise(values: Iterable[float | bool | None], kind: Kind = "auto",
+              value_range: ValueRange | None = None) -> Summary:
     """Mean, sample std and 95 % interval of the present values (None and NaN are left out;
     ``n`` says how many values the summary rests on).
 
     A rate (``kind="rate"``, or all values booleans) gets the Wilson interval, a continuous
-    metric the Student-t one; ``interval`` names which, or ``"undefined"`` below 2 values (then
-    the bounds and the std are None).
+    metric the Student-t one, intersected with ``value_range`` where given (``"student-t-in-range"``;
+    values outside it are an error); ``interval`` names which, or ``"undefined"`` below 2 values
+    (then the bounds and the std are None).
     """
     present = [v for v in values if _present(v)]
     resolved = _resolve(present, kind)
@@ -140,7 +145,16 @@ def summarise(values: Iterable[float | bool | None], kind: Kind = "auto") -> Sum
     if resolved == "rate":
         bounds = wilson_interval(int(finite.sum()), n) if n >= MIN_SAMPLES else None
         return _summary(mean, _spread(finite), bounds, n, "wilson")
-    return _summary(mean, _spread(finite), _t_bounds(finite), n, "student-t")
+    if value_range is None:
+        return _summary(mean, _spread(finite), _t_bounds(finite), n, "student-t")
+    lowest, highest = value_range
+    if n and not (lowest <= finite.min() and finite.max() <= highest):
+        raise ValueError(f"summarise: values in [{finite.min()}, {finite.max()}] outside their range "
+                         f"[{lowest}, {highest}]")
+    bounds = _t_bounds(finite)
+    if bounds is not None:
+        bounds = (max(bounds[0], lowest), min(bounds[1], highest))
+    return _summary(mean, _spread(finite), bounds, n, "student-t-in-range")
 
 
 def paired_difference(treatment: Sequence[float | bool | None], control: Sequence[float | bool | None],
@@ -166,9 +180,12 @@ def paired_difference(treatment: Sequence[float | bool | None], control: Sequenc
     return _summary(mean, _spread(differences), bounds, n, "newcombe-paired")
 
 
-def summarise_rows(rows: Sequence[Mapping[str, Any]], metrics: Sequence[str]) -> dict[str, Summary]:
-    """Each metric summarised over the per-episode rows (a column of booleans is a rate)."""
-    return {name: summarise(row.get(name) for row in rows) for name in metrics}
+def summarise_rows(rows: Sequence[Mapping[str, Any]], metrics: Sequence[str],
+                   value_ranges: Mapping[str, ValueRange] = {}) -> dict[str, Summary]:
+    """Each metric summarised over the per-episode rows (a column of booleans is a rate); a metric
+    of ``value_ranges`` gets its continuous interval intersected with its range."""
+    return {name: summarise((row.get(name) for row in rows), value_range=value_ranges.get(name))
+            for name in metrics}
 
 
 def software_versions() -> dict[str, str]:

@@ -64,6 +64,9 @@ class StudyWorld(ABC):
     # Closed-loop metrics taken as % of the expert's on the same episode: name -> metric (the
     # robot's Time: its duration).
     expert_relative: ClassVar[dict[str, str]] = {}
+    # The values a continuous metric can take, (lowest, highest) in its units: its Student-t
+    # interval is intersected with them (studies.results.summarise), e.g. a score of at most 100.
+    value_ranges: ClassVar[dict[str, tuple[float, float]]] = {}
     # Whether a study runs this world when --worlds does not name the worlds.
     default_study: ClassVar[bool] = True
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar, Mapping, Sequence
 
 from dcil_opt.losses import SoftLossConfig
@@ -32,6 +33,8 @@ class DrivingStudy(StudyWorld):
                                                 "paper": ProfileSizes(120, 1, 192, 50)}
     metrics = ("success", "driving_score", "route_completion_percent", "infraction_penalty_percent",
                "collision", "distance_km", "planner_error")
+    value_ranges = {"driving_score": (0.0, 100.0), "route_completion_percent": (0.0, 100.0),
+                    "infraction_penalty_percent": (0.0, 100.0), "distance_km": (0.0, math.inf)}
     rate, score = "success", "driving_score"
     key_metrics = (("DS [%]", "driving_score"), ("RC [%]", "route_completion_percent"), ("success [%]", "success"),
                    ("collision [%]", "collision"))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, ClassVar, Mapping
 
 import numpy as np
@@ -33,6 +34,7 @@ class ParkingStudy(StudyWorld):
                                                 "default": ProfileSizes(200, 3, 64, 15),
                                                 "paper": ProfileSizes(600, 1, 128, 50)}
     metrics = ("goal_reached", "collision", "duration_s", "final_distance_m", "planner_error")
+    value_ranges = {"duration_s": (0.0, math.inf), "final_distance_m": (0.0, math.inf)}
     rate, score = "goal_reached", "duration_s"
     key_metrics = (("parked [%]", "goal_reached"), ("CR [%]", "collision"), ("final distance [m]", "final_distance_m"),
                    ("time [s]", "duration_s"))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, ClassVar, Mapping
 
 import numpy as np
@@ -49,6 +50,8 @@ class RobotStudy(StudyWorld):
     robustness_caption = "the robot spawned inside an obstacle's safety margin (grey: obstacles, dotted: margins)"
     view_margin_m = 2.5  # the robot moves about 1 m in the first seconds (0.2 m/s^2)
     expert_relative: ClassVar[dict[str, str]] = {"time_percent_of_expert": "duration_s"}
+    value_ranges = {"duration_s": (0.0, math.inf), "kcv_count": (0.0, math.inf), "kcv_percent": (0.0, 100.0),
+                    "time_percent_of_expert": (0.0, math.inf)}
     headline = ("robot: goal reaching rate", "goal_reached", 100.0)
     summary_columns = (("GRR", "goal_reached", 100.0), ("CR", "collision", 100.0), ("Time", "time_percent_of_expert", 1.0),
                        ("KCV%", "kcv_percent", 1.0))

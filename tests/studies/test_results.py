@@ -14,6 +14,7 @@ from scipy import optimize, stats
 from sims.metrics import recovery
 from studies.results import (newcombe_paired_interval, paired_difference, plain, summarise, wilson_interval,
                              without_timing)
+from studies.worlds import STUDY_WORLDS, study_world
 
 from .conftest import STUDIES
 
@@ -30,6 +31,33 @@ def test_summary_of_known_values():
     rate = summarise([True, False, True, True])
     assert rate["mean"] == pytest.approx(0.75) and rate["interval"] == "wilson"
     assert summarise([])["mean"] is None and summarise([])["n"] == 0 and summarise([])["interval"] == "undefined"
+
+
+def test_a_bounded_metric_keeps_its_interval_inside_its_range():
+    # Eleven completed routes and one at 8 %: the plain t interval passes 100 %.
+    scores = [100.0] * 11 + [8.0]
+    plain_t = summarise(scores)
+    assert plain_t["ci95_high"] > 100.0
+    bounded = summarise(scores, value_range=(0.0, 100.0))
+    assert bounded["interval"] == "student-t-in-range"
+    assert bounded["ci95_high"] == 100.0 and bounded["ci95_low"] == pytest.approx(plain_t["ci95_low"])
+    assert bounded["mean"] == plain_t["mean"] and bounded["std"] == plain_t["std"]
+    # Inside the range nothing moves; below 2 values it stays undefined; a rate keeps Wilson.
+    inside, plain = summarise([40.0, 50.0, 60.0], value_range=(0.0, 100.0)), summarise([40.0, 50.0, 60.0])
+    assert inside["ci95_low"] == plain["ci95_low"] and inside["ci95_high"] == plain["ci95_high"]
+    assert summarise([7.0], value_range=(0.0, 100.0))["interval"] == "undefined"
+    assert summarise([True, False], value_range=(0.0, 100.0))["interval"] == "wilson"
+    assert summarise([0.0, 0.0, 3.0], value_range=(0.0, math.inf))["ci95_low"] == 0.0  # a count's lower end
+    with pytest.raises(ValueError, match="outside their range"):
+        summarise([50.0, 101.0], value_range=(0.0, 100.0))
+
+
+def test_every_study_world_range_holds_its_metrics_values():
+    for name in STUDY_WORLDS:
+        world = study_world(name)
+        for metric, (lowest, highest) in world.value_ranges.items():
+            assert metric in world.metrics or metric in world.expert_relative, (name, metric)
+            assert lowest < highest
 
 
 @pytest.mark.parametrize("values", [[5.0], [True], [np.bool_(False), None], [float("nan"), 2.0]])
