@@ -101,6 +101,14 @@ def signed_distance_to_polyline(
     segments' normals) where it projects onto an end vertex, so points beyond a sharp corner get
     the right sign too.
     """
+    geometry = _segment_geometry(polyline, ops)
+    return ops.per_element(_signed_distance_of_point, (px, py, *[g[..., None, :] for g in geometry]),
+                           (0, 0) + (1,) * len(geometry))
+
+
+def _segment_geometry(polyline: Array, ops: ArrayOps) -> tuple[Array, ...]:
+    """Start points, directions, the start and end vertex normals and the squared lengths of a
+    polyline's segments, each ``(..., n_segments)``."""
     ax, ay = polyline[..., :-1, 0], polyline[..., :-1, 1]
     dx, dy = polyline[..., 1:, 0] - ax, polyline[..., 1:, 1] - ay
     length = ops.hypot(dx, dy)
@@ -109,18 +117,24 @@ def signed_distance_to_polyline(
     start_ny = ny + ops.concatenate([ny[..., :1], ny[..., :-1]], axis=-1)
     end_nx = nx + ops.concatenate([nx[..., 1:], nx[..., -1:]], axis=-1)
     end_ny = ny + ops.concatenate([ny[..., 1:], ny[..., -1:]], axis=-1)
-    # Points on axis -2, segments on axis -1: the squared distance to every segment (a key only,
-    # never differentiated, so the plain Euclidean form) picks the closest one.
-    segment = lambda a: a[..., None, :]  # noqa: E731
-    rel_x, rel_y = px[..., :, None] - segment(ax), py[..., :, None] - segment(ay)
-    length_sq = ops.maximum(segment(dx * dx + dy * dy), SEGMENT_LENGTH_EPS)
-    along = ops.clip((rel_x * segment(dx) + rel_y * segment(dy)) / length_sq, 0.0, 1.0)
-    off_x, off_y = rel_x - along * segment(dx), rel_y - along * segment(dy)
+    return ax, ay, dx, dy, start_nx, start_ny, end_nx, end_ny, ops.maximum(dx * dx + dy * dy, SEGMENT_LENGTH_EPS)
+
+
+def _signed_distance_of_point(px: Array, py: Array, ax: Array, ay: Array, dx: Array, dy: Array, start_nx: Array,
+                              start_ny: Array, end_nx: Array, end_ny: Array, segment_length_sq: Array,
+                              ops: ArrayOps) -> Array:
+    """:func:`signed_distance_to_polyline` for points ``(...)`` and segment geometry
+    ``(..., n_segments)`` (:func:`_segment_geometry`) that broadcast against each other."""
+    # Segments on the last axis: the squared distance to every segment (a key only, never
+    # differentiated, so the plain Euclidean form) picks the closest one.
+    rel_x, rel_y = px[..., None] - ax, py[..., None] - ay
+    along = ops.clip((rel_x * dx + rel_y * dy) / segment_length_sq, 0.0, 1.0)
+    off_x, off_y = rel_x - along * dx, rel_y - along * dy
     # The closest segment's geometry, then its signed distance alone: the point enters the
     # selection only through comparisons, so derivatives (IPOPT's Jacobian and Hessian, the
     # correction's gradient) go through one segment's formula instead of every segment's.
     ax, ay, dx, dy, start_nx, start_ny, end_nx, end_ny = ops.select_at_min(
-        off_x * off_x + off_y * off_y, [segment(a) for a in (ax, ay, dx, dy, start_nx, start_ny, end_nx, end_ny)])
+        off_x * off_x + off_y * off_y, [ax, ay, dx, dy, start_nx, start_ny, end_nx, end_ny])
     length = ops.hypot(dx, dy)
     nx, ny = -dy / length, dx / length
     rel_x, rel_y = px - ax, py - ay

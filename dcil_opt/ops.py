@@ -21,7 +21,7 @@ import importlib
 import operator
 import sys
 from abc import ABC, abstractmethod
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import casadi as ca
 import numpy as np
@@ -113,6 +113,12 @@ class ArrayOps(ABC):
 
     def clip(self, x: Array, lower: float, upper: float) -> Array:
         return self.minimum(self.maximum(x, lower), upper)
+
+    def per_element(self, function: Callable[..., Array], arrays: Sequence[Array], core_ndims: Sequence[int]) -> Array:
+        """``function(*arrays, self)`` for a ``function`` that broadcasts over the arrays' leading
+        axes, array i's last ``core_ndims[i]`` axes making up one element. Arrays evaluate it as
+        it is; CasADi builds it once per element shape and calls that (see :class:`CasadiOps`)."""
+        return function(*arrays, self)
 
 
 class NumpyOps(ArrayOps):
@@ -248,6 +254,22 @@ class CasadiOps(ArrayOps):
     def where_nonnegative(self, condition, a, b):
         return self._if_else(self._less(condition, 0.0), b, a)
 
+    def per_element(self, function, arrays, core_ndims):
+        # Building a graph scalar by scalar costs a Python call per operation; a driving NLP's
+        # lane distances are ~10^5 of them (seconds per structure and process). Built once on one
+        # element's symbols, the SX function is then called per element, which expands the same
+        # operations in C++.
+        arrays = [as_object_array(a) for a in arrays]
+        cores = [a.shape[a.ndim - n:] if n else () for a, n in zip(arrays, core_ndims)]
+        batch = np.broadcast_shapes(*[a.shape[:a.ndim - n] for a, n in zip(arrays, core_ndims)])
+        element, out_shape = _element_function(function, tuple(cores))
+        flat = [np.broadcast_to(a, batch + core).reshape((-1, int(np.prod(core, dtype=int)))) for a, core in zip(arrays, cores)]
+        results = np.empty((int(np.prod(batch, dtype=int)), int(np.prod(out_shape, dtype=int))), dtype=object)
+        for i in range(results.shape[0]):
+            value = element(*[ca.vertcat(*row) for row in (f[i] for f in flat)])
+            results[i] = symbolic_to_array(value)
+        return results.reshape(batch + out_shape)
+
     def stack(self, arrays, axis=-1):
         return np.stack(np.broadcast_arrays(*[as_object_array(a) for a in arrays]), axis=axis)
 
@@ -293,6 +315,24 @@ def symbolic_to_array(symbol: ca.SX | ca.MX) -> np.ndarray:
     for i in range(symbol.numel()):
         elements[i] = symbol[i]
     return elements
+
+
+_ELEMENT_FUNCTIONS: dict[tuple[Any, tuple[tuple[int, ...], ...]], tuple[ca.Function, tuple[int, ...]]] = {}
+
+
+def _element_function(function: Callable[..., Array], cores: tuple[tuple[int, ...], ...]) -> tuple[ca.Function, tuple[int, ...]]:
+    """``function`` on SX symbols of one element per core shape, as a CasADi Function, and the
+    shape of its output (built once per function and shapes)."""
+    key = (function, cores)
+    if key not in _ELEMENT_FUNCTIONS:
+        symbols = [ca.SX.sym(f"a{i}", int(np.prod(core, dtype=int))) for i, core in enumerate(cores)]
+        # A leading axis of one: NumPy turns 0-d object arrays into bare scalars, which the
+        # element-wise CasADi operations do not take.
+        inputs = [symbolic_to_array(symbol).reshape((1,) + core) for symbol, core in zip(symbols, cores)]
+        output = as_object_array(function(*inputs, CASADI))
+        _ELEMENT_FUNCTIONS[key] = (ca.Function("element_" + function.__name__.strip("_"), symbols,
+                                               [array_to_symbolic(output)]), output.shape[1:])
+    return _ELEMENT_FUNCTIONS[key]
 
 
 def array_to_symbolic(array: np.ndarray, kind: type = ca.SX) -> ca.SX | ca.MX:
