@@ -3,7 +3,8 @@
 Needs no trained model. On the first steps of unseen robot episodes and test-town routes it prints,
 measured, never asserted:
 
-- for ``ipopt``: the wall time per step (p50, p95) and its breakdown per solve (means): each NLP
+- for ``ipopt``: what building the structure costs (its CasADi graph; the solver), the wall time
+  per step (p50, p95) and its breakdown per solve (means): each NLP
   function CasADi evaluates for IPOPT (objective, constraints, their derivatives, the Lagrangian's
   Hessian), the rest of IPOPT's own time (the linear solver and IPOPT's iterations), and the Python
   around the call (the wall time beyond IPOPT's own);
@@ -52,7 +53,12 @@ def _ms(seconds) -> str:
 def ipopt_breakdown(batch: Sequence[ProblemInstance]) -> list[Plan]:
     """Time ``ipopt`` on ``batch`` and print where a solve's time goes; returns the plans."""
     planner = make_planner("ipopt", options=STUDY_IPOPT)
+    started = time.perf_counter()
+    batch[0].world.nlp().symbolic()  # the structure's CasADi graph, once per process
+    graph = time.perf_counter() - started
     planner.plan(batch[0])  # builds the structure's solver outside the timing
+    print(f"  building the structure (once per process): CasADi graph {graph:.2f} s, "
+          f"IPOPT solver and a first solve {time.perf_counter() - started - graph:.2f} s")
     solver = planner.program(batch[0].world).solver
     walls, plans, parts = [], [], {name: [] for name in (*FUNCTIONS, "IPOPT total")}
     for instance in batch:
