@@ -262,7 +262,7 @@ class CasadiOps(ArrayOps):
         arrays = [as_object_array(a) for a in arrays]
         cores = [a.shape[a.ndim - n:] if n else () for a, n in zip(arrays, core_ndims)]
         batch = np.broadcast_shapes(*[a.shape[:a.ndim - n] for a, n in zip(arrays, core_ndims)])
-        element, out_shape = _element_function(function, tuple(cores))
+        element, out_shape = _element_function(self, function, tuple(cores))
         flat = [np.broadcast_to(a, batch + core).reshape((-1, int(np.prod(core, dtype=int)))) for a, core in zip(arrays, cores)]
         results = np.empty((int(np.prod(batch, dtype=int)), int(np.prod(out_shape, dtype=int))), dtype=object)
         for i in range(results.shape[0]):
@@ -317,19 +317,20 @@ def symbolic_to_array(symbol: ca.SX | ca.MX) -> np.ndarray:
     return elements
 
 
-_ELEMENT_FUNCTIONS: dict[tuple[Any, tuple[tuple[int, ...], ...]], tuple[ca.Function, tuple[int, ...]]] = {}
+_ELEMENT_FUNCTIONS: dict[tuple[Any, ...], tuple[ca.Function, tuple[int, ...]]] = {}
 
 
-def _element_function(function: Callable[..., Array], cores: tuple[tuple[int, ...], ...]) -> tuple[ca.Function, tuple[int, ...]]:
+def _element_function(ops: "CasadiOps", function: Callable[..., Array],
+                      cores: tuple[tuple[int, ...], ...]) -> tuple[ca.Function, tuple[int, ...]]:
     """``function`` on SX symbols of one element per core shape, as a CasADi Function, and the
-    shape of its output (built once per function and shapes)."""
-    key = (function, cores)
+    shape of its output (built once per ops, function and shapes)."""
+    key = (ops, function, cores)
     if key not in _ELEMENT_FUNCTIONS:
         symbols = [ca.SX.sym(f"a{i}", int(np.prod(core, dtype=int))) for i, core in enumerate(cores)]
         # A leading axis of one: NumPy turns 0-d object arrays into bare scalars, which the
         # element-wise CasADi operations do not take.
         inputs = [symbolic_to_array(symbol).reshape((1,) + core) for symbol, core in zip(symbols, cores)]
-        output = as_object_array(function(*inputs, CASADI))
+        output = as_object_array(function(*inputs, ops))
         _ELEMENT_FUNCTIONS[key] = (ca.Function("element_" + function.__name__.strip("_"), symbols,
                                                [array_to_symbolic(output)]), output.shape[1:])
     return _ELEMENT_FUNCTIONS[key]
