@@ -52,7 +52,8 @@ def test_a_bounded_metric_keeps_its_interval_inside_its_range():
         summarise([50.0, 101.0], value_range=(0.0, 100.0))
 
 
-def test_every_study_world_range_holds_its_metrics_values():
+def test_every_study_world_range_names_one_of_its_metrics():
+    # The values themselves are checked where they are summarised: a value outside its range raises.
     for name in STUDY_WORLDS:
         world = study_world(name)
         for metric, (lowest, highest) in world.value_ranges.items():
