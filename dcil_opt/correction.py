@@ -5,7 +5,10 @@ Completion unrolls the NLP's dynamics from x_init, so h(y) = 0 by construction. 
 
     u <- u - gamma * grad_u || ReLU(alpha * g(u, f_compl(u))) ||_2^2,
 
-with the states following the unroll. Two implementations give the same numbers:
+with the states following the unroll. gamma is one number, or one per control channel (a diagonal
+preconditioner: where the penalty's curvature differs by orders of magnitude between the
+channels, one common gamma that is stable in the stiff one does not move the others). Two
+implementations give the same numbers:
 
 * :func:`correct`, in torch: at training time the steps are part of the autograd graph
   (``create_graph=True``), so the loss sees through them. The reference, and the path on devices
@@ -20,7 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import casadi as ca
 import numpy as np
@@ -44,25 +47,42 @@ GENERATED_INSTRUCTION_LIMIT = 100_000
 
 @dataclass(frozen=True)
 class CorrectionConfig:
-    """gamma (step size), n_steps (n_grad), per-group alpha overrides (else the groups' own) and
+    """gamma (step size: one for all controls, or a tuple with one per control channel, in the
+    NLP's control order), n_steps (n_grad), per-group alpha overrides (else the groups' own) and
     the backend that evaluates the correction for a policy (``Policy.decode``): ``"autograd"``
     (:func:`correct`, a torch graph of the steps; the reference), ``"generated"``
     (:class:`FastCorrection` and its vector-Jacobian product; CPU only, elsewhere autograd) or
     ``"auto"`` (generated on the CPU for NLPs up to :data:`GENERATED_INSTRUCTION_LIMIT`). The two
     agree to rounding (~1e-15 relative), not bit for bit, so trained weights depend on it."""
 
-    step_size: float = 1e-3
+    step_size: float | tuple[float, ...] = 1e-3
     n_steps: int = 5
     alpha: Mapping[str, float] = field(default_factory=dict)
     backend: str = "auto"
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.step_size) and self.step_size > 0):
-            raise ValueError(f"CorrectionConfig.step_size must be > 0, got {self.step_size!r}")
+        if isinstance(self.step_size, Sequence) and not isinstance(self.step_size, str):
+            object.__setattr__(self, "step_size", tuple(float(step) for step in self.step_size))  # JSON gives lists
+        steps = self.step_size if isinstance(self.step_size, tuple) else (self.step_size,)
+        if not steps or not all(isinstance(step, (int, float)) and np.isfinite(step) and step > 0 for step in steps):
+            raise ValueError(f"CorrectionConfig.step_size must be > 0 (or a tuple of such, one per control), "
+                             f"got {self.step_size!r}")
         if isinstance(self.n_steps, bool) or not isinstance(self.n_steps, int) or self.n_steps < 0:
             raise ValueError(f"CorrectionConfig.n_steps must be an integer >= 0, got {self.n_steps!r}")
         if self.backend not in BACKENDS:
             raise ValueError(f"CorrectionConfig.backend must be one of {BACKENDS}, got {self.backend!r}")
+
+
+def step_vector(nlp: TrajectoryNLP, step_size: float | tuple[float, ...]) -> np.ndarray:
+    """gamma per control channel, ``(n_u,)``: a scalar repeated, or the per-channel tuple checked
+    against the NLP's controls."""
+    n_u = nlp.dynamics.n_u
+    if not isinstance(step_size, tuple):
+        return np.full(n_u, float(step_size))
+    if len(step_size) != n_u:
+        raise ValueError(f"CorrectionConfig.step_size has {len(step_size)} entries; the NLP has {n_u} controls "
+                         f"{list(nlp.dynamics.control_names)}")
+    return np.asarray(step_size, float)
 
 
 def alpha_vector(nlp: TrajectoryNLP, overrides: Mapping[str, float] = {}) -> np.ndarray:
@@ -95,13 +115,14 @@ def correct(nlp: TrajectoryNLP, controls: torch.Tensor, p: torch.Tensor, config:
     """
     initial_state = p[..., nlp.parameters.slice("initial_state")]
     alpha = torch.as_tensor(alpha_vector(nlp, config.alpha), dtype=p.dtype, device=p.device)
+    step = torch.as_tensor(step_vector(nlp, config.step_size), dtype=controls.dtype, device=controls.device)
     for _ in range(config.n_steps):
         if not controls.requires_grad:
             controls = controls.detach().requires_grad_(True)
         with torch.enable_grad():
             penalty = inequality_penalty(nlp, complete(nlp, initial_state, controls), p, alpha).sum()
             (gradient,) = torch.autograd.grad(penalty, controls, create_graph=create_graph)
-        controls = controls - config.step_size * gradient
+        controls = controls - step * gradient
         if not create_graph:
             controls = controls.detach()
     return controls
@@ -130,10 +151,11 @@ class FastCorrection:
             return array_to_symbolic(nlp.variables.join(states, control_array, CASADI))
 
         alpha = ca.DM(alpha_vector(nlp, config.alpha))
+        step_size = ca.DM(np.tile(step_vector(nlp, config.step_size), nlp.horizon))  # u is time-major
         # One step's gradient as a function of u, so the unrolled steps share its graph.
         penalty = ca.sumsqr(ca.fmax(alpha * nlp.casadi.inequalities(completed(controls), p), 0))
         step = ca.Function("correction_step", [controls, p],
-                           [controls - config.step_size * ca.gradient(penalty, controls)])
+                           [controls - step_size * ca.gradient(penalty, controls)])
         corrected = controls
         for _ in range(config.n_steps):
             corrected = step(corrected, p)
@@ -226,6 +248,6 @@ def generated_correction(nlp: TrajectoryNLP, config: CorrectionConfig, device: t
 
 
 @lru_cache(maxsize=16)
-def _fast_correction(nlp: TrajectoryNLP, step_size: float, n_steps: int,
+def _fast_correction(nlp: TrajectoryNLP, step_size: float | tuple[float, ...], n_steps: int,
                      alpha: tuple[tuple[str, float], ...]) -> FastCorrection:
     return FastCorrection(nlp, CorrectionConfig(step_size, n_steps, dict(alpha)))

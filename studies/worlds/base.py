@@ -43,7 +43,7 @@ class StudyWorld(ABC):
 
     name: ClassVar[str]
     loss: ClassVar[SoftLossConfig]  # the soft loss' weights (the paper's, per world)
-    correction_step: ClassVar[float]  # gamma of the correction
+    correction_step: ClassVar[float | tuple[float, ...]]  # gamma of the correction (or one per control)
     sizes: ClassVar[dict[str, ProfileSizes]]  # per profile
     # Closed-loop metrics summarised per method, the headline rate and score (e.g. for diagnose).
     metrics: ClassVar[tuple[str, ...]]

@@ -19,11 +19,14 @@ from .base import ProfileSizes, StudyWorld
 class DrivingStudy(StudyWorld):
     name = "driving"
     loss: ClassVar[SoftLossConfig] = SoftLossConfig(lambda_g=5.0, lambda_h=5.0, lambda_u=1.0)  # paper SDE
-    # Gradient descent on the driving penalty needs gamma < 2 / lambda_max, and the largest
-    # eigenvalue of its Hessian in the controls [a (m/s^2), delta (rad)] is 1.7e4-1.1e5 on smoke
-    # samples: at the paper's 1e-3 the five steps amplify errors ~1e10-fold (gradient norm 1.4e9
-    # against 7e3 without correction) and training diverges. 1e-5 keeps gamma * lambda_max near 1.
-    correction_step = 1e-5
+    # Gradient descent on the driving penalty needs gamma_c < 2 / lambda_max in each control channel,
+    # and the curvature differs 1000-fold between them: the largest eigenvalue of the Hessian's
+    # steering block [delta (rad)] is 1.7e4-3e5 on smoke samples, its acceleration block's
+    # [a (m/s^2)] up to 3e2. At the paper's one gamma of 1e-3 the five steps amplify errors ~1e10-fold
+    # (gradient norm 1.4e9 against 7e3 without correction) and training diverges; one gamma of 1e-5
+    # is stable but leaves the acceleration, so a plan across a stop line, almost where it was
+    # (5 steps remove 15 % of the violation). So each channel gets gamma_c ~ 1 / lambda_max,c.
+    correction_step = (3e-3, 1e-5)  # per control: a, delta
     # default: the only configuration measured so far in which a learner drives (README "Why the
     # driving learners fail", R16): 120 expert routes sampled every 5th step, then one DAgger
     # iteration of 60 routes driven by the first model, with the parameter features. The same 120

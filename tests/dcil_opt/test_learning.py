@@ -7,7 +7,8 @@ import pytest
 import torch
 
 from dcil_opt import DrivingWorld, RobotWorld
-from dcil_opt.correction import CorrectionConfig, FastCorrection, alpha_vector, complete, correct, inequality_penalty
+from dcil_opt.correction import (CorrectionConfig, FastCorrection, alpha_vector, complete, correct, inequality_penalty,
+                                 step_vector)
 from dcil_opt.losses import SoftLossConfig, displacement_errors, soft_loss
 from dcil_opt.ops import TORCH
 from dcil_opt.training import TrainingConfig, load_checkpoint, save_checkpoint, train
@@ -63,6 +64,32 @@ def test_fast_path_equals_autograd():
     assert np.abs(fast - autograd).max() <= 1e-9
     np.testing.assert_allclose(y, complete(nlp, torch.tensor(p[:, nlp.parameters.slice("initial_state")]),
                                            torch.tensor(fast)).numpy(), atol=1e-12)
+
+
+def test_per_channel_step_sizes():
+    """gamma per control channel: equal entries are the scalar step bit for bit, on both paths;
+    each channel moves by its own gamma; JSON's lists become tuples; a wrong count or a
+    non-positive entry is refused, naming the field."""
+    nlp, p, controls = driving_batch(n=4)
+    p_t, u = torch.tensor(p), torch.tensor(controls)
+    one_step = lambda step: correct(nlp, u, p_t, CorrectionConfig(step_size=step, n_steps=1), False)  # noqa: E731
+    assert torch.equal(one_step(1e-3), one_step((1e-3, 1e-3)))
+    fast_scalar, _ = FastCorrection(nlp, CorrectionConfig(step_size=1e-3))(controls, p)
+    fast_tuple, _ = FastCorrection(nlp, CorrectionConfig(step_size=(1e-3, 1e-3)))(controls, p)
+    assert np.array_equal(fast_scalar, fast_tuple)
+    moved_by_scalar = (one_step(1e-3) - u).numpy()
+    moved = (one_step((1e-3, 1e-5)) - u).numpy()  # one step: gamma_c times the same gradient
+    np.testing.assert_allclose(moved[..., 0], moved_by_scalar[..., 0], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(moved[..., 1], 1e-2 * moved_by_scalar[..., 1], rtol=1e-10, atol=1e-15)
+    fast, _ = FastCorrection(nlp, CorrectionConfig(step_size=(3e-3, 1e-5)))(controls, p)
+    reference = correct(nlp, u, p_t, CorrectionConfig(step_size=(3e-3, 1e-5)), False).numpy()
+    assert np.abs(fast - reference).max() <= 1e-9
+    assert CorrectionConfig(step_size=[3e-3, 1e-5]).step_size == (3e-3, 1e-5)
+    with pytest.raises(ValueError, match="step_size has 3 entries; the NLP has 2 controls"):
+        correct(nlp, u, p_t, CorrectionConfig(step_size=(1e-3, 1e-3, 1e-3)), False)
+    for bad in ((1e-3, 0.0), (), (1e-3, float("nan")), -1.0):
+        with pytest.raises(ValueError, match="CorrectionConfig.step_size"):
+            CorrectionConfig(step_size=bad)
 
 
 def test_correction_lowers_the_violation():
@@ -157,23 +184,33 @@ def test_checkpoints_round_trip_and_refuse_another_world(tmp_path):
 
 
 def test_driving_correction_step_is_stable():
-    """gamma * lambda_max < 2: the driving correction must not amplify errors (gamma = 1e-3 did,
-    ~1e10-fold over five steps, and training diverged)."""
+    """Per channel gamma_c * lambda_max,c < 2, and the preconditioned Hessian's spectral radius
+    < 2: the driving correction must not amplify errors (one gamma of 1e-3 did, ~1e10-fold over
+    five steps, and training diverged). The acceleration's step is large enough to move a plan
+    (gamma_a * lambda_max,a > 0.1), which one gamma of 1e-5 is not."""
     train_data, _, _ = smoke_data("driving")
     nlp = DrivingWorld().nlp()
     alpha = torch.as_tensor(alpha_vector(nlp), dtype=torch.float64)
+    steps = step_vector(nlp, study_world("driving").correction_step)
     generator = torch.Generator().manual_seed(0)
-    largest = 0.0
+    largest = np.zeros(nlp.dynamics.n_u)
+    radius = 0.0
     for i in range(0, len(train_data.targets), max(1, len(train_data.targets) // 6)):
         p = torch.as_tensor(train_data.parameters[i:i + 1])
         _, controls = nlp.variables.split(train_data.targets[i])
         x0 = p[:, nlp.parameters.slice("initial_state")]
         u = torch.as_tensor(controls) + 0.3 * torch.randn(controls.shape, generator=generator, dtype=torch.float64)
         penalty = lambda v: inequality_penalty(nlp, complete(nlp, x0, v[None]), p, alpha).sum()  # noqa: E731
-        hessian = torch.autograd.functional.hessian(penalty, u).reshape(u.numel(), u.numel())
-        largest = max(largest, float(torch.linalg.eigvalsh(hessian).abs().max()))
-    assert study_world("driving").correction_step * largest < 2.0
-    assert 1e-3 * largest > 2.0  # the paper's gamma would be unstable here, which is why it differs
+        hessian = torch.autograd.functional.hessian(penalty, u).reshape(u.numel(), u.numel()).numpy()
+        for channel in range(nlp.dynamics.n_u):  # u is time-major: channel c at c, c + n_u, ...
+            block = hessian[channel::nlp.dynamics.n_u, channel::nlp.dynamics.n_u]
+            largest[channel] = max(largest[channel], np.abs(np.linalg.eigvalsh(block)).max())
+        root = np.sqrt(np.tile(steps, nlp.horizon))
+        radius = max(radius, np.abs(np.linalg.eigvalsh(root[:, None] * hessian * root[None, :])).max())
+    assert np.all(steps * largest < 2.0) and radius < 2.0
+    acceleration = nlp.dynamics.control_names.index("a")
+    assert steps[acceleration] * largest[acceleration] > 0.1
+    assert 1e-3 * largest.max() > 2.0  # the paper's one gamma would be unstable here, which is why it differs
 
 
 def test_the_network_sees_only_the_chosen_measurement_entries():
