@@ -37,7 +37,9 @@ from .simulator import Controller, Decision, SimulatorConfig, run_episode
 from .trackers import tracker_settings
 from .worlds import SIM_WORLDS
 
-FORMAT_VERSION = 2  # 2: training images stored as uint8 (no data set or image file of format 1 is reused)
+# 2: training images stored as uint8 (no data set or image file of format 1 is reused); 3: the
+# labels' controls are the ones that took effect (Environment.effective_control).
+FORMAT_VERSION = 3
 SPLIT_FRACTIONS = (10 / 12, 1 / 12, 1 / 12)  # paper: 83.3 / 8.3 / 8.3 %, by episode
 # Fields added to DatasetSpec after FORMAT_VERSION 2, with their defaults: a field enters the cache
 # key only when it differs from its default, so the data sets cached before it stay valid.
@@ -164,7 +166,8 @@ def _rollout_samples(env: Environment, expert: PerturbedExpert | LearnerInTheLoo
     if abs(stride * env.sim_dt - world.dt) > 1e-9:
         raise ValueError(f"planner dt {world.dt} s is not a multiple of the simulator step {env.sim_dt} s")
     states = np.vstack([np.array([s.state for s in record.steps]), record.final_state[None]])
-    controls = np.array([s.control for s in record.steps])
+    # The labels' controls are those that took effect (a brake held at a standstill did not).
+    controls = np.array([env.effective_control(s.state, s.control, after) for s, after in zip(record.steps, states[1:])])
     complete = len(record.steps) + 1 - world.horizon * stride  # steps whose executed future is complete
     whole = label_tail or expert.keeps_failed_episodes
     kept = np.arange(0, len(record.steps) if whole else complete, keep_every)

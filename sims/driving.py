@@ -9,7 +9,7 @@ import numpy as np
 
 from dcil_opt import DrivingWorld, Observation
 
-from .environment import Environment, Outcome, StepRecord, raster_of
+from .environment import CarEnvironment, Outcome, StepRecord, raster_of
 from .geometry import polyline_arclength, project_on_polyline, resample_polyline
 from .raster import DRIVING_RASTER, RasterSpec, TownFrame, bev_raster
 from .town import Route, Town, generate_town, make_route, offset_polyline
@@ -65,7 +65,7 @@ class DrivingEnvironmentConfig:
     raster: RasterSpec = DRIVING_RASTER
 
 
-class DrivingEnvironment(Environment):
+class DrivingEnvironment(CarEnvironment):
     """A :class:`DrivingEpisode` in the closed loop; tracks the car's arclength along the route."""
 
     def __init__(self, episode: DrivingEpisode, config: DrivingEnvironmentConfig = DrivingEnvironmentConfig()):
@@ -181,10 +181,6 @@ class DrivingEnvironment(Environment):
     def saturate(self, control, previous_control):
         world = self.world
         return np.array([np.clip(control[0], *world.acceleration_bounds), np.clip(control[1], *world.steering_bounds)])
-
-    def settle(self, state: np.ndarray) -> np.ndarray:
-        """Brakes stop the car; they do not drive it backwards."""
-        return np.array([*state[:3], max(state[3], 0.0)])
 
     def brake_control(self, state, previous_control):
         return np.array([self.world.acceleration_bounds[0], 0.0])

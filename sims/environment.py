@@ -108,6 +108,12 @@ class Environment(ABC):
         do not reverse it) put right. Default: unchanged."""
         return state
 
+    def effective_control(self, state: np.ndarray, control: np.ndarray, next_state: np.ndarray) -> np.ndarray:
+        """The control that took effect over the step from ``state`` to the settled ``next_state``:
+        what a data set labels, so that the NLP's dynamics, which :meth:`settle` does not
+        restrain, reproduce the labelled motion from it. Default: ``control``."""
+        return control
+
     def constraint_violation(self, state: np.ndarray, progress_m: float) -> float:
         """How far (m) the vehicle at ``state`` is outside the NLP's feasible set of positions
         (``progress_m`` as :meth:`judge` returned it, to locate the vehicle). Default: 0."""
@@ -130,3 +136,19 @@ def raster_of(spec: ObservationSpec, world: World) -> RasterSpec:
     if spec.world != world.name:
         raise ValueError(f"observation spec: world {spec.world!r}, this environment is {world.name!r}")
     return RasterSpec(size_px=spec.size_px, px_per_m=spec.px_per_m, ego_row=spec.ego_row)
+
+
+class CarEnvironment(Environment):
+    """An environment of a car with state [x, y, psi, v] and controls [a, delta]: its brakes stop it
+    and do not drive it backwards (the speed is settled at 0), and a brake held at a standstill
+    takes no effect."""
+
+    def settle(self, state: np.ndarray) -> np.ndarray:
+        return np.array([*state[:3], max(state[3], 0.0)])
+
+    def effective_control(self, state: np.ndarray, control: np.ndarray, next_state: np.ndarray) -> np.ndarray:
+        # v' = a exactly, so the step reaches v + a dt unless settle stopped the car: then only the
+        # deceleration that brought it to 0 took effect (0 at a standstill), not the brake held.
+        if state[3] + control[0] * self.sim_dt >= 0.0:
+            return control
+        return np.array([-state[3] / self.sim_dt, *control[1:]])

@@ -10,7 +10,7 @@ import numpy as np
 from dcil_opt import NUMPY, Observation, ProblemInstance
 from dcil_opt.worlds.parking import ParkingWorld, box_signed_distance, inside_boxes, measurement_of
 
-from .environment import Environment, Outcome, raster_of
+from .environment import CarEnvironment, Outcome, raster_of
 from .geometry import polyline_arclength, resample_polyline, to_world, wrap_angle
 from .raster import RasterSpec
 from .simulator import Decision
@@ -133,7 +133,7 @@ class ParkingEnvironmentConfig:
     raster: RasterSpec = field(default_factory=lambda: RasterSpec(size_px=64, px_per_m=4.0))
 
 
-class ParkingEnvironment(Environment):
+class ParkingEnvironment(CarEnvironment):
     """A :class:`ParkingEpisode` in the closed loop."""
 
     def __init__(self, episode: ParkingEpisode, config: ParkingEnvironmentConfig = ParkingEnvironmentConfig()):
@@ -168,10 +168,6 @@ class ParkingEnvironment(Environment):
         limited = np.clip(control, previous_control + rate_low, previous_control + rate_high)
         return np.clip(limited, [world.acceleration_bounds[0], world.steering_bounds[0]],
                        [world.acceleration_bounds[1], world.steering_bounds[1]])
-
-    def settle(self, state):
-        """Brakes stop the car; they do not drive it backwards."""
-        return np.array([*state[:3], max(state[3], 0.0)])
 
     def brake_control(self, state, previous_control):
         return np.array([self.world.acceleration_bounds[0], previous_control[1]])

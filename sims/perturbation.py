@@ -107,7 +107,8 @@ def expert_future(env: Environment, expert: Any, state: np.ndarray, previous_con
     """The unperturbed expert's roll-out of ``n_steps`` simulator steps from ``state``.
 
     Runs on copies, so neither ``env`` nor ``expert`` changes. Returns the states ``(n_steps + 1,
-    n_x)`` (the first is ``state``) and the applied controls ``(n_steps, n_u)``.
+    n_x)`` (the first is ``state``) and the controls that took effect ``(n_steps, n_u)``
+    (:meth:`~sims.environment.Environment.effective_control`).
     """
     env, expert = copy.copy(env), copy.deepcopy(expert)
     x, u, t = np.asarray(state, float), np.asarray(previous_control, float), float(time_s)
@@ -118,5 +119,5 @@ def expert_future(env: Environment, expert: Any, state: np.ndarray, previous_con
         env.judge(x, x_next, t + env.sim_dt)  # environments that track progress update it here
         x, t = x_next, t + env.sim_dt
         states.append(x)
-        controls.append(u)
+        controls.append(env.effective_control(states[-2], u, x))
     return np.array(states), np.array(controls)

@@ -12,7 +12,7 @@ from sims.driving_suite import data_route
 from sims.dwa import DwaExpert
 from sims.geometry import project_on_polyline
 from sims.perturbation import ControlPerturbation, LabelSource, PerturbedExpert, expert_future
-from sims.simulator import SimulatorConfig, run_episode
+from sims.simulator import Decision, SimulatorConfig, run_episode
 
 
 def _robot(seed: int = 3) -> RobotEnvironment:
@@ -127,3 +127,42 @@ def test_start_spread_is_keyed_only_when_set_and_checked():
         DatasetSpec("driving", n_episodes=2, start_spread=(-1.0, 0.1))
     with pytest.raises(ValueError, match="start_spread"):
         DatasetSpec("robot", n_episodes=2, start_spread=(0.5, 0.1))
+
+
+class _BrakeAfter:
+    """Accelerates at 2 m/s^2, then brakes at 4 m/s^2 from ``brake_at_s`` on, standstill included."""
+
+    def __init__(self, brake_at_s: float):
+        self.brake_at_s = brake_at_s
+
+    def reset(self, env) -> None:
+        pass
+
+    def act(self, env, state, previous_control, time_s):
+        return Decision(np.array([2.0 if time_s < self.brake_at_s else -4.0, 0.0]))
+
+
+def test_a_brake_held_at_a_standstill_is_labelled_as_no_acceleration():
+    """The car's brakes stop it and do not reverse it (settle), so the labels' controls are those
+    that took effect: the deceleration to 0 on the step that stops the car, 0 while it stands.
+    Unrolled through the NLP's dynamics from the label's first state, they keep the speed at 0
+    where the braking command held would drive it backwards."""
+    env = DrivingEnvironment(data_route(DatasetSpec("driving", n_episodes=1), 0))
+    dt = env.sim_dt
+    np.testing.assert_array_equal(env.effective_control(np.array([0, 0, 0, 0.3]), np.array([-2.0, 0.1]),
+                                                        np.array([0, 0, 0, 0.1])), [-2.0, 0.1])  # not stopped
+    np.testing.assert_allclose(env.effective_control(np.array([0, 0, 0, 0.3]), np.array([-8.0, 0.1]),
+                                                     np.array([0, 0, 0, 0.0])), [-0.3 / dt, 0.1])
+    np.testing.assert_array_equal(env.effective_control(np.array([0, 0, 0, 0.0]), np.array([-8.0, 0.1]),
+                                                        np.array([0, 0, 0, 0.0])), [0.0, 0.1])
+    states, controls = expert_future(env, _BrakeAfter(1.05), env.initial_state(), env.initial_control(), 0.0, 30,
+                                     SimulatorConfig().integration_dt)
+    assert states[-1, 3] == 0.0 and np.all(states[:, 3] >= 0.0)
+    stopped = np.flatnonzero(states[:-1, 3] == 0.0)
+    stopped = stopped[stopped > 5]  # after the start, once the brake has stopped it
+    assert stopped.size > 5 and np.all(controls[stopped, 0] == 0.0)
+    assert np.min(controls[:, 0]) >= -4.0 and np.any(controls[:, 0] == -4.0)  # the braking before the stop
+    speeds = states[0, 3] + np.concatenate([[0.0], np.cumsum(controls[:, 0] * dt)])  # v' = a, the NLP's model
+    np.testing.assert_allclose(speeds, states[:, 3], atol=1e-9)
+    assert RobotEnvironment(generate_robot_episode(0)).effective_control(
+        np.zeros(5), np.array([-0.5, 0.2]), np.zeros(5)).tolist() == [-0.5, 0.2]  # no settling: unchanged
