@@ -148,7 +148,7 @@ class CarEnvironment(Environment):
 
     def effective_control(self, state: np.ndarray, control: np.ndarray, next_state: np.ndarray) -> np.ndarray:
         # v' = a exactly, so the step reaches v + a dt unless settle stopped the car: then only the
-        # deceleration that brought it to 0 took effect (0 at a standstill), not the brake held.
+        # deceleration that brought it to rest took effect (0 at a standstill), not the brake held.
         if state[3] + control[0] * self.sim_dt >= 0.0:
             return control
-        return np.array([-state[3] / self.sim_dt, *control[1:]])
+        return np.array([(next_state[3] - state[3]) / self.sim_dt, *control[1:]])
