@@ -166,8 +166,9 @@ def _rollout_samples(env: Environment, expert: PerturbedExpert | LearnerInTheLoo
     if abs(stride * env.sim_dt - world.dt) > 1e-9:
         raise ValueError(f"planner dt {world.dt} s is not a multiple of the simulator step {env.sim_dt} s")
     states = np.vstack([np.array([s.state for s in record.steps]), record.final_state[None]])
+    applied = np.array([s.control for s in record.steps])  # what the actuators were given
     # The labels' controls are those that took effect (a brake held at a standstill did not).
-    controls = np.array([env.effective_control(s.state, s.control, after) for s, after in zip(record.steps, states[1:])])
+    controls = np.array([env.effective_control(s.state, u, after) for s, u, after in zip(record.steps, applied, states[1:])])
     complete = len(record.steps) + 1 - world.horizon * stride  # steps whose executed future is complete
     whole = label_tail or expert.keeps_failed_episodes
     kept = np.arange(0, len(record.steps) if whole else complete, keep_every)
@@ -179,7 +180,7 @@ def _rollout_samples(env: Environment, expert: PerturbedExpert | LearnerInTheLoo
     future_states, future_controls = [states[executed[:, None] + offsets]], [controls[executed[:, None] + offsets[:-1]]]
     for i in kept[len(executed):]:
         rolled_states, rolled_controls = expert_future(
-            recorder.environments[i], expert.snapshots[i], states[i], controls[i - 1] if i else env.initial_control(),
+            recorder.environments[i], expert.snapshots[i], states[i], applied[i - 1] if i else env.initial_control(),
             i * env.sim_dt, world.horizon * stride, config.integration_dt)
         future_states.append(rolled_states[offsets][None])
         future_controls.append(rolled_controls[offsets[:-1]][None])

@@ -111,7 +111,7 @@ class Environment(ABC):
     def effective_control(self, state: np.ndarray, control: np.ndarray, next_state: np.ndarray) -> np.ndarray:
         """The control that took effect over the step from ``state`` to the settled ``next_state``:
         what a data set labels, so that the NLP's dynamics, which :meth:`settle` does not
-        restrain, reproduce the labelled motion from it. Default: ``control``."""
+        restrain, reproduce the labelled speed from it. Default: ``control``."""
         return control
 
     def constraint_violation(self, state: np.ndarray, progress_m: float) -> float:
