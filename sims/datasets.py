@@ -38,7 +38,8 @@ from .trackers import tracker_settings
 from .worlds import SIM_WORLDS
 
 # 2: training images stored as uint8 (no data set or image file of format 1 is reused); 3: the
-# labels' controls are the ones that took effect (Environment.effective_control).
+# simulator integrates, and the labels hold, the controls that take effect
+# (Environment.effective_control: a car's brake held at a standstill no longer reverses it).
 FORMAT_VERSION = 3
 SPLIT_FRACTIONS = (10 / 12, 1 / 12, 1 / 12)  # paper: 83.3 / 8.3 / 8.3 %, by episode
 # Fields added to DatasetSpec after FORMAT_VERSION 2, with their defaults: a field enters the cache
@@ -168,7 +169,7 @@ def _rollout_samples(env: Environment, expert: PerturbedExpert | LearnerInTheLoo
     states = np.vstack([np.array([s.state for s in record.steps]), record.final_state[None]])
     applied = np.array([s.control for s in record.steps])  # what the actuators were given
     # The labels' controls are those that took effect (a brake held at a standstill did not).
-    controls = np.array([env.effective_control(s.state, u, after) for s, u, after in zip(record.steps, applied, states[1:])])
+    controls = np.array([env.effective_control(s.state, u) for s, u in zip(record.steps, applied)])
     complete = len(record.steps) + 1 - world.horizon * stride  # steps whose executed future is complete
     whole = label_tail or expert.keeps_failed_episodes
     kept = np.arange(0, len(record.steps) if whole else complete, keep_every)

@@ -108,10 +108,11 @@ class Environment(ABC):
         do not reverse it) put right. Default: unchanged."""
         return state
 
-    def effective_control(self, state: np.ndarray, control: np.ndarray, next_state: np.ndarray) -> np.ndarray:
-        """The control that took effect over the step from ``state`` to the settled ``next_state``:
-        what a data set labels, so that the NLP's dynamics, which :meth:`settle` does not
-        restrain, reproduce the labelled speed from it. Default: ``control``."""
+    def effective_control(self, state: np.ndarray, control: np.ndarray) -> np.ndarray:
+        """What takes effect of the actuators' ``control`` over one step from ``state`` (e.g. a
+        car's brakes stop it, they do not reverse it): what the simulator integrates and what a
+        data set labels, so that the NLP's dynamics, which know no such limit, reproduce the
+        labelled motion. Default: ``control``."""
         return control
 
     def constraint_violation(self, state: np.ndarray, progress_m: float) -> float:
@@ -140,15 +141,15 @@ def raster_of(spec: ObservationSpec, world: World) -> RasterSpec:
 
 class CarEnvironment(Environment):
     """An environment of a car with state [x, y, psi, v] and controls [a, delta]: its brakes stop it
-    and do not drive it backwards (the speed is settled at 0), and a brake held at a standstill
-    takes no effect."""
+    and do not drive it backwards, and a brake held at a standstill takes no effect."""
 
     def settle(self, state: np.ndarray) -> np.ndarray:
-        return np.array([*state[:3], max(state[3], 0.0)])
+        return np.array([*state[:3], max(state[3], 0.0)])  # rounding only: effective_control stops it
 
-    def effective_control(self, state: np.ndarray, control: np.ndarray, next_state: np.ndarray) -> np.ndarray:
-        # v' = a exactly, so the step reaches v + a dt unless settle stopped the car: then only the
-        # deceleration that brought it to rest took effect (0 at a standstill), not the brake held.
+    def effective_control(self, state: np.ndarray, control: np.ndarray) -> np.ndarray:
+        # v' = a exactly: a braking that would pass 0 within the step is the deceleration that ends
+        # the step at rest (0 at a standstill). Integrating the braking held would reverse the car
+        # inside the step, before settle: a car held at a standstill crept back |a| * 0.05 m/s.
         if state[3] + control[0] * self.sim_dt >= 0.0:
             return control
-        return np.array([(next_state[3] - state[3]) / self.sim_dt, *control[1:]])
+        return np.array([-state[3] / self.sim_dt, *control[1:]])

@@ -20,7 +20,7 @@ from gymnasium import spaces
 
 from .environment import Environment, Outcome, StepRecord
 from .render import render_frame
-from .simulator import rk4_step
+from .simulator import advance
 from .worlds import SIM_WORLDS, sim_world
 
 COLLISION_PENALTY = 10.0
@@ -68,7 +68,7 @@ class WorldEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         env = self._env
         control = env.saturate(np.asarray(action, float), self._control)
-        next_state = env.settle(rk4_step(env.world.dynamics, self._state, control, env.sim_dt, INTEGRATION_DT))
+        next_state = advance(env, self._state, control, INTEGRATION_DT)
         events, progress = env.judge(self._state, next_state, self._time + env.sim_dt)
         previous_progress = self._history[-1].progress_m if self._history else 0.0
         self._history.append(StepRecord(self._time, self._state, control, events=events, progress_m=progress))

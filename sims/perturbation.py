@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from .environment import Environment
-from .simulator import Decision, rk4_step
+from .simulator import Decision, advance
 
 
 class LabelSource(str, enum.Enum):
@@ -115,9 +115,9 @@ def expert_future(env: Environment, expert: Any, state: np.ndarray, previous_con
     states, controls = [x], []
     for _ in range(n_steps):
         u = env.saturate(np.asarray(expert.act(env, x, u, t).control, float), u)
-        x_next = env.settle(rk4_step(env.world.dynamics, x, u, env.sim_dt, integration_dt))
+        x_next = advance(env, x, u, integration_dt)
         env.judge(x, x_next, t + env.sim_dt)  # environments that track progress update it here
+        controls.append(env.effective_control(x, u))
         x, t = x_next, t + env.sim_dt
         states.append(x)
-        controls.append(env.effective_control(states[-2], u, x))
     return np.array(states), np.array(controls)

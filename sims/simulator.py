@@ -132,6 +132,13 @@ class SimulatorConfig:
             raise ValueError(f"SimulatorConfig.integration_dt must be > 0 s, got {self.integration_dt!r}")
 
 
+def advance(env: Environment, state: np.ndarray, control: np.ndarray, integration_dt: float) -> np.ndarray:
+    """The state one simulator step after ``state`` under the actuators' ``control``: what of it
+    takes effect (:meth:`Environment.effective_control`) integrated, then settled."""
+    effective = env.effective_control(state, control)
+    return env.settle(rk4_step(env.world.dynamics, state, effective, env.sim_dt, integration_dt))
+
+
 def run_episode(env: Environment, controller: Controller, config: SimulatorConfig = SimulatorConfig()) -> EpisodeRecord:
     """Run one closed-loop episode and return its full record (no side effects)."""
     state, previous_control, time_s = env.initial_state(), env.initial_control(), 0.0
@@ -144,7 +151,7 @@ def run_episode(env: Environment, controller: Controller, config: SimulatorConfi
         except PlannerFailure as failure:
             return _record(env, Outcome.PLANNER_ERROR, steps, state, {"error": str(failure)})
         control = env.saturate(np.asarray(decision.control, float), previous_control)
-        next_state = env.settle(rk4_step(env.world.dynamics, state, control, env.sim_dt, config.integration_dt))
+        next_state = advance(env, state, control, config.integration_dt)
         events, progress = env.judge(state, next_state, time_s + env.sim_dt)
         plan = decision.plan
         steps.append(StepRecord(

@@ -12,7 +12,7 @@ from sims.driving_suite import data_route
 from sims.dwa import DwaExpert
 from sims.geometry import project_on_polyline
 from sims.perturbation import ControlPerturbation, LabelSource, PerturbedExpert, expert_future
-from sims.simulator import Decision, SimulatorConfig, run_episode
+from sims.simulator import Decision, SimulatorConfig, advance, run_episode
 
 
 def _robot(seed: int = 3) -> RobotEnvironment:
@@ -142,22 +142,27 @@ class _BrakeAfter:
         return Decision(np.array([2.0 if time_s < self.brake_at_s else -4.0, 0.0]))
 
 
-def test_a_brake_held_at_a_standstill_is_labelled_as_no_acceleration():
-    """The car's brakes stop it and do not reverse it (settle), so the labels' controls are those
-    that took effect: the deceleration to 0 on the step that stops the car, 0 while it stands.
-    Unrolled through the NLP's dynamics from the label's first state, they keep the speed at 0
-    where the braking command held would drive it backwards."""
+def test_a_brake_held_at_a_standstill_takes_no_effect():
+    """The car's brakes stop it and do not reverse it: a braking that would pass 0 within the step
+    is the deceleration that ends it at rest, and 0 at a standstill. The simulator integrates that,
+    so a stopped car holding its brake stays put (it crept back |a| * 0.05 m/s before), and the
+    labels hold it, so the NLP's dynamics (v' = a, no such stop) reproduce the labelled speeds."""
     env = DrivingEnvironment(data_route(DatasetSpec("driving", n_episodes=1), 0))
     dt = env.sim_dt
-    np.testing.assert_array_equal(env.effective_control(np.array([0, 0, 0, 0.3]), np.array([-2.0, 0.1]),
-                                                        np.array([0, 0, 0, 0.1])), [-2.0, 0.1])  # not stopped
-    np.testing.assert_allclose(env.effective_control(np.array([0, 0, 0, 0.3]), np.array([-8.0, 0.1]),
-                                                     np.array([0, 0, 0, 0.0])), [-0.3 / dt, 0.1])
-    np.testing.assert_array_equal(env.effective_control(np.array([0, 0, 0, 0.0]), np.array([-8.0, 0.1]),
-                                                        np.array([0, 0, 0, 0.0])), [0.0, 0.1])
+    np.testing.assert_array_equal(env.effective_control(np.array([0, 0, 0, 0.3]), np.array([-2.0, 0.1])),
+                                  [-2.0, 0.1])  # not stopped within the step
+    np.testing.assert_allclose(env.effective_control(np.array([0, 0, 0, 0.3]), np.array([-8.0, 0.1])), [-0.3 / dt, 0.1])
+    np.testing.assert_array_equal(env.effective_control(np.array([0, 0, 0, 0.0]), np.array([-8.0, 0.1])), [0.0, 0.1])
+    standing = np.array([1.0, 2.0, 0.3, 0.0])
+    for _ in range(50):
+        standing = advance(env, standing, np.array([-1.5, 0.0]), SimulatorConfig().integration_dt)
+    np.testing.assert_array_equal(standing, [1.0, 2.0, 0.3, 0.0])
     states, controls = expert_future(env, _BrakeAfter(1.05), env.initial_state(), env.initial_control(), 0.0, 30,
                                      SimulatorConfig().integration_dt)
     assert states[-1, 3] == 0.0 and np.all(states[:, 3] >= 0.0)
+    heading = states[0, 2]
+    along = (states[:, 0] - states[0, 0]) * np.cos(heading) + (states[:, 1] - states[0, 1]) * np.sin(heading)
+    assert np.all(np.diff(along) >= -1e-12)  # never backwards, braking to rest included
     stopped = np.flatnonzero(states[:-1, 3] == 0.0)
     stopped = stopped[stopped > 5]  # after the start, once the brake has stopped it
     assert stopped.size > 5 and np.all(controls[stopped, 0] == 0.0)
@@ -165,4 +170,4 @@ def test_a_brake_held_at_a_standstill_is_labelled_as_no_acceleration():
     speeds = states[0, 3] + np.concatenate([[0.0], np.cumsum(controls[:, 0] * dt)])  # v' = a, the NLP's model
     np.testing.assert_allclose(speeds, states[:, 3], atol=1e-9)
     assert RobotEnvironment(generate_robot_episode(0)).effective_control(
-        np.zeros(5), np.array([-0.5, 0.2]), np.zeros(5)).tolist() == [-0.5, 0.2]  # no settling: unchanged
+        np.zeros(5), np.array([-0.5, 0.2])).tolist() == [-0.5, 0.2]  # no settling: unchanged
