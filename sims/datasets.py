@@ -38,9 +38,9 @@ from .trackers import tracker_settings
 from .worlds import SIM_WORLDS
 
 # 2: training images stored as uint8 (no data set or image file of format 1 is reused); 3: the
-# simulator integrates, and the labels hold, the controls that take effect
-# (Environment.effective_control: a car's brake held at a standstill no longer reverses it).
-FORMAT_VERSION = 3
+# labels hold the controls that take effect (Environment.effective_control); 4: the simulator
+# integrates them too (a car's brake held at a standstill no longer reverses it).
+FORMAT_VERSION = 4
 SPLIT_FRACTIONS = (10 / 12, 1 / 12, 1 / 12)  # paper: 83.3 / 8.3 / 8.3 %, by episode
 # Fields added to DatasetSpec after FORMAT_VERSION 2, with their defaults: a field enters the cache
 # key only when it differs from its default, so the data sets cached before it stay valid.
