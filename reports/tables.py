@@ -48,6 +48,15 @@ class Interval:
     low: float | None
     high: float | None
 
+    @classmethod
+    def of(cls, summary: Mapping[str, Any] | None, scale: float = 1.0) -> "Interval | None":
+        """``mean [ci95_low, ci95_high]`` of a summary dict, scaled; None where the mean is
+        undefined, and the bounds stay undefined (None) where the interval is."""
+        if summary is None or summary.get("mean") is None:
+            return None
+        low, high = summary.get("ci95_low"), summary.get("ci95_high")
+        return cls(summary["mean"] * scale, None if low is None else low * scale, None if high is None else high * scale)
+
 
 Cell = Union[str, int, float, MeanStd, Interval, None]
 

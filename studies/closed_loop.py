@@ -15,7 +15,7 @@ from typing import Sequence
 from dcil_opt.methods import TRAINED_METHODS
 from reports import Report, bar_chart
 
-from .collect import error_lines, failure_table, group, metric_bars, worlds_section
+from .collect import error_lines, failure_table, group, metric_bars, seed_table, worlds_section
 from .episodes import ALL_METHODS, MODEL_OF, EpisodeTask, Scenario
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 from .worlds import STUDY_WORLDS, study_world
@@ -68,6 +68,10 @@ def run(run: StudyRun) -> list[str]:
     report = Report("Closed-loop performance", title_facts(result))
     for world in section:
         report.add_table(study_world(world).closed_loop_table(section[world]))
+    for world in section:
+        table = seed_table(world, section[world], STUDY)
+        if table is not None:
+            report.add_table(table)
     for world in section:
         report.add_table(failure_table(world, section[world], STUDY))
     panels = []

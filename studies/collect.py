@@ -7,10 +7,10 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from reports import Bar, MeanStd, Series, Table, method_label, method_sort_key
+from reports import Bar, Interval, MeanStd, Series, Table, method_label, method_sort_key
 
 from .episodes import EpisodeResult
-from .results import summarise_rows
+from .results import summarise_rows, summarise_seeds
 from .worlds import STUDY_WORLDS, study_world
 
 START_METRICS = ("first_step_failed", "first_step_infeasible", "recovered", "time_to_recover_s", "max_violation_m",
@@ -28,15 +28,19 @@ def group(results: Iterable[EpisodeResult], key: str = "method") -> dict[str, di
 
 def worlds_section(grouped: Mapping[str, Mapping[str, Sequence[EpisodeResult]]], before: Sequence[str] = (),
                    extra: Mapping[str, Sequence[str]] | None = None) -> dict[str, Any]:
-    """``{world: {"methods": {method: {"metrics": summaries, "episodes": rows}}}}``: the summaries
-    of ``before``, the world's own metrics (its suite's) and the study's ``extra`` ones of that world."""
+    """``{world: {"methods": {method: {"metrics": summaries, "seed_metrics": ..., "episodes": rows}}}}``:
+    the summaries of ``before``, the world's own metrics (its suite's) and the study's ``extra`` ones
+    of that world, over the episodes (``metrics``) and with the training seed as the unit
+    (``seed_metrics``, :func:`~studies.results.summarise_seeds`)."""
     section: dict[str, Any] = {}
     for world, methods in grouped.items():
         metrics = (*before, *study_world(world).metrics, *(extra or {}).get(world, ()))
         section[world] = {"methods": {}}
         for method, results in methods.items():
             rows = [r.row for r in results]
-            section[world]["methods"][method] = {"metrics": summarise_rows(rows, metrics, study_world(world).value_ranges),
+            ranges = study_world(world).value_ranges
+            section[world]["methods"][method] = {"metrics": summarise_rows(rows, metrics, ranges),
+                                                 "seed_metrics": summarise_seeds(rows, metrics, ranges),
                                                  "failures": failure_counts(rows), "episodes": rows}
     return section
 
@@ -58,6 +62,27 @@ def failure_table(world: str, section: Mapping[str, Any], study: str) -> Table:
     caption = (f"How the episodes ended, {world} world: episode counts per circumstance, over all seeds "
                "(goal; otherwise where and how the episode failed, see sims/diagnosis.py).")
     return Table(f"{study}_failures_{world}", caption, ("method", *[label.replace("_", " ") for label in labels]), rows)
+
+
+def seed_table(world: str, section: Mapping[str, Any], study: str) -> Table | None:
+    """The methods trained at 2 or more seeds as rows, the world's summary metrics with the seed as
+    the unit as columns (mean over the seeds' means and its 95 % interval); None if no method has
+    2 seeds (one seed says nothing about training noise)."""
+    columns = study_world(world).summary_columns
+    rows = []
+    for method, entry in section["methods"].items():
+        summaries = entry.get("seed_metrics", {})
+        seeds = max((summary["n"] for summary in summaries.values()), default=0)
+        if seeds >= 2:
+            rows.append((method_label(method), seeds,
+                         *[Interval.of(summaries.get(metric), scale) for _, metric, scale in columns]))
+    if not rows:
+        return None
+    caption = (f"Between training seeds, {world} world: each seed's mean over its episodes, then the mean of those "
+               "and its 95 % Student-t interval over the seeds (in the metric's range). The episodes of one model "
+               "fail together, so this, not the interval over all episodes, is a configuration's uncertainty.")
+    return Table(f"{study}_seeds_{world}", caption, ("method", "seeds", *[f"{label} [%]" if scale == 100.0 else label
+                                                                     for label, _, scale in columns]), tuple(rows))
 
 
 def metric_table(name: str, caption: str, section: Mapping[str, Any],

@@ -89,19 +89,12 @@ def paired_comparisons(section) -> dict:
     return comparisons
 
 
-def _scaled(value: float | None, scale: float) -> float | None:
-    return None if value is None else value * scale
-
-
 def difference_table(world: str, comparison) -> Table:
     rows = []
     for method, metrics in comparison.items():
         cells: list = [method_label(method)]
         for metric in _key_metrics(world):
-            d = metrics[metric]
-            scale = 100.0 if metric in RATE_METRICS else 1.0
-            cells.append(None if d["mean"] is None else
-                         Interval(d["mean"] * scale, _scaled(d["ci95_low"], scale), _scaled(d["ci95_high"], scale)))
+            cells.append(Interval.of(metrics[metric], 100.0 if metric in RATE_METRICS else 1.0))
         cells.append(metrics[_key_metrics(world)[0]]["n"])
         rows.append(tuple(cells))
     return Table(f"loss_ablation_{world}_difference",

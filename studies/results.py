@@ -13,6 +13,12 @@ intersection keeps the interval's coverage and only drops impossible values), a 
 method 10) and a paired difference of continuous values the t interval on the differences. Each
 summary names its method under ``interval``; with fewer than 2 samples it is ``"undefined"`` and
 the bounds are None (one sample says nothing about the spread).
+
+Those intervals treat every episode as an independent draw. Over several training seeds they are
+not: one model's episodes fail together, so most of the spread is between seeds and the episode
+intervals come out too narrow. :func:`summarise_seeds` takes the seed as the unit instead: each
+seed's mean over its episodes, then the Student-t interval over those means (``"student-t-over-
+seeds"``, intersected with the metric's range; a rate's range is [0, 1]), undefined below 2 seeds.
 """
 
 from __future__ import annotations
@@ -32,7 +38,7 @@ from scipy import stats
 from dcil_opt import WORLDS
 
 SCHEMA_PATH = Path(__file__).with_name("results.schema.json")
-SCHEMA_VERSION = 3  # 3: the student-t-in-range interval
+SCHEMA_VERSION = 4  # 3: the student-t-in-range interval; 4: the between-seed summaries (seed_metrics)
 PACKAGES = ("casadi", "torch", "cvxpy", "osqp", "numpy", "scipy", "matplotlib", "gymnasium")
 Kind = Literal["auto", "rate", "continuous"]
 Summary = dict[str, float | int | str | None]
@@ -186,6 +192,29 @@ def summarise_rows(rows: Sequence[Mapping[str, Any]], metrics: Sequence[str],
     of ``value_ranges`` gets its continuous interval intersected with its range."""
     return {name: summarise((row.get(name) for row in rows), value_range=value_ranges.get(name))
             for name in metrics}
+
+
+def summarise_seeds(rows: Sequence[Mapping[str, Any]], metrics: Sequence[str],
+                    value_ranges: Mapping[str, ValueRange] = {}) -> dict[str, Summary]:
+    """Each metric summarised with the training seed as the unit: the mean over each seed's
+    episodes (``row["seed"]``; a rate as a fraction), then mean, std and the Student-t interval over
+    those seed means (``n``: the seeds with a present value), intersected with the metric's range
+    (``value_ranges``; a rate's is [0, 1])."""
+    by_seed: dict[int, list[Mapping[str, Any]]] = {}
+    for row in rows:
+        by_seed.setdefault(int(row["seed"]), []).append(row)
+    summaries: dict[str, Summary] = {}
+    for name in metrics:
+        present = [row[name] for row in rows if _present(row.get(name))]
+        value_range = (0.0, 1.0) if _resolve(present, "auto") == "rate" else value_ranges.get(name)
+        means = np.array([mean for _, seed_rows in sorted(by_seed.items())
+                          if (mean := summarise(row.get(name) for row in seed_rows)["mean"]) is not None], float)
+        bounds = _t_bounds(means)
+        if bounds is not None and value_range is not None:
+            bounds = (max(bounds[0], value_range[0]), min(bounds[1], value_range[1]))
+        summaries[name] = _summary(float(means.mean()) if means.size else None, _spread(means), bounds,
+                                   int(means.size), "student-t-over-seeds")
+    return summaries
 
 
 def software_versions() -> dict[str, str]:

@@ -12,8 +12,9 @@ from hypothesis import strategies as st
 from scipy import optimize, stats
 
 from sims.metrics import recovery
-from studies.results import (newcombe_paired_interval, paired_difference, plain, summarise, wilson_interval,
-                             without_timing)
+from studies.collect import seed_table
+from studies.results import (newcombe_paired_interval, paired_difference, plain, summarise, summarise_seeds,
+                             wilson_interval, without_timing)
 from studies.worlds import STUDY_WORLDS, study_world
 
 from .conftest import STUDIES
@@ -50,6 +51,59 @@ def test_a_bounded_metric_keeps_its_interval_inside_its_range():
     assert summarise([0.0, 0.0, 3.0], value_range=(0.0, math.inf))["ci95_low"] == 0.0  # a count's lower end
     with pytest.raises(ValueError, match="outside their range"):
         summarise([50.0, 101.0], value_range=(0.0, 100.0))
+
+
+def _clustered_rows() -> list[dict]:
+    """Three seeds of 12 routes: seed 0 completes 11, seed 1 completes 1, seed 2 completes 6 (one
+    route's score missing)."""
+    rows = []
+    for seed, completed in ((0, 11), (1, 1), (2, 6)):
+        for route in range(12):
+            score = None if (seed, route) == (2, 0) else (100.0 if route < completed else 20.0)
+            rows.append({"seed": seed, "episode_id": f"route{route}", "success": route < completed,
+                         "driving_score": score})
+    return rows
+
+
+def test_the_seed_summary_takes_the_training_seed_as_the_unit():
+    rows = _clustered_rows()
+    seeds = summarise_seeds(rows, ("success", "driving_score"), {"driving_score": (0.0, 100.0)})
+    rates = np.array([11, 1, 6]) / 12
+    half = stats.t.ppf(0.975, 2) * rates.std(ddof=1) / math.sqrt(3)
+    success = seeds["success"]
+    assert success["n"] == 3 and success["interval"] == "student-t-over-seeds"
+    assert success["mean"] == pytest.approx(rates.mean()) and success["std"] == pytest.approx(rates.std(ddof=1))
+    # A rate's interval over seeds is cut to [0, 1]: three so different seeds leave it everything.
+    assert rates.mean() - half < 0 and rates.mean() + half > 1
+    assert (success["ci95_low"], success["ci95_high"]) == (0.0, 1.0)
+    close = summarise_seeds([row for row in rows if row["seed"] != 1], ("success",))["success"]
+    two = np.array([11, 6]) / 12
+    two_half = stats.t.ppf(0.975, 1) * two.std(ddof=1) / math.sqrt(2)
+    assert close["ci95_low"] == pytest.approx(max(0.0, two.mean() - two_half))
+    assert close["ci95_high"] == pytest.approx(min(1.0, two.mean() + two_half))
+    # The missing score is left out of its seed's mean, not counted as 0.
+    scores = np.array([(11 * 100 + 20) / 12, (100 + 11 * 20) / 12, (5 * 100 + 6 * 20) / 11])
+    assert seeds["driving_score"]["mean"] == pytest.approx(scores.mean())
+    # The 36 routes as independent draws give a far narrower interval than the 3 seeds do.
+    pooled = summarise([row["success"] for row in rows])
+    assert pooled["ci95_high"] - pooled["ci95_low"] < 0.5 * (success["ci95_high"] - success["ci95_low"])
+    one_seed = summarise_seeds([row for row in rows if row["seed"] == 0], ("success",))["success"]
+    assert one_seed["n"] == 1 and one_seed["interval"] == "undefined" and one_seed["ci95_low"] is None
+    assert one_seed["mean"] == pytest.approx(11 / 12)
+
+
+def test_the_seed_table_lists_the_methods_with_two_seeds_or_more():
+    rows = _clustered_rows()
+    ranges = study_world("driving").value_ranges
+    metrics = study_world("driving").metrics
+    section = {"methods": {"dcil": {"seed_metrics": summarise_seeds(rows, metrics, ranges)},
+                           "ipopt": {"seed_metrics": summarise_seeds([r for r in rows if r["seed"] == 0], metrics,
+                                                                     ranges)}}}
+    table = seed_table("driving", section, "closed_loop")
+    assert table is not None and len(table.rows) == 1 and table.rows[0][1] == 3
+    success = table.rows[0][2]
+    assert success.mean == pytest.approx(100 * 18 / 36) and (success.low, success.high) == (0.0, 100.0)
+    assert seed_table("driving", {"methods": {"ipopt": section["methods"]["ipopt"]}}, "closed_loop") is None
 
 
 def test_every_study_world_range_names_one_of_its_metrics():
@@ -178,13 +232,20 @@ def test_every_study_summarises_rates_as_booleans(smoke_runs):
     the rows (Wilson for the rates), and the loss ablation's rate differences are paired as rates."""
     for name in STUDIES:
         result = json.loads((smoke_runs[name] / "results.json").read_text())
-        for world in result["worlds"].values():
+        for world_name, world in result["worlds"].items():
             for entry in world["methods"].values():
                 for metric, summary in entry["metrics"].items():
                     values = [row.get(metric) for row in entry["episodes"]]
                     if metric in RATES:
                         assert all(isinstance(v, bool) for v in values), (name, metric)
                     assert summary == pytest.approx(summarise(values)), (name, metric)
+                if name == "runtime":
+                    continue  # its rows are timed first steps, not closed-loop episodes: no seed summaries
+                ranges = study_world(world_name).value_ranges
+                expected = summarise_seeds(entry["episodes"], list(entry["metrics"]), ranges)
+                assert set(entry["seed_metrics"]) == set(expected), name
+                for metric, summary in entry["seed_metrics"].items():
+                    assert summary == pytest.approx(expected[metric]), (name, metric)
     ablation = json.loads((smoke_runs["loss_ablation"] / "results.json").read_text())
     for world, methods in ablation["comparisons"]["squared_minus_unsquared"].items():
         for method, differences in methods.items():
