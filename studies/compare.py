@@ -1,0 +1,164 @@
+"""Two arms of ``studies.diagnose`` runs compared episode by episode and seed by seed:
+``python -m studies.compare --treatment A0.json A1.json A2.json --control B0.json B1.json B2.json``.
+
+Each file is one ``diagnose --out`` document, that is one training seed of one configuration. The
+rows of the two arms pair on (training seed, episode). Printed per arm: the world's rate (robot
+goals, driving success) per seed, pooled over the episode-seed pairs with Wilson's interval and
+over the seeds with Student t (the seed as the unit, :func:`studies.results.summarise_seeds`), the
+world's score the same way, and how the episodes ended; then the paired differences, treatment
+minus control: Newcombe's interval over the pairs for the rate, Student t for the score, and
+Student t over the per-seed differences for both. The episodes of one model fail together, so
+the intervals over seeds are the ones that rank two configurations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from dcil_opt.atomic import write_atomic
+
+from .collect import failure_counts
+from .results import Summary, paired_difference, plain, summarise, summarise_seeds
+from .runner import EXIT_USAGE, OneLineParser, UsageError
+from .worlds import study_world
+
+Rows = dict[tuple[int, str], dict[str, Any]]  # (training seed, episode id) -> row
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(prog="python -m studies.compare", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--treatment", nargs="+", type=Path, required=True, metavar="JSON",
+                        help="diagnose --out documents of the changed configuration, one per training seed")
+    parser.add_argument("--control", nargs="+", type=Path, required=True, metavar="JSON",
+                        help="diagnose --out documents of the configuration it is compared with")
+    parser.add_argument("--label", required=True,
+                        help="the rows compared: a method, or METHOD/dagger for its DAgger stage (e.g. dcil/dagger)")
+    parser.add_argument("--control-label", default=None, help="the control's rows, if another label (default: --label)")
+    parser.add_argument("--out", type=Path, default=None, help="also write the summaries as JSON here")
+    return parser
+
+
+def load_arm(paths: Sequence[Path], label: str, option: str) -> tuple[str, Rows]:
+    """The world and the rows labelled ``label`` of one arm's documents, keyed by (seed, episode);
+    a :class:`UsageError` naming the file and field where one is missing or two share a seed."""
+    world, rows, seeds = None, {}, {}
+    for path in paths:
+        try:
+            document = json.loads(path.read_text())
+            seed, name = int(document["flags"]["seed"]), str(document["flags"]["world"])
+        except (OSError, ValueError) as error:
+            raise UsageError(f"{option} {path}: not a readable diagnose document ({error})") from error
+        except (KeyError, TypeError) as error:
+            raise UsageError(f"{option} {path}: no flags.seed / flags.world (not a diagnose --out document)") from error
+        if world not in (None, name):
+            raise UsageError(f"{option} {path}: world {name!r}, the arm's other documents are {world!r}")
+        if seed in seeds:
+            raise UsageError(f"{option} {path}: training seed {seed} is also that of {seeds[seed]}")
+        labelled = document.get("rows", {}).get(label)
+        if not labelled:
+            raise UsageError(f"{option} {path}: no rows labelled {label!r}; it has {sorted(document.get('rows', {}))}")
+        world, seeds[seed] = name, path
+        rows.update({(seed, str(row["episode_id"])): dict(row, seed=seed) for row in labelled})
+    return str(world), rows
+
+
+def arm_summary(rows: Sequence[Mapping[str, Any]], world: str) -> dict[str, Any]:
+    """The arm's rate and score pooled over its episodes and over its seeds, per-seed rates and outcomes."""
+    suite = study_world(world)
+    metrics = (suite.rate, suite.score)
+    seeds = sorted({int(row["seed"]) for row in rows})
+    return {"seeds": seeds, "episodes": len(rows),
+            "rate_per_seed": [summarise(row[suite.rate] for row in rows if row["seed"] == seed)["mean"]
+                              for seed in seeds],
+            "pooled": {name: summarise((row.get(name) for row in rows), value_range=suite.value_ranges.get(name))
+                       for name in metrics},
+            "over_seeds": summarise_seeds(rows, metrics, suite.value_ranges),
+            "failures": failure_counts(rows)}
+
+
+def paired_summary(treatment: Rows, control: Rows, world: str) -> dict[str, Any]:
+    """Treatment minus control on the shared (seed, episode) pairs: over the pairs and over the seeds."""
+    suite = study_world(world)
+    keys = sorted(set(treatment) & set(control))
+    seeds = sorted({seed for seed, _ in keys})
+    result: dict[str, Any] = {"pairs": len(keys), "seeds": seeds}
+    for name in (suite.rate, suite.score):
+        per_seed = [float(np.nanmean([_number(treatment[k].get(name)) for k in keys if k[0] == seed])
+                          - np.nanmean([_number(control[k].get(name)) for k in keys if k[0] == seed])) for seed in seeds]
+        # A difference of two means lies within the metric's range's width either way.
+        lowest, highest = (0.0, 1.0) if name == suite.rate else suite.value_ranges.get(name, (-np.inf, np.inf))
+        result[name] = {"over_pairs": paired_difference([treatment[k].get(name) for k in keys],
+                                                        [control[k].get(name) for k in keys]),
+                        "per_seed": per_seed,
+                        "over_seeds": summarise(per_seed, "continuous", value_range=(lowest - highest, highest - lowest))}
+    return result
+
+
+def _number(value: Any) -> float:
+    return float("nan") if value is None else float(value)
+
+
+def _interval(summary: Summary, scale: float, digits: int, sign: str = "") -> str:
+    if summary["mean"] is None:
+        return "n/a"
+    bounds = ("n/a" if summary["ci95_low"] is None else
+              f"{scale * summary['ci95_low']:{sign}.{digits}f}, {scale * summary['ci95_high']:{sign}.{digits}f}")
+    return f"{scale * summary['mean']:{sign}.{digits}f} [{bounds}]"
+
+
+def report_lines(name: str, summary: Mapping[str, Any], world: str) -> list[str]:
+    suite = study_world(world)
+    per_seed = ", ".join(f"{100 * rate:.0f}" for rate in summary["rate_per_seed"])
+    lines = [f"{name}: {summary['episodes']} episodes of seeds {summary['seeds']}; {suite.rate} per seed [%]: {per_seed}"]
+    for metric, scale, digits in ((suite.rate, 100.0, 0), (suite.score, 1.0, 1)):
+        lines.append(f"  {metric}: {_interval(summary['pooled'][metric], scale, digits)} over the episodes "
+                     f"({summary['pooled'][metric]['interval']}), {_interval(summary['over_seeds'][metric], scale, digits)}"
+                     f" over the seeds")
+    lines.append(f"  ended: {summary['failures']}")
+    return lines
+
+
+def difference_lines(summary: Mapping[str, Any], world: str) -> list[str]:
+    suite = study_world(world)
+    lines = [f"treatment - control, paired on {summary['pairs']} episodes of seeds {summary['seeds']}:"]
+    for metric, scale, digits in ((suite.rate, 100.0, 0), (suite.score, 1.0, 1)):
+        entry = summary[metric]
+        per_seed = ", ".join(f"{scale * d:+.{digits}f}" for d in entry["per_seed"])
+        lines.append(f"  {metric}: {_interval(entry['over_pairs'], scale, digits, '+')} over the pairs "
+                     f"({entry['over_pairs']['interval']}); per seed {per_seed}: "
+                     f"{_interval(entry['over_seeds'], scale, digits, '+')} over the seeds ({entry['over_seeds']['interval']})")
+    return lines
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        world, treatment = load_arm(args.treatment, args.label, "--treatment")
+        control_world, control = load_arm(args.control, args.control_label or args.label, "--control")
+        if control_world != world:
+            raise UsageError(f"--control: world {control_world!r}, the treatment's is {world!r}")
+        if not set(treatment) & set(control):
+            raise UsageError("--treatment and --control share no (training seed, episode) pair")
+    except UsageError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_USAGE
+    document = {"world": world, "treatment": arm_summary(list(treatment.values()), world),
+                "control": arm_summary(list(control.values()), world),
+                "difference": paired_summary(treatment, control, world)}
+    for line in (*report_lines("treatment", document["treatment"], world),
+                 *report_lines("control", document["control"], world),
+                 *difference_lines(document["difference"], world)):
+        print(line)
+    if args.out is not None:
+        write_atomic(args.out, json.dumps(plain(document), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
