@@ -101,6 +101,8 @@ class DatasetSpec:
             content["world"] = extras
         if self.on_policy is not None:  # the learner's closed loop runs through the world's tracker
             content["tracker"] = tracker_settings(SIM_WORLDS[self.world].tracker())
+            if not self.on_policy.drop_repeats:  # added after format 4: the sets cached before keep their keys
+                del fields["on_policy"]["drop_repeats"]
         text = json.dumps(content, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 
@@ -148,14 +150,16 @@ def _episode(spec: DatasetSpec, i: int,
 
 
 def _rollout_samples(env: Environment, expert: PerturbedExpert | LearnerInTheLoop, keep_every: int = 1,
-                     label_tail: bool = False) -> dict[str, np.ndarray] | None:
+                     label_tail: bool = False, drop_repeats: bool = False) -> dict[str, np.ndarray] | None:
     """The samples of one episode (every ``keep_every``-th step), or None if it failed and its
     driver keeps only successful ones (an expert's).
 
     A sample's label is the expert's next H planner steps. The executed episode holds them only up
     to H·dt before its end; with ``label_tail`` the last steps are labelled too, by the clean
     expert's roll-out continued past the end (otherwise a learner never sees the final approach).
-    A learner's episode is labelled by the clean expert's roll-outs alone, at every step.
+    A learner's episode is labelled by the clean expert's roll-outs alone, at every step; with
+    ``drop_repeats`` a sample equal to the previous one kept (a learner stuck in an unchanged
+    scene) is left out.
     """
     recorder = _Recorder(expert)
     config = SimulatorConfig()
@@ -173,6 +177,8 @@ def _rollout_samples(env: Environment, expert: PerturbedExpert | LearnerInTheLoo
     complete = len(record.steps) + 1 - world.horizon * stride  # steps whose executed future is complete
     whole = label_tail or expert.keeps_failed_episodes
     kept = np.arange(0, len(record.steps) if whole else complete, keep_every)
+    if drop_repeats:
+        kept = _without_repeats(kept, recorder.parameters, recorder.measurements)
     if kept.size == 0:
         return None
     offsets = stride * np.arange(world.horizon + 1)
@@ -193,6 +199,21 @@ def _rollout_samples(env: Environment, expert: PerturbedExpert | LearnerInTheLoo
         "arclength": np.array(recorder.scene)[kept],
         "time_s": kept * env.sim_dt,
     }
+
+
+# Two samples whose p and measurement differ by less than this (m, rad, m/s, ...) are the same sample.
+REPEAT_TOLERANCE = 1e-6
+
+
+def _without_repeats(kept: np.ndarray, parameters: Sequence[np.ndarray], measurements: Sequence[np.ndarray]) -> np.ndarray:
+    """The steps of ``kept`` whose p or measurement differs from the previous step kept."""
+    distinct: list[int] = []
+    for i in kept:
+        j = distinct[-1] if distinct else None
+        if j is None or not (np.allclose(parameters[i], parameters[j], rtol=0.0, atol=REPEAT_TOLERANCE)
+                             and np.allclose(measurements[i], measurements[j], rtol=0.0, atol=REPEAT_TOLERANCE)):
+            distinct.append(int(i))
+    return np.array(distinct, dtype=int)
 
 
 class Dataset:
@@ -312,7 +333,8 @@ def episode_samples(spec: DatasetSpec, i: int, learner: LearnerFactory | None = 
     reach the goal; a learner's are kept whatever its outcome) and the world's scene arrays of it
     (kept either way). ``learner`` builds the driver of an on-policy episode."""
     env, expert = _episode(spec, i, learner)
-    samples = _rollout_samples(env, expert, spec.sample_every, spec.label_tail)
+    drop_repeats = i >= spec.n_episodes and spec.on_policy is not None and spec.on_policy.drop_repeats
+    samples = _rollout_samples(env, expert, spec.sample_every, spec.label_tail, drop_repeats)
     return samples, SIM_WORLDS[spec.world].episode_scene(env)
 
 

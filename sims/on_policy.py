@@ -37,6 +37,9 @@ class OnPolicyEpisodes:
     model_key: str
     n_episodes: int
     expert_share: float = 0.0  # β: probability that a step executes the expert's control
+    # A learner that stands still in an unchanged scene yields the same sample (p, measurement)
+    # at every sampled step, dozens of times while it is stuck: with drop_repeats it is kept once.
+    drop_repeats: bool = False
 
     def __post_init__(self) -> None:
         if not (isinstance(self.method, str) and self.method):
@@ -47,6 +50,8 @@ class OnPolicyEpisodes:
             raise ValueError(f"OnPolicyEpisodes.n_episodes must be an integer >= 1, got {self.n_episodes!r}")
         if not (np.isfinite(self.expert_share) and 0.0 <= self.expert_share < 1.0):
             raise ValueError(f"OnPolicyEpisodes.expert_share must be in [0, 1), got {self.expert_share!r}")
+        if not isinstance(self.drop_repeats, bool):
+            raise ValueError(f"OnPolicyEpisodes.drop_repeats must be a bool, got {self.drop_repeats!r}")
 
 
 class LearnerInTheLoop:

@@ -78,6 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "(one of --methods; default: each method drives its own)")
     parser.add_argument("--dagger-expert-share", type=float, default=None, metavar="BETA",
                         help="the DAgger stage's probability that a step executes the expert's control (default 0)")
+    parser.add_argument("--dagger-drop-repeats", choices=("on", "off"), default=None,
+                        help="the DAgger stage keeps a stuck learner's repeated sample (same p and measurement as "
+                             "the previous one) once (default: the profile's)")
     parser.add_argument("--epochs", type=int, help="training epochs (default: the profile's)")
     parser.add_argument("--scenarios", type=int, default=12, help="closed-loop episodes / routes (default 12)")
     parser.add_argument("--eval-route-length", type=float, default=200.0, help="driving: test route length in m")
@@ -119,6 +122,10 @@ def setup_of(args: argparse.Namespace, method: str) -> TrainingSetup:
         if dagger is None:
             raise UsageError("--dagger-expert-share: there is no DAgger stage (--dagger 0, or none in the profile)")
         dagger = dataclasses.replace(dagger, expert_share=args.dagger_expert_share)
+    if args.dagger_drop_repeats is not None:
+        if dagger is None:
+            raise UsageError("--dagger-drop-repeats: there is no DAgger stage (--dagger 0, or none in the profile)")
+        dagger = dataclasses.replace(dagger, drop_repeats=args.dagger_drop_repeats == "on")
     if args.dagger_driver is not None and dagger is None:
         raise UsageError("--dagger-driver: there is no DAgger stage (--dagger 0, or none in the profile)")
     return TrainingSetup(dataclasses.replace(base.dataset, **data), dataclasses.replace(base.training, **training),

@@ -23,6 +23,7 @@ class DaggerStage:
 
     episodes: int
     expert_share: float = 0.0  # β: probability that a step of those episodes executes the expert's control
+    drop_repeats: bool = False  # keep a stuck learner's repeated sample once (sims.on_policy.OnPolicyEpisodes)
 
     def __post_init__(self) -> None:
         # Checked here too, not only by OnPolicyEpisodes: a dry run never builds that.
@@ -30,6 +31,8 @@ class DaggerStage:
             raise ValueError(f"DaggerStage.episodes must be an integer >= 1, got {self.episodes!r}")
         if not 0.0 <= self.expert_share < 1.0:
             raise ValueError(f"DaggerStage.expert_share must be in [0, 1), got {self.expert_share!r}")
+        if not isinstance(self.drop_repeats, bool):
+            raise ValueError(f"DaggerStage.drop_repeats must be a bool, got {self.drop_repeats!r}")
 
 
 @dataclass(frozen=True)
@@ -52,7 +55,7 @@ class TrainingSetup:
         if self.dagger is None:
             raise ValueError("TrainingSetup.dagger: this setup has no DAgger stage")
         on_policy = OnPolicyEpisodes(driver or self.training.method, first_model_key, self.dagger.episodes,
-                                     self.dagger.expert_share)
+                                     self.dagger.expert_share, self.dagger.drop_repeats)
         return TrainingSetup(replace(self.dataset, on_policy=on_policy), self.training)
 
 

@@ -19,6 +19,18 @@ SPEED = 1.0  # m/s: it hits an obstacle or the arena's edge within seconds
 ON_POLICY = OnPolicyEpisodes("sl", "0123456789abcdef0123", n_episodes=2)
 
 
+class Stander:
+    """A learner that is known to get stuck: it brakes to a standstill and stays there."""
+
+    name = "stander"
+
+    def reset(self, env) -> None:
+        pass
+
+    def act(self, env, state, previous_control, time_s) -> Decision:
+        return Decision(np.zeros(2))
+
+
 class Creeper:
     """A learner that is known to fail: it drives straight ahead, whatever it sees."""
 
@@ -81,6 +93,27 @@ def test_a_failing_learner_keeps_its_states_with_expert_labels(tmp_path):
     assert not np.allclose(controls[:, 0], [SPEED, 0.0])  # and is the expert's, not the creeper's
 
 
+def test_a_stuck_learners_repeated_sample_is_kept_once():
+    """The stander stops within a few steps and then yields the same p and measurement at every
+    sampled step until the time limit; with drop_repeats each such run of samples is kept once."""
+    spec = DatasetSpec("robot", n_episodes=1, seed=2, sample_every=30, on_policy=ON_POLICY)
+    every, _ = episode_samples(spec, 1, learner=lambda episodes: Stander())
+    dropping = dataclasses.replace(spec, on_policy=dataclasses.replace(ON_POLICY, drop_repeats=True))
+    distinct, _ = episode_samples(dropping, 1, learner=lambda episodes: Stander())
+    assert every is not None and distinct is not None
+    repeats = [np.allclose(a, b, rtol=0, atol=1e-6) and np.allclose(c, d, rtol=0, atol=1e-6)
+               for a, b, c, d in zip(every["parameters"][1:], every["parameters"][:-1],
+                                     every["measurements"][1:], every["measurements"][:-1])]
+    assert sum(repeats) >= 5  # stuck until the episode ends
+    assert len(distinct["parameters"]) == len(every["parameters"]) - sum(repeats)
+    kept = [0] + [i + 1 for i, repeat in enumerate(repeats) if not repeat]
+    for name in ("parameters", "measurements", "targets", "time_s"):
+        np.testing.assert_array_equal(distinct[name], every[name][kept])  # the same samples, less the repeats
+    # A moving learner repeats nothing: the creeper's samples are all kept.
+    creeping = [episode_samples(s, 1, learner=lambda episodes: Creeper())[0] for s in (spec, dropping)]
+    np.testing.assert_array_equal(creeping[0]["parameters"], creeping[1]["parameters"])
+
+
 def test_a_data_set_with_on_policy_episodes_holds_both(tmp_path):
     spec = DatasetSpec("robot", n_episodes=3, seed=1, sample_every=30, on_policy=ON_POLICY)
     splits = build_dataset(spec, tmp_path, learner=lambda episodes: Creeper())
@@ -98,8 +131,12 @@ def test_on_policy_episodes_are_keyed_only_when_set_and_checked():
     other_model = dataclasses.replace(ON_POLICY, model_key="ffffffffffffffffffff")
     assert len({plain.key(), keyed, DatasetSpec("driving", n_episodes=2, on_policy=other_model).key()}) == 3
     assert DatasetSpec("driving", n_episodes=2, on_policy=ON_POLICY).total_episodes == 4
+    # drop_repeats came after format 4: off, it leaves the key of a set cached before it as it was.
+    assert keyed == "cddfb285a350181c1c29"  # its key before the field existed
+    dropping = DatasetSpec("driving", n_episodes=2, on_policy=dataclasses.replace(ON_POLICY, drop_repeats=True))
+    assert dropping.key() != keyed
     for field, value in (("n_episodes", 0), ("expert_share", 1.0), ("expert_share", -0.1), ("model_key", ""),
-                         ("method", "")):
+                         ("method", ""), ("drop_repeats", 1)):
         with pytest.raises(ValueError, match=f"OnPolicyEpisodes.{field}"):
             dataclasses.replace(ON_POLICY, **{field: value})
 

@@ -36,7 +36,10 @@ def test_the_dagger_stage_drives_on_the_first_stages_model():
     assert (shared.method, shared.model_key) == ("il", "def456")
     with pytest.raises(ValueError, match="no DAgger stage"):
         setup.first_stage.dagger_stage("abc123")
-    for bad in ({"episodes": 0}, {"episodes": 1, "expert_share": 1.0}):
+    assert setup.dagger_stage("abc123").dataset.on_policy.drop_repeats is False
+    dropping = dataclasses.replace(setup, dagger=DaggerStage(2, drop_repeats=True)).dagger_stage("abc123")
+    assert dropping.dataset.on_policy.drop_repeats is True
+    for bad in ({"episodes": 0}, {"episodes": 1, "expert_share": 1.0}, {"episodes": 1, "drop_repeats": "yes"}):
         with pytest.raises(ValueError, match="DaggerStage"):
             DaggerStage(**bad)
 

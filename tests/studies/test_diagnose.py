@@ -39,6 +39,8 @@ def test_each_flag_changes_its_field_only():
     assert base.dagger == DaggerStage(60)  # the driving default's
     assert _setup("--dagger", "0").dagger is None and _setup("--dagger", "30").dagger == DaggerStage(30)
     assert _setup("--dagger-expert-share", "0.2").dagger == DaggerStage(60, expert_share=0.2)
+    assert _setup("--dagger-drop-repeats", "on").dagger == DaggerStage(60, drop_repeats=True)
+    assert _setup("--dagger-drop-repeats", "off").dagger == DaggerStage(60)
 
 
 def test_scenarios_are_test_town_routes():
@@ -56,6 +58,8 @@ def test_scenarios_are_test_town_routes():
                                          # the robot's default profile has no DAgger stage to give a share
                                          (["--world", "robot", "--dagger-expert-share", "0.5"],
                                           "--dagger-expert-share"),
+                                         (["--world", "robot", "--dagger-drop-repeats", "on"],
+                                          "--dagger-drop-repeats"),
                                          (["--world", "driving", "--methods", "dcil", "--dagger-driver", "sl"],
                                           "--dagger-driver"),
                                          (["--world", "robot", "--methods", "sl", "--dagger-driver", "sl"],
