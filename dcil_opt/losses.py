@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -14,7 +15,7 @@ NORMS = ("unsquared", "squared")
 
 @dataclass(frozen=True)
 class SoftLossConfig:
-    """L = d + lambda_g ||ReLU(alpha g)|| + lambda_h ||h|| (+ lambda_u ||u - u_GT||^2).
+    """L = d + lambda_g ||ReLU(alpha g)|| + lambda_h ||h|| (+ lambda_u sum_j w_j ||u_j - u_GT,j||^2).
 
     ``norm="unsquared"`` (default) is DC3's official code and the paper; ``"squared"`` squares the
     two norms (the ablation). ``lambda_u`` weighs the regulariser on the controls: the squared
@@ -26,6 +27,11 @@ class SoftLossConfig:
     lambda_h: float = 0.5
     lambda_u: float = 0.0
     norm: str = "unsquared"
+    # One weight per control channel on its squared error in the lambda_u term (None: all 1). In
+    # SI units one std of the driving labels' steering (0.09 rad) costs 1/246 of one std of their
+    # acceleration (1.4 m/s^2), so a steering the positions do not pin down (at a standstill) is
+    # almost free; weights of 1/std^2 (relative) count both in units of their spread.
+    control_weights: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.norm not in NORMS:
@@ -33,6 +39,12 @@ class SoftLossConfig:
         for name in ("lambda_g", "lambda_h", "lambda_u"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"SoftLossConfig.{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.control_weights is not None:
+            weights = tuple(float(w) for w in self.control_weights)  # JSON gives lists
+            if not weights or not all(math.isfinite(w) and w > 0 for w in weights):
+                raise ValueError(f"SoftLossConfig.control_weights must be > 0, one per control, got "
+                                 f"{self.control_weights!r}")
+            object.__setattr__(self, "control_weights", weights)
 
 
 def label_distance(nlp: TrajectoryNLP, y_hat: torch.Tensor, y_true: torch.Tensor) -> torch.Tensor:
@@ -77,7 +89,13 @@ def soft_loss(nlp: TrajectoryNLP, y_hat: torch.Tensor, y_true: torch.Tensor, p: 
         h_term = torch.sqrt(torch.sum(residual**2, dim=-1) + 1e-12)
     _, controls_hat = nlp.variables.split(y_hat)
     _, controls_true = nlp.variables.split(y_true)
-    u_term = torch.sum((controls_hat - controls_true) ** 2, dim=(-2, -1))
+    squared = (controls_hat - controls_true) ** 2
+    if config.control_weights is not None:
+        if len(config.control_weights) != squared.shape[-1]:
+            raise ValueError(f"SoftLossConfig.control_weights has {len(config.control_weights)} entries; the NLP has "
+                             f"{squared.shape[-1]} controls {list(nlp.dynamics.control_names)}")
+        squared = squared * torch.as_tensor(config.control_weights, dtype=squared.dtype, device=squared.device)
+    u_term = torch.sum(squared, dim=(-2, -1))
     loss = distance + config.lambda_g * g_term + config.lambda_h * h_term + config.lambda_u * u_term
     terms = {"distance": distance.mean(), "inequality": g_term.mean(), "equality": h_term.mean(),
              "controls": u_term.mean()}

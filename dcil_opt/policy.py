@@ -62,7 +62,7 @@ class PolicyConfig:
         SL and DCIL the soft loss."""
         if self.method in SOFT_LOSS_METHODS:
             return self.loss
-        return SoftLossConfig(lambda_g=0.0, lambda_h=0.0, lambda_u=self.loss.lambda_u, norm=self.loss.norm)
+        return replace(self.loss, lambda_g=0.0, lambda_h=0.0)
 
 
 def regresses_states(method: str) -> bool:

@@ -81,6 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--dagger-drop-repeats", choices=("on", "off"), default=None,
                         help="the DAgger stage keeps a stuck learner's repeated sample (same p and measurement as "
                              "the previous one) once (default: the profile's)")
+    parser.add_argument("--control-weights", type=lambda text: tuple(float(w) for w in text.split(",")),
+                        default=None, metavar="W1,W2",
+                        help="weights of each control's squared error in the loss' lambda_u term (default: all 1)")
     parser.add_argument("--epochs", type=int, help="training epochs (default: the profile's)")
     parser.add_argument("--scenarios", type=int, default=12, help="closed-loop episodes / routes (default 12)")
     parser.add_argument("--eval-route-length", type=float, default=200.0, help="driving: test route length in m")
@@ -111,6 +114,8 @@ def setup_of(args: argparse.Namespace, method: str) -> TrainingSetup:
     training: dict[str, Any] = {}
     if args.epochs is not None:
         training["epochs"] = args.epochs
+    if args.control_weights is not None:
+        training["loss"] = dataclasses.replace(base.training.loss, control_weights=args.control_weights)
     if args.parameter_features is not None:
         training["parameter_features"] = args.parameter_features == "on"
     if args.measurement_inputs != "profile":

@@ -117,6 +117,27 @@ def test_soft_loss_norms():
         SoftLossConfig(norm="cubed")
 
 
+def test_the_control_term_weighs_each_control_channel():
+    nlp, p, controls = driving_batch()
+    p_t, alpha = torch.tensor(p), torch.tensor(alpha_vector(nlp))
+    x0 = p_t[:, nlp.parameters.slice("initial_state")]
+    y = complete(nlp, x0, torch.tensor(controls))
+    # The same states, other controls: only the lambda_u term sees them (a 0.1 m/s^2, 0.01 rad offset).
+    states, u = nlp.variables.split(y)
+    other = nlp.variables.join(states, u + torch.tensor([0.1, 0.01]), TORCH)
+    terms = {weights: soft_loss(nlp, other, y, p_t, alpha, SoftLossConfig(0.0, 0.0, 1.0, control_weights=weights))[1]
+             for weights in (None, (1.0, 1.0), (1.0, 250.0), (0.5, 1e-9))}
+    per_step = {None: 0.01 + 1e-4, (1.0, 1.0): 0.01 + 1e-4, (1.0, 250.0): 0.01 + 250 * 1e-4, (0.5, 1e-9): 0.005}
+    for weights, expected in per_step.items():
+        assert float(terms[weights]["controls"]) == pytest.approx(nlp.horizon * expected, rel=1e-6, abs=1e-12), weights
+    for bad in ((), (1.0, -1.0), (1.0, float("nan"))):
+        with pytest.raises(ValueError, match="control_weights"):
+            SoftLossConfig(control_weights=bad)
+    with pytest.raises(ValueError, match="control_weights has 3 entries"):
+        soft_loss(nlp, other, y, p_t, alpha, SoftLossConfig(control_weights=(1.0, 1.0, 1.0)))
+    assert SoftLossConfig(control_weights=[1, 2]).control_weights == (1.0, 2.0)  # as read back from JSON
+
+
 def test_displacement_errors_of_a_shifted_plan():
     # Every planned position 3 m east and 4 m north of the expert's: ADE = FDE = 5 m; a plan that
     # drifts linearly to 5 m at k = H has FDE 5 m and ADE the mean of the ramp.

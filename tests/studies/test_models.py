@@ -103,3 +103,15 @@ def test_a_methods_training_revision_keys_its_models_and_only_its_own(monkeypatc
     monkeypatch.setitem(methods.METHODS, "sl", dataclasses.replace(methods.METHODS["sl"], training_revision=1))
     after = {m: model_key(s.dataset.key(), s.training) for m, s in setups.items()}
     assert after["sl"] != before["sl"] and after["il"] == before["il"] and after["dcil"] == before["dcil"]
+
+
+def test_the_control_weights_key_a_model_only_when_set():
+    import dataclasses
+
+    from studies.profiles import training_setup
+
+    setup = training_setup("driving", "dcil", "default", 0)
+    # The default's seed-0 DCIL key from before the field existed (its cached models stay valid).
+    assert models.model_key(setup.dataset.key(), setup.training) == "497d7218c491851bfd3a"
+    weighted = dataclasses.replace(setup.training, loss=dataclasses.replace(setup.training.loss, control_weights=(1, 250)))
+    assert models.model_key(setup.dataset.key(), weighted) != "497d7218c491851bfd3a"
