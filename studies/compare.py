@@ -26,7 +26,7 @@ from dcil_opt.atomic import write_atomic
 from .collect import failure_counts
 from .results import Summary, paired_difference, plain, summarise, summarise_seeds
 from .runner import EXIT_USAGE, OneLineParser, UsageError
-from .worlds import study_world
+from .worlds import STUDY_WORLDS, study_world
 
 Rows = dict[tuple[int, str], dict[str, Any]]  # (training seed, episode id) -> row
 
@@ -56,6 +56,8 @@ def load_arm(paths: Sequence[Path], label: str, option: str) -> tuple[str, Rows]
             raise UsageError(f"{option} {path}: not a readable diagnose document ({error})") from error
         except (KeyError, TypeError) as error:
             raise UsageError(f"{option} {path}: no flags.seed / flags.world (not a diagnose --out document)") from error
+        if name not in STUDY_WORLDS:
+            raise UsageError(f"{option} {path}: flags.world {name!r} is not one of {', '.join(STUDY_WORLDS)}")
         if world not in (None, name):
             raise UsageError(f"{option} {path}: world {name!r}, the arm's other documents are {world!r}")
         if seed in seeds:

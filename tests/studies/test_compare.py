@@ -71,6 +71,7 @@ def test_only_shared_pairs_are_compared(tmp_path):
     ("two documents of one seed", "training seed 0 is also that of"),
     ("not json", "not a readable diagnose document"),
     ("no flags", "no flags.seed"),
+    ("unknown world", "flags.world 'moon'"),
 ])
 def test_bad_input_names_the_file_and_field(tmp_path, capsys, case, message):
     treatment, control = _arms(tmp_path)
@@ -81,6 +82,8 @@ def test_bad_input_names_the_file_and_field(tmp_path, capsys, case, message):
         treatment = [treatment[0], treatment[0]]
     elif case == "not json":
         (tmp_path / "t0.json").write_text("{")
+    elif case == "unknown world":
+        (tmp_path / "t0.json").write_text(json.dumps({"flags": {"world": "moon", "seed": 0}, "rows": {}}))
     elif case == "no flags":
         (tmp_path / "t0.json").write_text(json.dumps({"rows": {}}))
     assert compare.main(["--treatment", *treatment, "--control", *control, "--label", label]) == 2
