@@ -17,7 +17,7 @@ import copy
 import hashlib
 import json
 import zipfile
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import lru_cache, partial
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -44,7 +44,7 @@ FORMAT_VERSION = 4
 SPLIT_FRACTIONS = (10 / 12, 1 / 12, 1 / 12)  # paper: 83.3 / 8.3 / 8.3 %, by episode
 # Fields added to DatasetSpec after FORMAT_VERSION 2, with their defaults: a field enters the cache
 # key only when it differs from its default, so the data sets cached before it stay valid.
-_KEYED_WHEN_SET: dict[str, Any] = {"start_spread": (0.0, 0.0), "on_policy": None}
+_KEYED_WHEN_SET: dict[str, Any] = {"start_spread": (0.0, 0.0), "on_policy": None, "previous_rounds": ()}
 # Builds the learner of a data set's on-policy episodes (the studies load it from their cache).
 LearnerFactory = Callable[[OnPolicyEpisodes], Controller]
 
@@ -73,20 +73,53 @@ class DatasetSpec:
     start_spread: tuple[float, float] = (0.0, 0.0)
     # DAgger: episodes driven by a trained model, after the n_episodes expert ones (sims.on_policy).
     on_policy: OnPolicyEpisodes | None = None
+    # DAgger's earlier rounds, in order: their episodes come after the expert's and before
+    # on_policy's (each round aggregates every earlier round's data with its own).
+    previous_rounds: tuple[OnPolicyEpisodes, ...] = ()
 
     def __post_init__(self) -> None:
         if self.world not in SIM_WORLDS:
             raise ValueError(f"DatasetSpec.world must be one of {', '.join(map(repr, SIM_WORLDS))}, got {self.world!r}")
         SIM_WORLDS[self.world].check_dataset_spec(self)
+        object.__setattr__(self, "previous_rounds", tuple(self.previous_rounds))
+        if self.previous_rounds and self.on_policy is None:
+            raise ValueError("DatasetSpec.previous_rounds: earlier DAgger rounds need on_policy, the newest round")
+        if not all(isinstance(r, OnPolicyEpisodes) for r in self.previous_rounds):
+            raise ValueError(f"DatasetSpec.previous_rounds must hold OnPolicyEpisodes, got {self.previous_rounds!r}")
         for name, minimum in (("n_episodes", 1), ("sample_every", 1), ("n_towns", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
                 raise ValueError(f"DatasetSpec.{name} must be an integer >= {minimum}, got {value!r}")
 
     @property
+    def rounds(self) -> tuple[OnPolicyEpisodes, ...]:
+        """The on-policy rounds, oldest first (the last is ``on_policy``); empty without DAgger."""
+        return self.previous_rounds + ((self.on_policy,) if self.on_policy is not None else ())
+
+    @property
     def total_episodes(self) -> int:
         """The expert episodes and the on-policy ones after them."""
-        return self.n_episodes + (self.on_policy.n_episodes if self.on_policy is not None else 0)
+        return self.n_episodes + sum(r.n_episodes for r in self.rounds)
+
+    def round_of(self, episode: int) -> OnPolicyEpisodes | None:
+        """The on-policy round episode ``episode`` belongs to; None for an expert episode."""
+        end = self.n_episodes
+        if episode < end:
+            return None
+        for round_ in self.rounds:
+            end += round_.n_episodes
+            if episode < end:
+                return round_
+        raise ValueError(f"DatasetSpec: episode {episode} is past the data set's {self.total_episodes} episodes")
+
+    @property
+    def predecessor(self) -> DatasetSpec | None:
+        """The data set without the newest on-policy round (None without one): its episodes are
+        this one's first, the same by seed, so a cached predecessor is extended, not rebuilt."""
+        if self.on_policy is None:
+            return None
+        earlier = self.previous_rounds
+        return replace(self, on_policy=earlier[-1] if earlier else None, previous_rounds=earlier[:-1])
 
     @property
     def raster_spec(self) -> RasterSpec:
@@ -101,8 +134,9 @@ class DatasetSpec:
             content["world"] = extras
         if self.on_policy is not None:  # the learner's closed loop runs through the world's tracker
             content["tracker"] = tracker_settings(SIM_WORLDS[self.world].tracker())
-            if not self.on_policy.drop_repeats:  # added after format 4: the sets cached before keep their keys
-                del fields["on_policy"]["drop_repeats"]
+            for round_, plain in zip(self.rounds, [*fields.get("previous_rounds", ()), fields["on_policy"]]):
+                if not round_.drop_repeats:  # added after format 4: the sets cached before keep their keys
+                    del plain["drop_repeats"]
         text = json.dumps(content, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 
@@ -141,12 +175,12 @@ def _episode(spec: DatasetSpec, i: int,
     suite = SIM_WORLDS[spec.world]
     env, expert = suite.data_episode(spec, i)
     seed = spec.seed * 15_485_863 + i
-    if i < spec.n_episodes:
+    round_ = spec.round_of(i)
+    if round_ is None:
         return env, PerturbedExpert(expert, spec.perturbation, seed=seed)
-    if spec.on_policy is None or learner is None:
+    if learner is None:
         raise ValueError(f"DatasetSpec.on_policy: episode {i} is on-policy; building it needs the learner's factory")
-    return env, LearnerInTheLoop(suite.label_expert(spec, i), learner(spec.on_policy), spec.on_policy.expert_share,
-                                 seed)
+    return env, LearnerInTheLoop(suite.label_expert(spec, i), learner(round_), round_.expert_share, seed)
 
 
 def _rollout_samples(env: Environment, expert: PerturbedExpert | LearnerInTheLoop, keep_every: int = 1,
@@ -298,13 +332,8 @@ def build_dataset(spec: DatasetSpec, cache_dir: str | Path, progress: Callable[[
     executor, in parallel); None runs them here one after another, reporting ``progress``. Every
     episode is seeded from the spec and its index alone, so the data set is the same either way.
     ``learner`` (picklable) builds the driver of the spec's on-policy episodes, if it has any."""
-    cache_dir = Path(cache_dir)
     key = spec.key()
-    arrays = _load_verified(cache_dir, key, spec.world)
-    hit = arrays is not None
-    if arrays is None:
-        arrays = _build_arrays(spec, progress, map_episodes, learner)
-        _store(cache_dir, key, arrays)
+    arrays, hit = _arrays(spec, Path(cache_dir), progress, map_episodes, learner)
     if arrays["parameters"].shape[0] == 0:
         raise ValueError(f"data set {key}: no expert episode reached its goal; nothing to learn from")
     train, validation, test = split_episodes(arrays["episode"], spec.seed)
@@ -333,34 +362,64 @@ def episode_samples(spec: DatasetSpec, i: int, learner: LearnerFactory | None = 
     reach the goal; a learner's are kept whatever its outcome) and the world's scene arrays of it
     (kept either way). ``learner`` builds the driver of an on-policy episode."""
     env, expert = _episode(spec, i, learner)
-    drop_repeats = i >= spec.n_episodes and spec.on_policy is not None and spec.on_policy.drop_repeats
+    round_ = spec.round_of(i)
+    drop_repeats = round_ is not None and round_.drop_repeats
     samples = _rollout_samples(env, expert, spec.sample_every, spec.label_tail, drop_repeats)
     return samples, SIM_WORLDS[spec.world].episode_scene(env)
 
 
-def _build_arrays(spec: DatasetSpec, progress, map_episodes: EpisodeMap | None,
-                  learner: LearnerFactory | None) -> dict[str, np.ndarray]:
+def _arrays(spec: DatasetSpec, cache_dir: Path, progress, map_episodes: EpisodeMap | None,
+            learner: LearnerFactory | None) -> tuple[dict[str, np.ndarray], bool]:
+    """The data set's arrays from the cache (and True), or built and stored (False). A data set
+    with an on-policy round extends its predecessor's arrays (loaded, or built and stored first)
+    by that round's episodes alone: every earlier episode is the same by its seed, and the
+    roll-outs are what costs."""
+    arrays = _load_verified(cache_dir, spec.key(), spec.world)
+    if arrays is not None:
+        return arrays, True
+    base = None
+    if spec.predecessor is not None:
+        base, _ = _arrays(spec.predecessor, cache_dir, progress, map_episodes, learner)
+        if base["parameters"].shape[0] == 0:  # no sample before this round: nothing to extend
+            base = None
+    arrays = _build_arrays(spec, progress, map_episodes, learner, base)
+    _store(cache_dir, spec.key(), arrays)
+    return arrays, False
+
+
+def _build_arrays(spec: DatasetSpec, progress, map_episodes: EpisodeMap | None, learner: LearnerFactory | None,
+                  base: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    """Roll out the data set's episodes, or with ``base`` (its predecessor's arrays) only those
+    of its newest round, and assemble the arrays."""
+    first = 0 if base is None else spec.total_episodes - spec.on_policy.n_episodes
+    episodes = list(range(first, spec.total_episodes))
     run = partial(episode_samples, spec, learner=learner)  # picklable, for executors
     if map_episodes is not None:
-        results = map_episodes(run, list(range(spec.total_episodes)))
+        results = map_episodes(run, episodes)
     else:
         results = []
-        for i in range(spec.total_episodes):
+        for i in episodes:
             results.append(run(i))
             if progress is not None:
-                progress(i + 1, spec.total_episodes)
-    chunks = []
-    for i, (chunk, _) in enumerate(results):
+                progress(len(results), len(episodes))
+    scenes = SIM_WORLDS[spec.world].scene_arrays
+    chunks, parts = [], {name: [scene[name] for _, scene in results] for name in scenes}
+    if base is not None:
+        chunks.append({name: value for name, value in base.items()
+                       if name not in scenes and name not in {offsets for offsets, _ in scenes.values()}})
+        for name, (offsets_name, _) in scenes.items():
+            offsets = base[offsets_name]
+            parts[name][:0] = [base[name][offsets[k]:offsets[k + 1]] for k in range(len(offsets) - 1)]
+    for i, (chunk, _) in zip(episodes, results):
         if chunk is not None:
             chunk["episode"] = np.full(len(chunk["parameters"]), i)
             chunks.append(chunk)
     if not chunks:
         return {"parameters": np.zeros((0, 0)), "episode": np.zeros(0, int)}
     arrays = {name: np.concatenate([c[name] for c in chunks]) for name in chunks[0]}
-    for name, (offsets_name, width) in SIM_WORLDS[spec.world].scene_arrays.items():
-        parts = [scene[name] for _, scene in results]  # every episode's, the failed ones' too
-        arrays[name] = np.vstack(parts) if parts else np.zeros((0, width))
-        arrays[offsets_name] = np.cumsum([0] + [len(part) for part in parts])
+    for name, (offsets_name, width) in scenes.items():  # every episode's, the failed ones' too
+        arrays[name] = np.vstack(parts[name]) if parts[name] else np.zeros((0, width))
+        arrays[offsets_name] = np.cumsum([0] + [len(part) for part in parts[name]])
     return arrays
 
 

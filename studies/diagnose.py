@@ -30,7 +30,7 @@ from .collect import failure_counts
 from .episodes import EpisodeTask, Scenario, learner_factory, run_episode_task
 from .executors import Executor
 from .models import DEFAULT_CACHE, TrainedModel, TrainingJob, prepare_training_data, train_job
-from .profiles import DaggerStage, TrainingSetup, training_setup
+from .profiles import DaggerStage, TrainingSetup, dagger_stage_name, training_setup
 from .results import summarise_rows
 from .runner import EXIT_USAGE, OneLineParser, UsageError
 from .worlds import STUDY_WORLDS, study_world
@@ -70,12 +70,16 @@ def build_parser() -> argparse.ArgumentParser:
                         help="the network also sees the world's features of p (driving: the lane centre ahead and "
                              "the stop-line distance in the ego frame; default: the profile's)")
     parser.add_argument("--dagger", type=int, metavar="EPISODES",
-                        help="one DAgger iteration: each trained model drives EPISODES more data episodes, the clean "
-                             "expert labels every state reached, and the method is trained again on both; both "
-                             "stages' models are judged (0: none; default: the profile's)")
+                        help="DAgger: each trained model drives EPISODES more data episodes per round, the clean "
+                             "expert labels every state reached, and the method is trained again on all of them; "
+                             "every stage's models are judged (0: none; default: the profile's)")
+    parser.add_argument("--dagger-rounds", type=int, default=None, metavar="N",
+                        help="DAgger iterations: round k's model drives round k+1's episodes, and each round trains "
+                             "on the expert's episodes and every round's so far; every round's models are judged "
+                             "(METHOD/dagger, METHOD/dagger2, ...; default: the profile's)")
     parser.add_argument("--dagger-driver", choices=METHODS, default=None, metavar="METHOD",
-                        help="the DAgger stage's episodes are driven by this method's first model for every method "
-                             "(one of --methods; default: each method drives its own)")
+                        help="the DAgger stage's episodes are driven by this method's model of the stage before, "
+                             "for every method (one of --methods; default: each method drives its own)")
     parser.add_argument("--dagger-expert-share", type=float, default=None, metavar="BETA",
                         help="the DAgger stage's probability that a step executes the expert's control (default 0)")
     parser.add_argument("--dagger-drop-repeats", choices=("on", "off"), default=None,
@@ -131,6 +135,10 @@ def setup_of(args: argparse.Namespace, method: str) -> TrainingSetup:
         if dagger is None:
             raise UsageError("--dagger-drop-repeats: there is no DAgger stage (--dagger 0, or none in the profile)")
         dagger = dataclasses.replace(dagger, drop_repeats=args.dagger_drop_repeats == "on")
+    if args.dagger_rounds is not None:
+        if dagger is None:
+            raise UsageError("--dagger-rounds: there is no DAgger stage (--dagger 0, or none in the profile)")
+        dagger = dataclasses.replace(dagger, rounds=args.dagger_rounds)
     if args.dagger_driver is not None and dagger is None:
         raise UsageError("--dagger-driver: there is no DAgger stage (--dagger 0, or none in the profile)")
     return TrainingSetup(dataclasses.replace(base.dataset, **data), dataclasses.replace(base.training, **training),
@@ -155,9 +163,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        for flag in ("scenarios", "workers"):
+        for flag in ("scenarios", "workers", "dagger_rounds"):
             if getattr(args, flag) is not None and getattr(args, flag) < 1:
-                raise UsageError(f"--{flag}: must be >= 1, got {getattr(args, flag)}")
+                raise UsageError(f"--{flag.replace('_', '-')}: must be >= 1, got {getattr(args, flag)}")
         if args.dagger is not None and args.dagger < 0:
             raise UsageError(f"--dagger: must be >= 0, got {args.dagger}")
         if args.dagger_driver is not None and args.dagger_driver not in args.methods:
@@ -172,26 +180,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
 
 
-def _dagger_models(args: argparse.Namespace, setups: Sequence[TrainingSetup], models: Sequence[TrainedModel],
-                   cache: Path, executor: Executor) -> list[TrainedModel]:
-    """The setups' DAgger stages: each method's first model drives the stage's new episodes, and
-    the method is trained again, from scratch, on its expert episodes plus those."""
-    started, dagger_setups = time.perf_counter(), []
-    first_keys = {model.method: model.key for model in models}
-    for setup, model in zip(setups, models):
-        setup = setup.dagger_stage(first_keys[args.dagger_driver or model.method], args.dagger_driver)
+def _dagger_round(args: argparse.Namespace, setups: Sequence[TrainingSetup], stages: Sequence[Sequence[TrainedModel]],
+                  cache: Path, executor: Executor) -> list[TrainedModel]:
+    """The setups' next DAgger round: each method's model of the stage before (``stages``, one
+    list per setup, the first stage's model first) drives the round's new episodes, and the
+    method is trained again, from scratch, on its expert episodes plus every round's so far."""
+    round_ = len(stages[0])
+    name = dagger_stage_name(round_)
+    started, round_setups = time.perf_counter(), []
+    keys = {models[0].method: [model.key for model in models] for models in stages}
+    for setup, models in zip(setups, stages):
+        setup = setup.dagger_round(keys[args.dagger_driver or models[0].method], args.dagger_driver)
         splits = prepare_training_data(setup.dataset, cache, executor=executor,
                                        learner=learner_factory(cache, args.world))
-        print(f"dagger data {model.method} {splits.key}: train {len(splits.train)} / validation "
+        print(f"{name} data {models[0].method} {splits.key}: train {len(splits.train)} / validation "
               f"{len(splits.validation)} samples", flush=True)
-        dagger_setups.append(setup)
-    print(f"dagger data {(time.perf_counter() - started) / 60:.1f} min", flush=True)
+        round_setups.append(setup)
+    print(f"{name} data {(time.perf_counter() - started) / 60:.1f} min", flush=True)
     started = time.perf_counter()
-    trained = executor.map(train_job, [TrainingJob(s, str(cache)) for s in dagger_setups], "train dagger")
+    trained = executor.map(train_job, [TrainingJob(s, str(cache)) for s in round_setups], f"train {name}")
     for model in trained:
         best = min(model.log, key=lambda entry: entry["val_loss"])
-        print(f"{model.method}/dagger: best validation {best['val_loss']:.4g} at epoch {int(best['epoch'])}", flush=True)
-    print(f"dagger training {(time.perf_counter() - started) / 60:.1f} min", flush=True)
+        print(f"{model.method}/{name}: best validation {best['val_loss']:.4g} at epoch {int(best['epoch'])}", flush=True)
+    print(f"{name} training {(time.perf_counter() - started) / 60:.1f} min", flush=True)
     return trained
 
 
@@ -217,8 +228,12 @@ def _run_on(args: argparse.Namespace, setups: Sequence[TrainingSetup], executor:
               f"{int(best['epoch'])}{errors}{' (cached)' if model.cache_hit else ''}", flush=True)
     print(f"training {train_s / 60:.1f} min", flush=True)
     variants = {"": models}
-    if setups[0].dagger is not None:  # the flags give every method the same stages
-        variants["dagger"] = _dagger_models(args, setups, models, cache, executor)
+    stages = [[model] for model in models]
+    for round_ in range(1, setups[0].dagger_rounds + 1):  # the flags give every method the same stages
+        trained = _dagger_round(args, setups, stages, cache, executor)
+        variants[dagger_stage_name(round_)] = trained
+        for models_of_setup, model in zip(stages, trained):
+            models_of_setup.append(model)
     starts = scenarios(args)
     tasks = [EpisodeTask(s, "expert", {}) for s in starts]
     tasks += [EpisodeTask(s, m.method, {m.method: str(m.path)}, args.seed, variant)

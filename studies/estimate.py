@@ -29,7 +29,7 @@ import torch
 from sims.datasets import DatasetSpec, episode_samples, split_episodes
 
 from .models import TrainedModel, world_of
-from .profiles import TrainingSetup
+from .profiles import TrainingSetup, dagger_stage_name
 from .training_benchmark import benchmark_data, samples_per_s
 
 ROLLOUTS = 2  # expert episodes rolled out per data set: 0.3-2 s each at paper size, on this 2-core machine
@@ -57,7 +57,7 @@ class ModelEstimate:
     train_samples: int
     epochs: int
     epoch_s: float  # training steps of one epoch over the estimated training split
-    stage: str = "expert"  # "expert": on the expert's episodes; "dagger": the DAgger stage after it
+    stage: str = "expert"  # "expert": on the expert's episodes; "dagger", "dagger2", ...: a DAgger round after it
 
     @property
     def total_s(self) -> float:
@@ -94,16 +94,18 @@ class TrainingEstimator:
         self._rates: dict[str, float] = {}
 
     def estimates(self, setup: TrainingSetup) -> list[ModelEstimate]:
-        """The estimates of the models ``setup`` trains: its first stage's, and its DAgger stage's
-        where it has one (that model's training split counted as the expert episodes' scaled by
-        the episodes it adds; the on-policy roll-outs themselves are not timed)."""
+        """The estimates of the models ``setup`` trains: its first stage's, and each DAgger
+        round's where it has a DAgger stage (a round's training split counted as the expert
+        episodes' scaled by the episodes it and the rounds before add; the on-policy roll-outs
+        themselves are not timed)."""
         spec, training = setup.dataset, setup.training
         key = spec.key()
         if key not in self._samples:
             self._samples[key] = estimated_train_samples(spec)
         stages = [("expert", self._samples[key])]
-        if setup.dagger is not None:
-            stages.append(("dagger", int(round(self._samples[key] * (1 + setup.dagger.episodes / spec.n_episodes)))))
+        for round_ in range(1, setup.dagger_rounds + 1):  # each round adds its episodes to the ones before
+            added = round_ * setup.dagger.episodes / spec.n_episodes
+            stages.append((dagger_stage_name(round_), int(round(self._samples[key] * (1 + added)))))
         epoch_s = 1.0 / self.rate(setup)  # per sample
         return [ModelEstimate(spec.world, training.method, training.seed, training.loss.norm, samples,
                               training.epochs, samples * epoch_s, stage) for stage, samples in stages]
@@ -139,10 +141,10 @@ def placeholder_model(setup: TrainingSetup) -> TrainedModel:
 
 def estimate_lines(estimates: Sequence[ModelEstimate], device: str) -> list[str]:
     """The dry run's table (one row per model), the study's total and how the rates were measured."""
-    lines = [f"{'world':<8} {'method':<6} {'stage':<6} {'seed':>4} {'norm':<9} {'est. train samples':>18} "
+    lines = [f"{'world':<8} {'method':<6} {'stage':<7} {'seed':>4} {'norm':<9} {'est. train samples':>18} "
              f"{'epochs':>6} {'per-epoch [s]':>13} {'model total [min]':>17}"]
     for e in estimates:
-        lines.append(f"{e.world:<8} {e.method:<6} {e.stage:<6} {e.seed:>4} {e.norm:<9} {e.train_samples:>18,} "
+        lines.append(f"{e.world:<8} {e.method:<6} {e.stage:<7} {e.seed:>4} {e.norm:<9} {e.train_samples:>18,} "
                      f"{e.epochs:>6} {e.epoch_s:>13.1f} {e.total_s / 60:>17.1f}")
     total = sum(e.total_s for e in estimates) / 60
     lines += [f"study total: {total:.1f} min ({total / 60:.1f} h) of training for {len(estimates)} models, one "
@@ -151,6 +153,7 @@ def estimate_lines(estimates: Sequence[ModelEstimate], device: str) -> list[str]
               f"train), an epoch of {RATE_SAMPLES} samples (the smoke data set's labels, random images of the "
               "model's size) after a warm-up one",
               f"train samples: {ROLLOUTS} expert episodes of each data set, scaled to its training split (a "
-              "DAgger stage's also by the episodes it adds; its on-policy roll-outs are not in the estimate); "
+              "DAgger round's also by the episodes it and the rounds before add; its on-policy roll-outs are not in "
+              "the estimate); "
               "early stopping may end a model sooner"]
     return lines

@@ -179,18 +179,20 @@ class StudyRun:
 
     def train(self, setups: Sequence[TrainingSetup]) -> list[TrainedModel]:
         """Trained models of ``setups`` (from the cache where they are there), one per setup: its
-        DAgger stage's model where it has one. Each stage first prepares its data sets and images
+        last DAgger round's model where it has a DAgger stage. Each stage first prepares its data sets and images
         (expert and on-policy episodes and image chunks on the executor), then runs its training
         jobs on the executor. A dry run estimates each setup instead and returns models that cannot
         be loaded."""
         if self.options.dry_run:
             self.estimates += [estimate for setup in setups for estimate in self.estimator.estimates(setup)]
             return [placeholder_model(setup) for setup in setups]
-        models = self._train_stage([setup.first_stage for setup in setups])
-        if not any(setup.dagger for setup in setups):
-            return models
-        return self._train_stage([setup.dagger_stage(model.key) if setup.dagger else setup.first_stage
-                                  for setup, model in zip(setups, models)])  # the others: cache hits
+        stages = [[model] for model in self._train_stage([setup.first_stage for setup in setups])]
+        for round_ in range(1, max(setup.dagger_rounds for setup in setups) + 1):
+            going_on = [i for i, setup in enumerate(setups) if setup.dagger_rounds >= round_]
+            trained = self._train_stage([setups[i].dagger_round([model.key for model in stages[i]]) for i in going_on])
+            for i, model in zip(going_on, trained):
+                stages[i].append(model)
+        return [models[-1] for models in stages]
 
     def _train_stage(self, setups: Sequence[TrainingSetup]) -> list[TrainedModel]:
         cache = self.options.cache

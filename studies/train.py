@@ -67,7 +67,8 @@ def main(argv: Sequence[str] | None = None) -> int:
              "raster": setup.dataset.raster_spec.__dict__, "stages": [m.key for m in models]}
     (out / f"{args.method}.log.json").write_text(json.dumps({"log": list(models[-1].log), **extra}, indent=1))
     log = models[-1].log
-    stages = " after its DAgger stage" if len(models) > 1 else ""
+    rounds = len(models) - 1
+    stages = f" after {rounds} DAgger round{'s' if rounds > 1 else ''}" if rounds else ""
     print(f"{args.method} ({args.world}, {args.profile}){stages}: validation loss {log[0]['val_loss']:.4f} after "
           f"epoch 1 -> best {min(entry['val_loss'] for entry in log):.4f}"
           f"{' (cached)' if models[-1].cache_hit else ''}; wrote {out / (args.method + '.pt')}")
@@ -75,8 +76,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def trained_stages(setup: TrainingSetup, cache: str | Path, progress: bool = False) -> list[TrainedModel]:
-    """The models of ``setup``'s stages, in this process: the first stage's, then its DAgger
-    stage's where it has one. Each comes from the cache or is trained now, its data and images
+    """The models of ``setup``'s stages, in this process: the first stage's, then each DAgger
+    round's where it has a DAgger stage. Each comes from the cache or is trained now, its data and images
     prepared first (with progress bars if ``progress``)."""
     cache = Path(cache)
     learner = learner_factory(cache, setup.dataset.world)
@@ -86,8 +87,8 @@ def trained_stages(setup: TrainingSetup, cache: str | Path, progress: bool = Fal
         return trained_model(stage_setup, cache, progress)
 
     models = [stage(setup.first_stage)]
-    if setup.dagger is not None:
-        models.append(stage(setup.dagger_stage(models[0].key)))
+    for _ in range(setup.dagger_rounds):  # each round driven by the model before it
+        models.append(stage(setup.dagger_round([model.key for model in models])))
     return models
 
 if __name__ == "__main__":

@@ -29,8 +29,9 @@ class ProfileSizes:
     sample_every: int  # simulator steps between samples
     image_px: int  # side of the raster
     epochs: int
-    # One DAgger iteration (studies.profiles.DaggerStage) with this many on-policy episodes; 0: none.
+    # DAgger (studies.profiles.DaggerStage): this many on-policy episodes per round; 0: none.
     dagger_episodes: int = 0
+    dagger_rounds: int = 1
 
 
 def mean_line(summary: Mapping[str, Any], scale: float = 1.0) -> str:

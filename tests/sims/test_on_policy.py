@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sims import RobotEnvironment, generate_robot_episode
-from sims.datasets import DatasetSpec, build_dataset, episode_samples
+from sims.datasets import DatasetSpec, _build_arrays, _load_verified, build_dataset, episode_samples
 from sims.driver import RuleBasedDriver
 from sims.worlds import sim_world
 from sims.dwa import DwaExpert
@@ -159,3 +159,48 @@ def test_the_driving_labeller_is_the_driver_without_its_noise():
     labeller = sim_world("driving").label_expert(spec, 1)
     assert isinstance(labeller, RuleBasedDriver)
     assert (labeller.config.acceleration_noise, labeller.config.steering_noise) == (0.0, 0.0)
+
+
+def test_a_later_dagger_round_aggregates_the_earlier_ones_and_is_keyed_by_them():
+    second = dataclasses.replace(ON_POLICY, model_key="fedcba9876543210fedc", n_episodes=3)
+    spec = DatasetSpec("robot", n_episodes=2, on_policy=second, previous_rounds=[ON_POLICY])
+    assert spec.previous_rounds == (ON_POLICY,) and spec.rounds == (ON_POLICY, second)  # lists become tuples
+    assert spec.total_episodes == 7
+    assert [spec.round_of(i) for i in range(7)] == [None, None, ON_POLICY, ON_POLICY, second, second, second]
+    with pytest.raises(ValueError, match="past the data set"):
+        spec.round_of(7)
+    assert spec.predecessor == DatasetSpec("robot", n_episodes=2, on_policy=ON_POLICY)
+    assert spec.predecessor.predecessor == DatasetSpec("robot", n_episodes=2) and spec.predecessor.predecessor.predecessor is None
+    keys = {spec.key(), spec.predecessor.key(), dataclasses.replace(spec, previous_rounds=[second]).key()}
+    assert len(keys) == 3  # every round's model keys the data set
+    assert DatasetSpec("robot", n_episodes=2, on_policy=ON_POLICY, previous_rounds=()).key() == spec.predecessor.key()
+    with pytest.raises(ValueError, match="DatasetSpec.previous_rounds"):
+        DatasetSpec("robot", n_episodes=2, previous_rounds=(ON_POLICY,))
+    with pytest.raises(ValueError, match="DatasetSpec.previous_rounds"):
+        DatasetSpec("robot", n_episodes=2, on_policy=second, previous_rounds=("ON_POLICY",))
+
+
+def test_a_data_set_extends_its_cached_predecessor_to_the_same_arrays_as_built_whole(tmp_path):
+    """Fast path against reference: round 2 built on the cached expert set and round 1 (only its
+    own episodes rolled out) equals the same spec built from nothing; each round its own learner."""
+    learners = {"creeper": Creeper, "stander": Stander}
+    first = OnPolicyEpisodes("creeper", "0123456789abcdef0123", n_episodes=1)
+    second = OnPolicyEpisodes("stander", "fedcba9876543210fedc", n_episodes=2)
+    spec = DatasetSpec("robot", n_episodes=2, seed=1, sample_every=30, on_policy=second, previous_rounds=(first,))
+    episodes_run: list[int] = []
+
+    def counting(run, indices):
+        episodes_run.extend(indices)
+        return [run(i) for i in indices]
+
+    build_dataset(spec.predecessor, tmp_path / "extended", learner=lambda r: learners[r.method]())
+    extended = build_dataset(spec, tmp_path / "extended", map_episodes=counting, learner=lambda r: learners[r.method]())
+    assert episodes_run == [3, 4]  # only the newest round's episodes
+    assert not extended.cache_hit
+    whole = _build_arrays(spec, None, None, lambda r: learners[r.method]())  # every episode rolled out here
+    stored = _load_verified(tmp_path / "extended", extended.key, "robot")
+    assert stored is not None and stored.keys() == whole.keys()
+    for name, values in whole.items():  # samples, episode ids and the robot's per-episode obstacles
+        np.testing.assert_array_equal(stored[name], values)
+    assert set(np.unique(whole["episode"])) == {0, 1, 2, 3, 4}
+    assert build_dataset(spec, tmp_path / "extended").cache_hit

@@ -41,6 +41,7 @@ def test_each_flag_changes_its_field_only():
     assert _setup("--dagger-expert-share", "0.2").dagger == DaggerStage(60, expert_share=0.2)
     assert _setup("--dagger-drop-repeats", "on").dagger == DaggerStage(60, drop_repeats=True)
     assert _setup("--dagger-drop-repeats", "off").dagger == DaggerStage(60)
+    assert _setup("--dagger-rounds", "2").dagger == DaggerStage(60, rounds=2)
     assert _setup("--control-weights", "1,250", method="dcil").training.loss.control_weights == (1.0, 250.0)
     assert _setup(method="dcil").training.loss.control_weights is None
 
@@ -62,6 +63,8 @@ def test_scenarios_are_test_town_routes():
                                           "--dagger-expert-share"),
                                          (["--world", "robot", "--dagger-drop-repeats", "on"],
                                           "--dagger-drop-repeats"),
+                                         (["--world", "robot", "--dagger-rounds", "2"], "--dagger-rounds"),
+                                         (["--world", "driving", "--dagger-rounds", "0"], "--dagger-rounds"),
                                          (["--world", "driving", "--methods", "dcil", "--dagger-driver", "sl"],
                                           "--dagger-driver"),
                                          (["--world", "robot", "--methods", "sl", "--dagger-driver", "sl"],
