@@ -12,6 +12,8 @@ import contextlib
 import multiprocessing
 import os
 import pickle
+import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence, TypeVar
@@ -63,7 +65,7 @@ class Executor:
         if self._pool is None:
             context = multiprocessing.get_context("spawn")  # no torch/CasADi state forked into workers
             self._pool = concurrent.futures.ProcessPoolExecutor(self.workers, mp_context=context,
-                                                                initializer=_one_thread)
+                                                                initializer=_start_worker, initargs=(os.getpid(),))
         return self._pool
 
     def map(self, function: Callable[[Task], Result], tasks: Sequence[Task], description: str) -> list[Result]:
@@ -126,6 +128,23 @@ def _one_thread() -> None:
     import torch
 
     torch.set_num_threads(1)
+
+
+PARENT_POLL_S = 1.0  # how often a worker checks that the process that started it still runs
+
+
+def _start_worker(parent: int) -> None:
+    """A pool worker's start: one torch thread, and a watch on its parent. A study killed from
+    outside (SIGTERM, SIGKILL) cannot shut its pool down, and its workers would run their tasks
+    (minutes of training) to the end as orphans; a worker whose parent is gone exits instead."""
+    _one_thread()
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True, name="parent-watch").start()
+
+
+def _exit_with_parent(parent: int) -> None:
+    while os.getppid() == parent:  # an orphan is re-parented (to init or a subreaper)
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
 
 
 @contextlib.contextmanager

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
+import textwrap
+import time
 from pathlib import Path
 
 import pytest
@@ -58,6 +62,38 @@ def test_a_dead_worker_is_replaced_and_its_task_rerun(kind, tmp_path):
         assert results == [i * 10 for i in range(6)]
         assert Path(marker).exists()  # the worker really died once
         assert executor.map(square, [1, 2, 3], "after") == [1, 4, 9]  # the replaced pool goes on
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie (a container's init may not reap one)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads process states from /proc")
+def test_workers_exit_when_the_process_that_started_them_is_killed():
+    # A study killed from outside cannot shut its pool down; its workers must not go on as orphans.
+    script = textwrap.dedent("""
+        import time
+        from studies.executors import Executor
+        pool = Executor("process", 2, progress=False)._worker_pool()
+        futures = [pool.submit(time.sleep, 300) for _ in range(2)]  # tasks that outlive the parent
+        print(*pool._processes, flush=True)
+        time.sleep(300)
+    """)
+    parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    try:
+        workers = [int(pid) for pid in parent.stdout.readline().split()]
+        assert len(workers) == 2 and all(_running(pid) for pid in workers)
+    finally:
+        parent.kill()
+        parent.wait()
+    deadline = time.monotonic() + 60  # a worker still importing torch checks once it has
+    while any(_running(pid) for pid in workers) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(_running(pid) for pid in workers)
 
 
 def test_unknown_executor_and_stray_scheduler_are_errors():
