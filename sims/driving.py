@@ -52,6 +52,11 @@ class DrivingEpisode:
         return make_route(self.town(), self.route_seed, self.route_length_m)
 
 
+# Which rule imposes a red light's stop line on the NLP (:meth:`DrivingEnvironment.active_stop_line`);
+# the NLP parameters of driving data sets hold it, so it keys them.
+STOP_LINE_REVISION = 1
+
+
 @dataclass(frozen=True)
 class DrivingEnvironmentConfig:
     sim_dt: float = 0.1  # s
@@ -134,18 +139,27 @@ class DrivingEnvironment(CarEnvironment):
 
     def active_stop_line(self, state: np.ndarray, time_s: float) -> np.ndarray | None:
         """The stop line the NLP gets: the next light's line when it is red and full braking still
-        stops the car before it, or yellow and ``yellow_deceleration`` does. A line the car can no
-        longer stop before (it went on at yellow) is not imposed: the NLP would only be infeasible;
-        running the red is counted by :meth:`judge`."""
+        stops the car before crossing it as :meth:`judge` counts it (its front circle's centre),
+        or yellow and ``yellow_deceleration`` stops its footprint before it (the expert's rule for
+        going on at yellow). A line the car can no longer stop before is not imposed: the NLP would
+        only be infeasible; running the red is counted by :meth:`judge`.
+
+        At red the footprint's edge may already be over the line while its centre is not: the line
+        stays imposed (a plan then starts infeasible, and standing is the least violation). Until
+        STOP_LINE_REVISION 1 it was dropped from the edge on, and a learner creeping up to a red
+        line at 0.3-0.5 m/s lost the line a footprint radius before the line and drove through."""
         light = self.next_light(time_s)
         if light is None:
             return None
         s_line, points, colour = light
-        room = s_line - self._s - max(self.world.footprint.offsets) - self.world.footprint.radius
-        braking = {"red": -self.world.acceleration_bounds[0], "yellow": self.config.yellow_deceleration}
-        if colour in braking and room >= state[3] ** 2 / (2 * braking[colour]):
-            return points
-        return None
+        front = self._s + max(self.world.footprint.offsets)
+        if colour == "red":
+            room, braking = s_line - front, -self.world.acceleration_bounds[0]
+        elif colour == "yellow":
+            room, braking = s_line - front - self.world.footprint.radius, self.config.yellow_deceleration
+        else:
+            return None
+        return points if room >= state[3] ** 2 / (2 * braking) else None
 
     def next_light(self, time_s: float) -> tuple[float, np.ndarray, str] | None:
         """(arclength, stop-line points, colour) of the first light ahead whose line the car's front

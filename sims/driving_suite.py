@@ -11,7 +11,7 @@ import numpy as np
 
 from .diagnosis import driving_failure
 from .driver import DRIVER_REVISION, DriverConfig, RuleBasedDriver
-from .driving import DrivingEnvironment, DrivingEpisode
+from .driving import STOP_LINE_REVISION, DrivingEnvironment, DrivingEpisode
 from .environment import Environment, EpisodeRecord
 from .metrics import driving_episode_metrics
 from .raster import DRIVING_RASTER, RasterSpec, TownFrame, bev_raster
@@ -62,8 +62,9 @@ class DrivingSim(SimWorld):
 
     def dataset_key_extras(self, spec: DataSpec) -> dict[str, Any]:
         # The spec names its town family; the family's layout parameters make the towns. The
-        # driver's code makes the demonstrations.
-        return {"town_family": asdict(TOWN_FAMILIES[spec.town_family]), "driver_revision": DRIVER_REVISION}
+        # driver's code makes the demonstrations, and the stop-line rule their NLP parameters.
+        return {"town_family": asdict(TOWN_FAMILIES[spec.town_family]), "driver_revision": DRIVER_REVISION,
+                "stop_line_revision": STOP_LINE_REVISION}
 
     def data_episode(self, spec: DataSpec, index: int) -> tuple[Environment, Controller]:
         driver = RuleBasedDriver(DriverConfig(**{**asdict(spec.driver), "seed": spec.seed * 7919 + index}))

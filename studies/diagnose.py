@@ -87,7 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "the previous one) once (default: the profile's)")
     parser.add_argument("--control-weights", type=lambda text: tuple(float(w) for w in text.split(",")),
                         default=None, metavar="W1,W2",
-                        help="weights of each control's squared error in the loss' lambda_u term (default: all 1)")
+                        help="weights of each control's squared error in the loss' lambda_u term (default: the world's; "
+                             "driving 1,250)")
     parser.add_argument("--epochs", type=int, help="training epochs (default: the profile's)")
     parser.add_argument("--scenarios", type=int, default=12, help="closed-loop episodes / routes (default 12)")
     parser.add_argument("--eval-route-length", type=float, default=200.0, help="driving: test route length in m")

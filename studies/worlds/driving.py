@@ -18,7 +18,12 @@ from .base import ProfileSizes, StudyWorld
 
 class DrivingStudy(StudyWorld):
     name = "driving"
-    loss: ClassVar[SoftLossConfig] = SoftLossConfig(lambda_g=5.0, lambda_h=5.0, lambda_u=1.0)  # paper SDE
+    # The paper's SDE weights. Its controls are in m/s^2 and rad, where one std of the labels'
+    # steering (0.088 rad) costs 1/246 of one of their acceleration (1.379 m/s^2) in the lambda_u
+    # term, and a standing car's steering, which the positions do not pin down, was learnt badly
+    # (launch steering 0.26-0.66 rad against the expert's 0.04): the steering's squared error is
+    # weighed by 250 ~ (1.379 / 0.088)^2 (README "The control weights at three seeds").
+    loss: ClassVar[SoftLossConfig] = SoftLossConfig(lambda_g=5.0, lambda_h=5.0, lambda_u=1.0, control_weights=(1.0, 250.0))
     # Gradient descent on the driving penalty needs gamma_c < 2 / lambda_max in each control channel,
     # and the curvature differs 1000-fold between them: the largest eigenvalue of the Hessian's
     # steering block [delta (rad)] is 1.7e4-3e5 on smoke samples, its acceleration block's

@@ -168,3 +168,24 @@ def test_driving_bad_input_is_a_clear_error():
 
         route_through(generate_town("train", 0), [0, 5])
     assert make_route(generate_town("train", 0), 1).length_m > 300
+
+
+def test_a_red_line_stays_imposed_until_the_car_can_no_longer_stop_before_crossing_it():
+    """Red: imposed while full braking stops the front circle's centre (where a crossing is
+    judged) before the line, even with the circle's edge over it; yellow: the expert's rule, the
+    footprint's edge at the yellow deceleration."""
+    env = DrivingEnvironment(DrivingEpisode("test", 0, 0, 200.0))
+    front, radius = max(env.world.footprint.offsets), env.world.footprint.radius
+    s_line, points = 100.0, np.array([[0.0, -2.0], [0.0, 2.0]])
+
+    def imposed(colour: str, gap_m: float, speed: float) -> bool:  # gap: the front centre to the line
+        env._s = s_line - front - gap_m
+        env.next_light = lambda time_s: (s_line, points, colour)
+        return env.active_stop_line(np.array([0.0, 0.0, 0.0, speed]), 0.0) is not None
+
+    full, yellow = -env.world.acceleration_bounds[0], env.config.yellow_deceleration
+    assert imposed("red", radius / 2, 0.0) and imposed("red", radius / 2, 0.9 * np.sqrt(full * radius))
+    assert not imposed("red", radius / 2, 1.1 * np.sqrt(full * radius))  # too fast to stop: running it
+    assert imposed("yellow", radius + 2.0, 0.9 * np.sqrt(2 * yellow * 2.0))
+    assert not imposed("yellow", radius + 2.0, 1.1 * np.sqrt(2 * yellow * 2.0))
+    assert not imposed("yellow", radius / 2, 0.0) and not imposed("green", 10.0, 0.0)

@@ -42,8 +42,8 @@ def test_each_flag_changes_its_field_only():
     assert _setup("--dagger-drop-repeats", "on").dagger == DaggerStage(60, drop_repeats=True)
     assert _setup("--dagger-drop-repeats", "off").dagger == DaggerStage(60)
     assert _setup("--dagger-rounds", "2").dagger == DaggerStage(60, rounds=2)
-    assert _setup("--control-weights", "1,250", method="dcil").training.loss.control_weights == (1.0, 250.0)
-    assert _setup(method="dcil").training.loss.control_weights is None
+    assert _setup("--control-weights", "1,1", method="dcil").training.loss.control_weights == (1.0, 1.0)
+    assert _setup(method="dcil").training.loss.control_weights == (1.0, 250.0)  # the driving world's
 
 
 def test_scenarios_are_test_town_routes():

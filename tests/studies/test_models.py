@@ -111,7 +111,10 @@ def test_the_control_weights_key_a_model_only_when_set():
     from studies.profiles import training_setup
 
     setup = training_setup("driving", "dcil", "default", 0)
-    # The default's seed-0 DCIL key from before the field existed (its cached models stay valid).
-    assert models.model_key(setup.dataset.key(), setup.training) == "497d7218c491851bfd3a"
-    weighted = dataclasses.replace(setup.training, loss=dataclasses.replace(setup.training.loss, control_weights=(1, 250)))
-    assert models.model_key(setup.dataset.key(), weighted) != "497d7218c491851bfd3a"
+    assert setup.training.loss.control_weights == (1.0, 250.0)  # the driving world's
+    unweighted = dataclasses.replace(setup.training, loss=dataclasses.replace(setup.training.loss, control_weights=None))
+    # Without weights the key is the one of a configuration without the field: pinned at the
+    # driving world's stop-line revision 1 (before the field existed: 497d7218c491851bfd3a at
+    # revision 0, whose models stayed valid when it came).
+    assert models.model_key(setup.dataset.key(), unweighted) == "21d219b6fb388494c114"
+    assert models.model_key(setup.dataset.key(), setup.training) != "21d219b6fb388494c114"
