@@ -145,7 +145,7 @@ class DrivingEnvironment(CarEnvironment):
         only be infeasible; running the red is counted by :meth:`judge`.
 
         At red the footprint's edge may already be over the line while its centre is not: the line
-        stays imposed (a plan then starts infeasible, and standing is the least violation). Until
+        stays imposed (a plan then starts infeasible, and standing is the least violation). Before
         STOP_LINE_REVISION 1 it was dropped from the edge on, and a learner creeping up to a red
         line at 0.3-0.5 m/s lost the line a footprint radius before the line and drove through."""
         light = self.next_light(time_s)
