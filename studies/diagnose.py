@@ -127,7 +127,7 @@ def setup_of(args: argparse.Namespace, method: str) -> TrainingSetup:
         training["measurement_inputs"] = args.measurement_inputs
     dagger = base.dagger
     if args.dagger is not None:
-        dagger = DaggerStage(args.dagger) if args.dagger > 0 else None
+        dagger = DaggerStage(args.dagger, rounds=base.dagger.rounds if base.dagger else 1) if args.dagger > 0 else None
     if args.dagger_expert_share is not None:
         if dagger is None:
             raise UsageError("--dagger-expert-share: there is no DAgger stage (--dagger 0, or none in the profile)")

@@ -36,12 +36,12 @@ def test_each_flag_changes_its_field_only():
     dart = _setup("--dart", "0.8", "0.04", "--driver-noise", "0", "0").dataset
     assert dart.perturbation.control_std == (0.8, 0.04) and dart.perturbation.labels is LabelSource.EXPERT
     assert (dart.driver.acceleration_noise, dart.driver.steering_noise) == (0.0, 0.0)
-    assert base.dagger == DaggerStage(60)  # the driving default's
-    assert _setup("--dagger", "0").dagger is None and _setup("--dagger", "30").dagger == DaggerStage(30)
-    assert _setup("--dagger-expert-share", "0.2").dagger == DaggerStage(60, expert_share=0.2)
-    assert _setup("--dagger-drop-repeats", "on").dagger == DaggerStage(60, drop_repeats=True)
-    assert _setup("--dagger-drop-repeats", "off").dagger == DaggerStage(60)
-    assert _setup("--dagger-rounds", "2").dagger == DaggerStage(60, rounds=2)
+    assert base.dagger == DaggerStage(60, rounds=2)  # the driving default's
+    assert _setup("--dagger", "0").dagger is None and _setup("--dagger", "30").dagger == DaggerStage(30, rounds=2)
+    assert _setup("--dagger-expert-share", "0.2").dagger == DaggerStage(60, expert_share=0.2, rounds=2)
+    assert _setup("--dagger-drop-repeats", "on").dagger == DaggerStage(60, drop_repeats=True, rounds=2)
+    assert _setup("--dagger-drop-repeats", "off").dagger == DaggerStage(60, rounds=2)
+    assert _setup("--dagger-rounds", "1").dagger == DaggerStage(60)
     assert _setup("--control-weights", "1,1", method="dcil").training.loss.control_weights == (1.0, 1.0)
     assert _setup(method="dcil").training.loss.control_weights == (1.0, 250.0)  # the driving world's
 
