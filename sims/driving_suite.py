@@ -86,7 +86,7 @@ class DrivingSim(SimWorld):
 
     def tracker(self) -> Tracker:
         # The plan's acceleration is fed forward: the proportional speed loop alone applied about
-        # 0.6 of a planned braking, and learned plans then ran red lights (README, R19 and R20).
+        # 0.6 of a planned braking, and learned plans then ran red lights (docs/experiments.md, R19 and R20).
         return VehiclePidTracker(acceleration_feedforward=True, speed_lookahead_s=0.0)
 
     def gym_environment(self, seed: int, town_family: str = "train", town_seed: int = 0,

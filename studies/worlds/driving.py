@@ -22,7 +22,8 @@ class DrivingStudy(StudyWorld):
     # steering (0.088 rad) costs 1/246 of one of their acceleration (1.379 m/s^2) in the lambda_u
     # term, and a standing car's steering, which the positions do not pin down, was learnt badly
     # (launch steering 0.26-0.66 rad against the expert's 0.04): the steering's squared error is
-    # weighed by 250 ~ (1.379 / 0.088)^2 (README "The control weights at three seeds").
+    # weighed by 250 ~ (1.379 / 0.088)^2 (docs/experiments.md: arm W of "The current default at
+    # three seeds" for DCIL, arm X after it for SL).
     loss: ClassVar[SoftLossConfig] = SoftLossConfig(lambda_g=5.0, lambda_h=5.0, lambda_u=1.0, control_weights=(1.0, 250.0))
     # Gradient descent on the driving penalty needs gamma_c < 2 / lambda_max in each control channel,
     # and the curvature differs 1000-fold between them: the largest eigenvalue of the Hessian's
@@ -33,8 +34,8 @@ class DrivingStudy(StudyWorld):
     # (5 steps remove 15 % of the violation). So each channel gets gamma_c ~ 1 / lambda_max,c.
     correction_step = (3e-3, 1e-5)  # per control: a, delta
     # default: 120 expert routes sampled every 5th step, with the parameter features, then two
-    # DAgger rounds of 60 routes each, driven by the model before (README "Why the driving learners
-    # fail", R16, and "The steering weight for SL, a second DAgger round, ..."): the second round
+    # DAgger rounds of 60 routes each, driven by the model before (docs/experiments.md, "Why the
+    # driving learners fail", R16, and "The steering weight for SL, a second DAgger round, ..."): the second round
     # took SL from 24 to 31 of 36 route-seed pairs and DCIL (with the stop line as now) from 16 to
     # 25. The same 120 routes without DAgger (R14) gave SL 1 success in 12 test routes.
     sizes: ClassVar[dict[str, ProfileSizes]] = {"smoke": ProfileSizes(3, 4, 48, 3),
