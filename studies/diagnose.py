@@ -2,7 +2,8 @@
 profiles' data and training sizes. ``python -m studies.diagnose --world driving --episodes 120``.
 
 It changes one thing against a world's ``default`` profile (data size, sampling, labels, the
-measurement the network sees, epochs) and prints, per method, the success rate with its Wilson
+measurement the network sees, epochs; ``--profile smoke`` puts the same changes on the smoke
+sizes, a plumbing check in seconds) and prints, per method, the success rate with its Wilson
 95 % interval, the mean driving score or time, how the failed episodes ended (``sims.diagnosis``),
 and what the training did (samples, best validation epoch, minutes). The scenarios are the
 closed-loop study's kind: unseen robot episodes, or routes of the test towns, each with the world's
@@ -47,6 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="python -m studies.diagnose", description=__doc__.split("\n\n")[0])
     parser.add_argument("--world", choices=tuple(STUDY_WORLDS), required=True)
     parser.add_argument("--methods", nargs="+", choices=METHODS, default=["sl", "dcil"])
+    parser.add_argument("--profile", choices=("smoke", "default"), default="default",
+                        help="the sizes the other flags change (default: default; smoke: a plumbing check)")
     parser.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
     parser.add_argument("--episodes", type=int, help="expert episodes / routes of the data set (default: the profile's)")
     parser.add_argument("--sample-every", type=int, help="simulator steps between samples (default: the profile's)")
@@ -100,8 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def setup_of(args: argparse.Namespace, method: str) -> TrainingSetup:
-    """The ``default`` setup of ``method`` with the flags' changes."""
-    base = training_setup(args.world, method, "default", args.seed)
+    """The ``--profile`` setup of ``method`` (``default`` unless asked) with the flags' changes."""
+    base = training_setup(args.world, method, args.profile, args.seed)
     data: dict[str, Any] = {}
     for flag, field in (("episodes", "n_episodes"), ("sample_every", "sample_every"),
                         ("route_length", "route_length_m"), ("towns", "n_towns"), ("town_family", "town_family")):
@@ -181,14 +184,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
 
 
+def _data_record(splits: Any) -> dict[str, Any]:
+    """A data set's key and split sizes, as the document records them per trained model."""
+    return {"key": splits.key, "train": len(splits.train), "validation": len(splits.validation)}
+
+
 def _dagger_round(args: argparse.Namespace, setups: Sequence[TrainingSetup], stages: Sequence[Sequence[TrainedModel]],
-                  cache: Path, executor: Executor) -> list[TrainedModel]:
+                  cache: Path, executor: Executor) -> tuple[list[TrainedModel], list[dict[str, Any]]]:
     """The setups' next DAgger round: each method's model of the stage before (``stages``, one
     list per setup, the first stage's model first) drives the round's new episodes, and the
-    method is trained again, from scratch, on its expert episodes plus every round's so far."""
+    method is trained again, from scratch, on its expert episodes plus every round's so far.
+    Returns the new models and their data sets (:func:`_data_record`), in the setups' order."""
     round_ = len(stages[0])
     name = dagger_stage_name(round_)
-    started, round_setups = time.perf_counter(), []
+    started, round_setups, records = time.perf_counter(), [], []
     keys = {models[0].method: [model.key for model in models] for models in stages}
     for setup, models in zip(setups, stages):
         setup = setup.dagger_round(keys[args.dagger_driver or models[0].method], args.dagger_driver)
@@ -197,6 +206,7 @@ def _dagger_round(args: argparse.Namespace, setups: Sequence[TrainingSetup], sta
         print(f"{name} data {models[0].method} {splits.key}: train {len(splits.train)} / validation "
               f"{len(splits.validation)} samples", flush=True)
         round_setups.append(setup)
+        records.append(_data_record(splits))
     print(f"{name} data {(time.perf_counter() - started) / 60:.1f} min", flush=True)
     started = time.perf_counter()
     trained = executor.map(train_job, [TrainingJob(s, str(cache)) for s in round_setups], f"train {name}")
@@ -204,7 +214,7 @@ def _dagger_round(args: argparse.Namespace, setups: Sequence[TrainingSetup], sta
         best = min(model.log, key=lambda entry: entry["val_loss"])
         print(f"{model.method}/{name}: best validation {best['val_loss']:.4g} at epoch {int(best['epoch'])}", flush=True)
     print(f"{name} training {(time.perf_counter() - started) / 60:.1f} min", flush=True)
-    return trained
+    return trained, records
 
 
 def _run(args: argparse.Namespace, setups: Sequence[TrainingSetup]) -> int:
@@ -228,17 +238,19 @@ def _run_on(args: argparse.Namespace, setups: Sequence[TrainingSetup], executor:
         print(f"{model.method}: {len(model.log)} epochs, best validation {best['val_loss']:.4g} at epoch "
               f"{int(best['epoch'])}{errors}{' (cached)' if model.cache_hit else ''}", flush=True)
     print(f"training {train_s / 60:.1f} min", flush=True)
-    variants = {"": models}
+    # Every judged model by its label (METHOD, METHOD/dagger, METHOD/dagger2, ...) with its data set.
+    judged = {model.method: (model, _data_record(splits)) for model in models}
     stages = [[model] for model in models]
     for round_ in range(1, setups[0].dagger_rounds + 1):  # the flags give every method the same stages
-        trained = _dagger_round(args, setups, stages, cache, executor)
-        variants[dagger_stage_name(round_)] = trained
+        trained, records = _dagger_round(args, setups, stages, cache, executor)
+        judged.update({f"{model.method}/{dagger_stage_name(round_)}": (model, record)
+                       for model, record in zip(trained, records)})
         for models_of_setup, model in zip(stages, trained):
             models_of_setup.append(model)
     starts = scenarios(args)
     tasks = [EpisodeTask(s, "expert", {}) for s in starts]
-    tasks += [EpisodeTask(s, m.method, {m.method: str(m.path)}, args.seed, variant)
-              for variant, trained in variants.items() for m in trained for s in starts]
+    tasks += [EpisodeTask(s, m.method, {m.method: str(m.path)}, args.seed, label.partition("/")[2])
+              for label, (m, _) in judged.items() for s in starts]
     started = time.perf_counter()
     results = executor.map(run_episode_task, tasks, "episodes")
     print(f"episodes {(time.perf_counter() - started) / 60:.1f} min", flush=True)
@@ -250,8 +262,9 @@ def _run_on(args: argparse.Namespace, setups: Sequence[TrainingSetup], executor:
     if args.out is not None:
         document = {"flags": dict(vars(args)), "dataset": splits.key,
                     "samples": {"train": len(splits.train), "validation": len(splits.validation)},
-                    "logs": {(f"{m.method}/{v}" if v else m.method): list(m.log)
-                             for v, trained in variants.items() for m in trained},
+                    "datasets": {label: record for label, (_, record) in judged.items()},
+                    "models": {label: m.key for label, (m, _) in judged.items()},
+                    "logs": {label: list(m.log) for label, (m, _) in judged.items()},
                     "rows": {method: [{k: v for k, v in row.items() if k != "timing"} for row in rows]
                              for method, rows in by_method.items()}}
         write_atomic(Path(args.out), json.dumps(document, indent=1, default=str))

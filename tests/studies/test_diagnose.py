@@ -4,6 +4,7 @@ studies.train refuse bad flags with one line and exit 2."""
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -96,3 +97,23 @@ def test_dagger_episodes_are_driven_by_the_trained_model_from_the_cache(study_ca
     assert spec.n_episodes in episodes  # the learner's episode is in the data set
     with pytest.raises(ValueError, match="no 'sl' model"):
         learner(dataclasses.replace(on_policy, model_key="0" * 20))
+
+
+def test_dagger_rounds_end_to_end_on_the_smoke_sizes(tmp_path, study_cache):
+    # Round k's model drives round k+1's episodes; each round's data set is its predecessor's plus
+    # the new episodes, and every stage's model is judged on the same scenario.
+    out = tmp_path / "diagnose.json"
+    assert main(["--world", "driving", "--profile", "smoke", "--methods", "sl", "--dagger", "1",
+                 "--dagger-rounds", "2", "--scenarios", "1", "--eval-route-length", "30", "--time-limit", "4",
+                 "--workers", "1", "--cache", str(study_cache), "--out", str(out)]) == 0
+    document = json.loads(out.read_text())
+    labels = ["sl", "sl/dagger", "sl/dagger2"]
+    assert list(document["models"]) == labels == list(document["logs"]) == list(document["datasets"])
+    assert sorted(document["rows"]) == ["expert", *labels] and all(len(document["rows"][label]) == 1 for label in labels)
+    assert document["models"]["sl"] == trained_model(training_setup("driving", "sl", "smoke", 0), study_cache).key
+    assert len(set(document["models"].values())) == 3 and len({d["key"] for d in document["datasets"].values()}) == 3
+    samples = [document["datasets"][label]["train"] + document["datasets"][label]["validation"] for label in labels]
+    assert samples[0] < samples[1] < samples[2]  # each round adds its driven episode's samples
+    smoke = dataclasses.replace(training_setup("driving", "sl", "smoke", 0), dagger=DaggerStage(1, rounds=2))
+    second = smoke.dagger_round([document["models"]["sl"], document["models"]["sl/dagger"]])
+    assert second.dataset.key() == document["datasets"]["sl/dagger2"]["key"]  # driven by round 1's model
