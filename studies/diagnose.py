@@ -130,7 +130,9 @@ def setup_of(args: argparse.Namespace, method: str) -> TrainingSetup:
         training["measurement_inputs"] = args.measurement_inputs
     dagger = base.dagger
     if args.dagger is not None:
-        dagger = DaggerStage(args.dagger, rounds=base.dagger.rounds if base.dagger else 1) if args.dagger > 0 else None
+        # The round size alone: the profile's rounds, share and repeats stay.
+        dagger = (None if args.dagger == 0 else DaggerStage(args.dagger) if base.dagger is None
+                  else dataclasses.replace(base.dagger, episodes=args.dagger))
     if args.dagger_expert_share is not None:
         if dagger is None:
             raise UsageError("--dagger-expert-share: there is no DAgger stage (--dagger 0, or none in the profile)")

@@ -12,6 +12,7 @@ import pytest
 from sims.datasets import build_dataset
 from sims.on_policy import OnPolicyEpisodes
 from sims.perturbation import LabelSource
+import studies.diagnose as diagnose
 from studies.diagnose import build_parser, main, scenarios, setup_of
 from studies.episodes import learner_factory
 from studies.models import trained_model
@@ -117,3 +118,13 @@ def test_dagger_rounds_end_to_end_on_the_smoke_sizes(tmp_path, study_cache):
     smoke = dataclasses.replace(training_setup("driving", "sl", "smoke", 0), dagger=DaggerStage(1, rounds=2))
     second = smoke.dagger_round([document["models"]["sl"], document["models"]["sl/dagger"]])
     assert second.dataset.key() == document["datasets"]["sl/dagger2"]["key"]  # driven by round 1's model
+
+
+def test_dagger_sets_the_round_size_alone(monkeypatch):
+    profile = dataclasses.replace(training_setup("driving", "sl", "default", 0),
+                                  dagger=DaggerStage(60, expert_share=0.3, drop_repeats=True, rounds=3))
+    monkeypatch.setattr(diagnose, "training_setup", lambda *args, **kwargs: profile)
+    assert _setup("--dagger", "30").dagger == DaggerStage(30, expert_share=0.3, drop_repeats=True, rounds=3)
+    assert _setup("--dagger", "0").dagger is None
+    monkeypatch.setattr(diagnose, "training_setup", lambda *args, **kwargs: profile.first_stage)
+    assert _setup("--dagger", "5").dagger == DaggerStage(5)  # a profile without DAgger: one round
