@@ -19,24 +19,26 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 from dcil_opt.atomic import write_atomic
 from dcil_opt.methods import TRAINED_METHODS
-from dcil_opt.validation import one_line
+from dcil_opt.validation import file_path, one_line
 from sims.perturbation import ControlPerturbation, LabelSource
 from sims.town import TOWN_FAMILIES
 
 from .collect import failure_counts
 from .episodes import EpisodeTask, Scenario, learner_factory, run_episode_task
 from .executors import Executor
-from .models import DEFAULT_CACHE, TrainedModel, TrainingJob, prepare_training_data, train_job
+from .models import DEFAULT_CACHE, TrainedModel, TrainingJob, model_path, prepare_training_data, train_job
 from .profiles import DaggerStage, TrainingSetup, dagger_stage_name, training_setup
 from .results import summarise_rows
 from .runner import EXIT_USAGE, OneLineParser, UsageError
 from .worlds import STUDY_WORLDS, study_world
 
 METHODS = TRAINED_METHODS
+# What --judge takes from the command line; the rest of a judged model's setup is its document's.
+JUDGE_FLAGS = ("world", "judge", "scenarios", "eval_route_length", "time_limit", "workers", "cache", "out")
 
 
 def _indices(text: str) -> tuple[int, ...] | None | str:
@@ -99,6 +101,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: the CPU cores)")
     parser.add_argument("--cache", default=str(DEFAULT_CACHE))
     parser.add_argument("--out", default=None, help="also write the rows and summary as JSON here")
+    parser.add_argument("--judge", type=file_path, default=None, metavar="DOC.json",
+                        help="judge again the models an earlier --out document names (its labels and model keys), "
+                             "from the cache, under the current code: nothing is built or trained, so only the "
+                             "scenario, cache, worker and output flags apply")
     return parser
 
 
@@ -179,6 +185,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         share = args.dagger_expert_share
         if share is not None and not 0.0 <= share < 1.0:
             raise UsageError(f"--dagger-expert-share: must be in [0, 1), got {share}")
+        if args.judge is not None:
+            defaults = vars(parser.parse_args(["--world", args.world]))
+            changed = [name for name, value in vars(args).items() if name not in JUDGE_FLAGS and value != defaults[name]]
+            if changed:
+                raise UsageError(f"--judge: --{changed[0].replace('_', '-')} does not apply (the models are trained)")
+            return _judge_again(args)
         setups = [setup_of(args, method) for method in args.methods]
         return _run(args, setups)
     except (UsageError, ValueError) as error:  # bad flags, or a data set too small to train on
@@ -249,27 +261,66 @@ def _run_on(args: argparse.Namespace, setups: Sequence[TrainingSetup], executor:
                        for model, record in zip(trained, records)})
         for models_of_setup, model in zip(stages, trained):
             models_of_setup.append(model)
+    rows = _judge(args, {label: (m.method, m.path) for label, (m, _) in judged.items()}, args.seed, executor)
+    if args.out is not None:
+        _write(args, {"flags": dict(vars(args)), "dataset": splits.key,
+                      "samples": {"train": len(splits.train), "validation": len(splits.validation)},
+                      "datasets": {label: record for label, (_, record) in judged.items()},
+                      "models": {label: m.key for label, (m, _) in judged.items()},
+                      "logs": {label: list(m.log) for label, (m, _) in judged.items()}}, rows)
+    return 0
+
+
+def _judge(args: argparse.Namespace, models: Mapping[str, tuple[str, Path]], seed: int,
+           executor: Executor) -> dict[str, list[dict[str, Any]]]:
+    """The expert's and every model's episodes on the scenarios (``models``: label -> (method,
+    checkpoint); a label is METHOD or METHOD/VARIANT), each label's summary printed; the rows by
+    label, the expert's first."""
     starts = scenarios(args)
     tasks = [EpisodeTask(s, "expert", {}) for s in starts]
-    tasks += [EpisodeTask(s, m.method, {m.method: str(m.path)}, args.seed, label.partition("/")[2])
-              for label, (m, _) in judged.items() for s in starts]
+    tasks += [EpisodeTask(s, method, {method: str(path)}, seed, label.partition("/")[2])
+              for label, (method, path) in models.items() for s in starts]
     started = time.perf_counter()
     results = executor.map(run_episode_task, tasks, "episodes")
     print(f"episodes {(time.perf_counter() - started) / 60:.1f} min", flush=True)
-    by_method: dict[str, list[dict[str, Any]]] = {}  # by label: METHOD or METHOD/dagger
+    by_label: dict[str, list[dict[str, Any]]] = {}
     for result in results:
-        by_method.setdefault(result.row["method"], []).append(result.row)
-    for method, rows in by_method.items():
-        print(summary_line(method, rows, args.world), flush=True)
+        by_label.setdefault(result.row["method"], []).append(result.row)
+    for label, rows in by_label.items():
+        print(summary_line(label, rows, args.world), flush=True)
+    return by_label
+
+
+def _write(args: argparse.Namespace, document: dict[str, Any], rows: Mapping[str, list[dict[str, Any]]]) -> None:
+    """``document`` with the episodes' rows (their timing left out) written to ``--out``."""
+    document["rows"] = {label: [{k: v for k, v in row.items() if k != "timing"} for row in label_rows]
+                        for label, label_rows in rows.items()}
+    write_atomic(Path(args.out), json.dumps(document, indent=1, default=str))
+
+
+def _judge_again(args: argparse.Namespace) -> int:
+    """``--judge DOC.json``: the models an earlier document names, from the cache, on this run's
+    scenarios; its data-set and training records are carried over, the rows are new."""
+    try:
+        earlier = json.loads(Path(args.judge).read_text())
+        models, seed, world = dict(earlier["models"]), int(earlier["flags"]["seed"]), earlier["flags"]["world"]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+        raise UsageError(f"--judge: {args.judge} is not a studies.diagnose --out document with 'models' "
+                         f"({one_line(str(error))})") from error
+    if world != args.world:
+        raise UsageError(f"--judge: {args.judge} judged {world!r} models, not --world {args.world!r}")
+    checkpoints = {label: (label.partition("/")[0], model_path(args.cache, label.partition("/")[0], key))
+                   for label, key in models.items()}
+    for label, (method, path) in checkpoints.items():
+        if not path.exists():
+            raise UsageError(f"--judge: no {method!r} model {models[label]} ({label}) in the cache {args.cache}")
+    with Executor("process", args.workers, progress=False) as executor:
+        rows = _judge(args, checkpoints, seed, executor)
     if args.out is not None:
-        document = {"flags": dict(vars(args)), "dataset": splits.key,
-                    "samples": {"train": len(splits.train), "validation": len(splits.validation)},
-                    "datasets": {label: record for label, (_, record) in judged.items()},
-                    "models": {label: m.key for label, (m, _) in judged.items()},
-                    "logs": {label: list(m.log) for label, (m, _) in judged.items()},
-                    "rows": {method: [{k: v for k, v in row.items() if k != "timing"} for row in rows]
-                             for method, rows in by_method.items()}}
-        write_atomic(Path(args.out), json.dumps(document, indent=1, default=str))
+        carried = {name: earlier[name] for name in ("dataset", "samples", "datasets", "logs") if name in earlier}
+        _write(args, {"flags": dict(vars(args)), "judged_from": {"document": str(args.judge),
+                                                                 "flags": earlier["flags"]},
+                      **carried, "models": models}, rows)
     return 0
 
 

@@ -128,3 +128,31 @@ def test_dagger_sets_the_round_size_alone(monkeypatch):
     assert _setup("--dagger", "0").dagger is None
     monkeypatch.setattr(diagnose, "training_setup", lambda *args, **kwargs: profile.first_stage)
     assert _setup("--dagger", "5").dagger == DaggerStage(5)  # a profile without DAgger: one round
+
+
+def test_judge_runs_a_documents_models_again_without_training(tmp_path, study_cache, capsys):
+    first = tmp_path / "first.json"
+    flags = ["--world", "robot", "--scenarios", "1", "--time-limit", "2", "--workers", "1", "--cache", str(study_cache)]
+    assert main([*flags, "--profile", "smoke", "--methods", "il", "--out", str(first)]) == 0
+    earlier = json.loads(first.read_text())
+    capsys.readouterr()
+    again = tmp_path / "again.json"
+    assert main([*flags, "--judge", str(first), "--out", str(again)]) == 0
+    assert not any(line.startswith(("data", "training")) for line in capsys.readouterr().out.splitlines())
+    document = json.loads(again.read_text())
+    assert document["models"] == earlier["models"] and document["logs"] == earlier["logs"]
+    assert document["judged_from"]["flags"]["profile"] == "smoke"
+    assert document["rows"] == earlier["rows"]  # the same code and scenarios: the same episodes
+    # Bad input: one line naming --judge, exit 2.
+    for argv, field in ((["--judge", str(tmp_path / "missing.json")], "--judge"),
+                        (["--judge", str(first), "--epochs", "3"], "--epochs")):
+        assert main([*flags, *argv]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and field in err
+    gone = json.loads(first.read_text())
+    gone["models"]["il"] = "0" * 20
+    (tmp_path / "gone.json").write_text(json.dumps(gone))
+    assert main([*flags, "--judge", str(tmp_path / "gone.json")]) == 2 and "no 'il' model" in capsys.readouterr().err
+    wrong_world = dict(gone, flags=dict(gone["flags"], world="driving"))
+    (tmp_path / "driving.json").write_text(json.dumps(wrong_world))
+    assert main([*flags, "--judge", str(tmp_path / "driving.json")]) == 2 and "--world" in capsys.readouterr().err
