@@ -15,26 +15,23 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 import time
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
-from dcil_opt.atomic import write_atomic
 from dcil_opt.methods import TRAINED_METHODS
 from dcil_opt.validation import file_path, one_line
 from sims.perturbation import ControlPerturbation, LabelSource
 from sims.town import TOWN_FAMILIES
 
-from .collect import failure_counts
-from .episodes import EpisodeTask, Scenario, learner_factory, run_episode_task
+from .episodes import learner_factory
 from .executors import Executor
-from .models import DEFAULT_CACHE, TrainedModel, TrainingJob, model_path, prepare_training_data, train_job
+from .judging import judge, judge_again, write_document
+from .models import DEFAULT_CACHE, TrainedModel, TrainingJob, prepare_training_data, train_job
 from .profiles import DaggerStage, TrainingSetup, dagger_stage_name, training_setup
-from .results import summarise_rows
 from .runner import EXIT_USAGE, OneLineParser, UsageError
-from .worlds import STUDY_WORLDS, study_world
+from .worlds import STUDY_WORLDS
 
 METHODS = TRAINED_METHODS
 # What --judge takes from the command line; the rest of a judged model's setup is its document's.
@@ -157,20 +154,6 @@ def setup_of(args: argparse.Namespace, method: str) -> TrainingSetup:
                          dagger)
 
 
-def scenarios(args: argparse.Namespace) -> list[Scenario]:
-    suite = study_world(args.world)
-    return [suite.test_scenario(i, args.time_limit, args.eval_route_length) for i in range(args.scenarios)]
-
-
-def summary_line(method: str, rows: Sequence[dict[str, Any]], world: str) -> str:
-    rate, score = study_world(world).rate, study_world(world).score
-    summary = summarise_rows(rows, (rate, score, "collision"), study_world(world).value_ranges)
-    r, s, c = summary[rate], summary[score], summary["collision"]
-    interval = "undefined" if r["ci95_low"] is None else f"[{100 * r['ci95_low']:.0f}, {100 * r['ci95_high']:.0f}]"
-    return (f"{method:6s} {rate} {100 * r['mean']:.0f} % {interval}  {score} {s['mean']:.1f}  "
-            f"collision {100 * c['mean']:.0f} %  failures {failure_counts(rows)}")
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
@@ -190,7 +173,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             changed = [name for name, value in vars(args).items() if name not in JUDGE_FLAGS and value != defaults[name]]
             if changed:
                 raise UsageError(f"--judge: --{changed[0].replace('_', '-')} does not apply (the models are trained)")
-            return _judge_again(args)
+            return judge_again(args)
         setups = [setup_of(args, method) for method in args.methods]
         return _run(args, setups)
     except (UsageError, ValueError) as error:  # bad flags, or a data set too small to train on
@@ -261,66 +244,13 @@ def _run_on(args: argparse.Namespace, setups: Sequence[TrainingSetup], executor:
                        for model, record in zip(trained, records)})
         for models_of_setup, model in zip(stages, trained):
             models_of_setup.append(model)
-    rows = _judge(args, {label: (m.method, m.path) for label, (m, _) in judged.items()}, args.seed, executor)
+    rows = judge(args, {label: (m.method, m.path) for label, (m, _) in judged.items()}, args.seed, executor)
     if args.out is not None:
-        _write(args, {"flags": dict(vars(args)), "dataset": splits.key,
+        write_document(args, {"flags": dict(vars(args)), "dataset": splits.key,
                       "samples": {"train": len(splits.train), "validation": len(splits.validation)},
                       "datasets": {label: record for label, (_, record) in judged.items()},
                       "models": {label: m.key for label, (m, _) in judged.items()},
                       "logs": {label: list(m.log) for label, (m, _) in judged.items()}}, rows)
-    return 0
-
-
-def _judge(args: argparse.Namespace, models: Mapping[str, tuple[str, Path]], seed: int,
-           executor: Executor) -> dict[str, list[dict[str, Any]]]:
-    """The expert's and every model's episodes on the scenarios (``models``: label -> (method,
-    checkpoint); a label is METHOD or METHOD/VARIANT), each label's summary printed; the rows by
-    label, the expert's first."""
-    starts = scenarios(args)
-    tasks = [EpisodeTask(s, "expert", {}) for s in starts]
-    tasks += [EpisodeTask(s, method, {method: str(path)}, seed, label.partition("/")[2])
-              for label, (method, path) in models.items() for s in starts]
-    started = time.perf_counter()
-    results = executor.map(run_episode_task, tasks, "episodes")
-    print(f"episodes {(time.perf_counter() - started) / 60:.1f} min", flush=True)
-    by_label: dict[str, list[dict[str, Any]]] = {}
-    for result in results:
-        by_label.setdefault(result.row["method"], []).append(result.row)
-    for label, rows in by_label.items():
-        print(summary_line(label, rows, args.world), flush=True)
-    return by_label
-
-
-def _write(args: argparse.Namespace, document: dict[str, Any], rows: Mapping[str, list[dict[str, Any]]]) -> None:
-    """``document`` with the episodes' rows (their timing left out) written to ``--out``."""
-    document["rows"] = {label: [{k: v for k, v in row.items() if k != "timing"} for row in label_rows]
-                        for label, label_rows in rows.items()}
-    write_atomic(Path(args.out), json.dumps(document, indent=1, default=str))
-
-
-def _judge_again(args: argparse.Namespace) -> int:
-    """``--judge DOC.json``: the models an earlier document names, from the cache, on this run's
-    scenarios; its data-set and training records are carried over, the rows are new."""
-    try:
-        earlier = json.loads(Path(args.judge).read_text())
-        models, seed, world = dict(earlier["models"]), int(earlier["flags"]["seed"]), earlier["flags"]["world"]
-    except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
-        raise UsageError(f"--judge: {args.judge} is not a studies.diagnose --out document with 'models' "
-                         f"({one_line(str(error))})") from error
-    if world != args.world:
-        raise UsageError(f"--judge: {args.judge} judged {world!r} models, not --world {args.world!r}")
-    checkpoints = {label: (label.partition("/")[0], model_path(args.cache, label.partition("/")[0], key))
-                   for label, key in models.items()}
-    for label, (method, path) in checkpoints.items():
-        if not path.exists():
-            raise UsageError(f"--judge: no {method!r} model {models[label]} ({label}) in the cache {args.cache}")
-    with Executor("process", args.workers, progress=False) as executor:
-        rows = _judge(args, checkpoints, seed, executor)
-    if args.out is not None:
-        carried = {name: earlier[name] for name in ("dataset", "samples", "datasets", "logs") if name in earlier}
-        _write(args, {"flags": dict(vars(args)), "judged_from": {"document": str(args.judge),
-                                                                 "flags": earlier["flags"]},
-                      **carried, "models": models}, rows)
     return 0
 
 

@@ -13,8 +13,9 @@ from sims.datasets import build_dataset
 from sims.on_policy import OnPolicyEpisodes
 from sims.perturbation import LabelSource
 import studies.diagnose as diagnose
-from studies.diagnose import build_parser, main, scenarios, setup_of
+from studies.diagnose import build_parser, main, setup_of
 from studies.episodes import learner_factory
+from studies.judging import scenarios
 from studies.models import trained_model
 from studies.profiles import DaggerStage, training_setup
 from studies.train import main as train_main
