@@ -7,7 +7,7 @@ controls), so the comparison between planners is fair.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -26,10 +26,13 @@ class Tracker(Protocol):
 
 
 def tracker_settings(tracker: Tracker) -> dict[str, Any]:
-    """A tracker's type and its constructor settings (gains, look-aheads; not its loop state): what
-    a cache key and a study's config record of the closed loop's tracker."""
+    """A tracker's type and its constructor settings (gains, look-aheads; not its loop state), and
+    its ``revision`` from the first change of its behaviour on: what a cache key and a study's
+    config record of the closed loop's tracker."""
     settings = asdict(tracker)  # type: ignore[call-overload]
-    return {"type": type(tracker).__name__, **{f.name: settings[f.name] for f in fields(tracker) if f.init}}
+    revision = getattr(tracker, "revision", 0)
+    return {"type": type(tracker).__name__, **({"revision": revision} if revision else {}),
+            **{f.name: settings[f.name] for f in fields(tracker) if f.init}}
 
 
 def _segment(plan_states: np.ndarray, plan_dt: float, elapsed_s: float) -> int:
@@ -88,6 +91,9 @@ class VehiclePidTracker:
     kinematic bicycle (without it a PID lags in every curve).
     """
 
+    # 1: a plan shorter than the look-ahead whose last step backs up is extended along its final
+    # heading, not backwards (see _lookahead_point).
+    revision: ClassVar[int] = 1
     vehicle: KinematicBicycle = field(default_factory=KinematicBicycle)
     longitudinal: PidGains = field(default_factory=lambda: PidGains(kp=2.0, ki=0.1, kd=0.0))
     lateral: PidGains = field(default_factory=lambda: PidGains(kp=0.8, ki=0.0, kd=0.05))
@@ -140,7 +146,12 @@ class VehiclePidTracker:
         beyond = np.flatnonzero(from_ego >= distance)
         if beyond.size:
             return path[beyond[0]]
-        # The plan is shorter than the look-ahead: extend its last direction.
-        direction = path[-1] - path[-2] if np.hypot(*(path[-1] - path[-2])) > 1e-6 else np.array(
-            [np.cos(plan_states[-1, 2]), np.sin(plan_states[-1, 2])])
-        return path[-1] + direction / max(np.hypot(*direction), 1e-9) * (distance - from_ego[-1])
+        # The plan is shorter than the look-ahead (the car stops): extend its last step, unless
+        # that step does not go forward along the plan's final heading. A stopping learned plan's
+        # last step can point backwards (a slightly negative final speed): extended, it put the
+        # point behind the car, a heading error of ~pi and full lock (revision 0: DCIL left the
+        # lane braking for red lights, at 1-3 m/s). The worlds' vehicles drive forward only.
+        heading = np.array([np.cos(plan_states[-1, 2]), np.sin(plan_states[-1, 2])])
+        step = path[-1] - path[-2]
+        direction = step / np.hypot(*step) if float(step @ heading) > 1e-6 else heading
+        return path[-1] + direction * (distance - from_ego[-1])

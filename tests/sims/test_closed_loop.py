@@ -23,6 +23,7 @@ from sims.driver import NOISY_DRIVER, RuleBasedDriver
 from sims.dwa import DwaExpert
 from sims.metrics import driving_episode_metrics
 from sims.simulator import rk4_step
+from sims.trackers import tracker_settings
 from solvers import make_planner
 
 
@@ -57,6 +58,22 @@ def test_vehicle_tracker_feeds_the_planned_braking_forward():
     assert fed.control(plan, dt, 3 * dt, state, 0.1)[0] == pytest.approx(-3.0, abs=1e-6)
     # The default loop: speed error -0.9 m/s at 0.3 s ahead, kp 2, ki 0.1 on one 0.1 s step of it.
     assert VehiclePidTracker().control(plan, dt, 3 * dt, state, 0.1)[0] == pytest.approx(2.0 * -0.9 + 0.1 * -0.09, abs=1e-6)
+
+
+def test_vehicle_tracker_steers_straight_on_a_stopping_plan_whose_last_step_backs_up():
+    """A car braking to a stop along the x axis, its plan 1.6 m long (shorter than the 3 m
+    look-ahead) and its last step 2 cm backwards (a learned plan's slightly negative final speed):
+    the look-ahead point lies ahead along the plan's final heading, so the wheel stays straight.
+    Extended along that last step instead, the point was behind the car: full lock (the DCIL lane
+    departures at red lights)."""
+    x = np.array([0.0, 0.5, 0.9, 1.2, 1.4, 1.55, 1.6, 1.62, 1.6])
+    speeds = np.concatenate([np.linspace(3.0, 0.0, len(x) - 1), [-0.1]])
+    plan = np.column_stack([x, np.zeros_like(x), np.zeros_like(x), speeds])
+    tracker = VehiclePidTracker(acceleration_feedforward=True, speed_lookahead_s=0.0)
+    assert tracker.control(plan, 0.2, 0.0, plan[0], 0.1)[1] == pytest.approx(0.0, abs=1e-9)
+    point = tracker._lookahead_point(plan, plan[0])
+    assert point[0] > 1.6 and point[1] == pytest.approx(0.0)
+    assert tracker_settings(tracker)["revision"] == 1  # the behaviour change keys on-policy data anew
 
 
 def test_dwa_expert_reaches_95_percent_of_100_goals():

@@ -132,9 +132,10 @@ def test_on_policy_episodes_are_keyed_only_when_set_and_checked():
     assert len({plain.key(), keyed, DatasetSpec("driving", n_episodes=2, on_policy=other_model).key()}) == 3
     assert DatasetSpec("driving", n_episodes=2, on_policy=ON_POLICY).total_episodes == 4
     # drop_repeats (and previous_rounds) came after format 4: off (empty), they leave the key as it
-    # was without them; pinned at the driving world's stop-line revision 1 (its key before the
-    # fields existed was cddfb285a350181c1c29 at revision 0).
-    assert keyed == "34728257d9311eceed33"
+    # was without them; pinned at the driving world's stop-line revision 1 and the vehicle
+    # tracker's revision 1 (34728257d9311eceed33 at tracker revision 0; before the fields existed,
+    # cddfb285a350181c1c29 at stop-line revision 0).
+    assert keyed == "8691121298a6854140a7"
     dropping = DatasetSpec("driving", n_episodes=2, on_policy=dataclasses.replace(ON_POLICY, drop_repeats=True))
     assert dropping.key() != keyed
     for field, value in (("n_episodes", 0), ("expert_share", 1.0), ("expert_share", -0.1), ("model_key", ""),
