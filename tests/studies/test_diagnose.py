@@ -134,7 +134,7 @@ def test_dagger_sets_the_round_size_alone(monkeypatch):
 def test_judge_runs_a_documents_models_again_without_training(tmp_path, study_cache, capsys):
     first = tmp_path / "first.json"
     flags = ["--world", "robot", "--scenarios", "1", "--time-limit", "2", "--workers", "1", "--cache", str(study_cache)]
-    assert main([*flags, "--profile", "smoke", "--methods", "il", "--out", str(first)]) == 0
+    assert main([*flags, "--profile", "smoke", "--methods", "il", "--seed", "1", "--out", str(first)]) == 0
     earlier = json.loads(first.read_text())
     capsys.readouterr()
     again = tmp_path / "again.json"
@@ -143,6 +143,7 @@ def test_judge_runs_a_documents_models_again_without_training(tmp_path, study_ca
     document = json.loads(again.read_text())
     assert document["models"] == earlier["models"] and document["logs"] == earlier["logs"]
     assert document["judged_from"]["flags"]["profile"] == "smoke"
+    assert (document["flags"]["seed"], document["flags"]["methods"]) == (1, ["il"])  # the models', for compare
     assert document["rows"] == earlier["rows"]  # the same code and scenarios: the same episodes
     # Bad input: one line naming --judge, exit 2.
     for argv, field in ((["--judge", str(tmp_path / "missing.json")], "--judge"),
