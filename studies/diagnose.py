@@ -247,10 +247,10 @@ def _run_on(args: argparse.Namespace, setups: Sequence[TrainingSetup], executor:
     rows = judge(args, {label: (m.method, m.path) for label, (m, _) in judged.items()}, args.seed, executor)
     if args.out is not None:
         write_document(args, {"flags": dict(vars(args)), "dataset": splits.key,
-                      "samples": {"train": len(splits.train), "validation": len(splits.validation)},
-                      "datasets": {label: record for label, (_, record) in judged.items()},
-                      "models": {label: m.key for label, (m, _) in judged.items()},
-                      "logs": {label: list(m.log) for label, (m, _) in judged.items()}}, rows)
+                              "samples": {"train": len(splits.train), "validation": len(splits.validation)},
+                              "datasets": {label: record for label, (_, record) in judged.items()},
+                              "models": {label: m.key for label, (m, _) in judged.items()},
+                              "logs": {label: list(m.log) for label, (m, _) in judged.items()}}, rows)
     return 0
 
 

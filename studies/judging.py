@@ -89,7 +89,6 @@ def judge_again(args: argparse.Namespace) -> int:
         carried = {name: earlier[name] for name in ("dataset", "samples", "datasets", "logs") if name in earlier}
         # The judged models' seed and methods, not this command's defaults (compare reads them).
         flags = dict(vars(args), seed=seed, methods=sorted({label.partition("/")[0] for label in models}))
-        write_document(args, {"flags": flags, "judged_from": {"document": str(args.judge),
-                                                                 "flags": earlier["flags"]},
-                      **carried, "models": models}, rows)
+        write_document(args, {"flags": flags, "judged_from": {"document": str(args.judge), "flags": earlier["flags"]},
+                              **carried, "models": models}, rows)
     return 0
