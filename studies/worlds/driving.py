@@ -34,10 +34,11 @@ class DrivingStudy(StudyWorld):
     # (5 steps remove 15 % of the violation). So each channel gets gamma_c ~ 1 / lambda_max,c.
     correction_step = (3e-3, 1e-5)  # per control: a, delta
     # default: 120 expert routes sampled every 5th step, with the parameter features, then two
-    # DAgger rounds of 60 routes each, driven by the model before (docs/experiments.md, "Why the
-    # driving learners fail", R16, and "The steering weight for SL, a second DAgger round, ..."): the second round
-    # took SL from 24 to 31 of 36 route-seed pairs and DCIL (with the stop line as now) from 16 to
-    # 25. The same 120 routes without DAgger (R14) gave SL 1 success in 12 test routes.
+    # DAgger rounds of 60 routes each, driven by the model before (docs/experiments.md: R16 of "Why
+    # the driving learners fail", "The steering weight for SL, a second DAgger round, ..." and "The
+    # default at three seeds"): trained from a cold cache, SL completed 34 of 36 route-seed pairs
+    # after round 2 (19 after round 1), DCIL 28 (21). The same 120 routes without DAgger (R14)
+    # gave SL 1 success in 12 test routes.
     sizes: ClassVar[dict[str, ProfileSizes]] = {"smoke": ProfileSizes(3, 4, 48, 3),
                                                 "default": ProfileSizes(120, 5, 96, 10, dagger_episodes=60, dagger_rounds=2),
                                                 "paper": ProfileSizes(120, 1, 192, 50)}
