@@ -37,7 +37,7 @@ class DrivingStudy(StudyWorld):
     # DAgger rounds of 60 routes each, driven by the model before (docs/experiments.md: R16 of "Why
     # the driving learners fail", "The steering weight for SL, a second DAgger round, ..." and "The
     # default at three seeds"): trained from a cold cache, SL completed 34 of 36 route-seed pairs
-    # after round 2 (19 after round 1), DCIL 28 (21). The same 120 routes without DAgger (R14)
+    # after round 2 (20 after round 1), DCIL 28 (21). The same 120 routes without DAgger (R14)
     # gave SL 1 success in 12 test routes.
     sizes: ClassVar[dict[str, ProfileSizes]] = {"smoke": ProfileSizes(3, 4, 48, 3),
                                                 "default": ProfileSizes(120, 5, 96, 10, dagger_episodes=60, dagger_rounds=2),
