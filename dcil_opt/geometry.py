@@ -127,7 +127,8 @@ def _signed_distance_of_point(px: Array, py: Array, ax: Array, ay: Array, dx: Ar
     ``(..., n_segments)`` (:func:`_segment_geometry`) that broadcast against each other."""
     # Segments on the last axis: the squared distance to every segment (a key only, never
     # differentiated, so the plain Euclidean form) picks the closest one.
-    rel_x, rel_y = px[..., None] - ax, py[..., None] - ay
+    key_x, key_y = ops.stop_gradient(px), ops.stop_gradient(py)
+    rel_x, rel_y = key_x[..., None] - ax, key_y[..., None] - ay
     along = ops.clip((rel_x * dx + rel_y * dy) / segment_length_sq, 0.0, 1.0)
     off_x, off_y = rel_x - along * dx, rel_y - along * dy
     # The closest segment's geometry, then its signed distance alone: the point enters the
@@ -138,8 +139,13 @@ def _signed_distance_of_point(px: Array, py: Array, ax: Array, ay: Array, dx: Ar
     length = ops.hypot(dx, dy)
     nx, ny = -dy / length, dx / length
     rel_x, rel_y = px - ax, py - ay
+    # Which part of the segment is closest (start vertex, inside, end vertex) and the side only
+    # select branches; the projection `along` enters a distance only where it is clipped to 0 or
+    # 1. So none of them has a derivative (but on the null set where a point projects exactly onto
+    # a vertex), and torch does not record them: the correction differentiates this twice per step.
+    fixed_x, fixed_y = ops.stop_gradient(rel_x), ops.stop_gradient(rel_y)
     length_sq = ops.maximum(dx * dx + dy * dy, SEGMENT_LENGTH_EPS)
-    raw_along = (rel_x * dx + rel_y * dy) / length_sq
+    raw_along = (fixed_x * dx + fixed_y * dy) / length_sq
     along = ops.clip(raw_along, 0.0, 1.0)
     inside_side = nx * rel_x + ny * rel_y
     # Where the point projects inside the segment the distance is the perpendicular |n . rel|,
@@ -149,8 +155,9 @@ def _signed_distance_of_point(px: Array, py: Array, ax: Array, ay: Array, dx: Ar
     inside_distance = ops.where_nonnegative(inside_side, inside_side, -inside_side)
     distance = ops.where_nonnegative(-raw_along, end_distance,
                                      ops.where_nonnegative(raw_along - 1.0, end_distance, inside_distance))
-    start_side = start_nx * rel_x + start_ny * rel_y
-    end_side = end_nx * (rel_x - dx) + end_ny * (rel_y - dy)
-    side = ops.where_nonnegative(-raw_along, start_side, ops.where_nonnegative(raw_along - 1.0, end_side, inside_side))
+    start_side = start_nx * fixed_x + start_ny * fixed_y
+    end_side = end_nx * (fixed_x - dx) + end_ny * (fixed_y - dy)
+    side = ops.where_nonnegative(-raw_along, start_side, ops.where_nonnegative(
+        raw_along - 1.0, end_side, ops.stop_gradient(inside_side)))
     return ops.where_nonnegative(side, distance, -distance)
 

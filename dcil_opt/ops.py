@@ -104,6 +104,12 @@ class ArrayOps(ABC):
     def flatten_trailing(self, x: Array, n_axes: int) -> Array:
         """Merge the last ``n_axes`` axes into one."""
 
+    def stop_gradient(self, x: Array) -> Array:
+        """``x``, for a quantity whose derivative is known to be zero where it is used (e.g. it
+        only selects among branches): torch detaches it, so its graph is neither recorded nor
+        differentiated; the symbolic and numeric backends keep the expression as it is."""
+        return x
+
     def relu(self, x: Array) -> Array:
         return self.maximum(x, 0.0)
 
@@ -194,6 +200,9 @@ class TorchOps(ArrayOps):
 
     def where_nonnegative(self, condition, a, b):
         return torch.where(condition >= 0, a, b)
+
+    def stop_gradient(self, x):
+        return x.detach() if _is_tensor(x) else x
 
     def stack(self, arrays, axis=-1):
         return torch.stack(torch.broadcast_tensors(*arrays), dim=axis)

@@ -91,3 +91,29 @@ def test_torch_and_casadi_give_the_numpy_values_and_one_jacobian():
                    / (2 * step) for a, b in zip(px, py)]
         assert np.median(np.abs(np.diag(jac_x) - slope_x)) < 1e-6
         assert np.mean(np.abs(np.diag(jac_x) - slope_x) < 1e-5) > 0.9
+
+
+class _RecordEverything(type(TORCH)):
+    """torch with nothing detached: the reference of the detached selection and side."""
+
+    def stop_gradient(self, x):
+        return x
+
+
+def test_torch_detaching_the_selection_keeps_values_and_two_derivatives_bit_for_bit():
+    # The correction differentiates the distance twice (its step, then the loss through it): the
+    # detached selection, side and projection must leave both derivatives exactly as they were.
+    for seed in range(3):
+        polyline, px, py = _lane(seed)
+        results = []
+        for ops in (TORCH, _RecordEverything()):
+            points = torch.tensor(np.stack([px, py]), requires_grad=True)
+            distance = signed_distance_to_polyline(points[0], points[1], torch.tensor(polyline), ops)
+            (slope,) = torch.autograd.grad(torch.relu(distance + 1.0).pow(2).sum(), points, create_graph=True)
+            (curvature,) = torch.autograd.grad(slope.pow(2).sum(), points)
+            results.append((distance.detach(), slope.detach(), curvature))
+        # Points on both sides, inside segments and beyond their ends, are all exercised.
+        assert (results[0][0] > 0).any() and (results[0][0] < 0).any()
+        assert results[0][2].abs().sum() > 0
+        for fast, reference in zip(*results):
+            assert torch.equal(fast, reference)
