@@ -27,12 +27,10 @@ import numpy as np
 from dcil_opt import NUMPY
 from dcil_opt.atomic import atomic_path, file_sha256, write_atomic
 
-from .driver import DriverConfig
 from .environment import Environment, Outcome
 from .on_policy import LearnerInTheLoop, OnPolicyEpisodes
 from .perturbation import ControlPerturbation, PerturbedExpert, expert_future
 from .raster import RasterSpec
-from .robot import RobotEpisodeConfig
 from .simulator import Controller, Decision, SimulatorConfig, run_episode
 from .trackers import tracker_settings
 from .worlds import SIM_WORLDS
@@ -44,7 +42,7 @@ FORMAT_VERSION = 4
 SPLIT_FRACTIONS = (10 / 12, 1 / 12, 1 / 12)  # paper: 83.3 / 8.3 / 8.3 %, by episode
 # Fields added to DatasetSpec after FORMAT_VERSION 2, with their defaults: a field enters the cache
 # key only when it differs from its default, so the data sets cached before it stay valid.
-_KEYED_WHEN_SET: dict[str, Any] = {"start_spread": (0.0, 0.0), "on_policy": None, "previous_rounds": ()}
+_KEYED_WHEN_SET: dict[str, Any] = {"on_policy": None, "previous_rounds": ()}
 # Builds the learner of a data set's on-policy episodes (the studies load it from their cache).
 LearnerFactory = Callable[[OnPolicyEpisodes], Controller]
 
@@ -57,20 +55,14 @@ class DatasetSpec:
     n_episodes: int
     seed: int = 0
     sample_every: int = 1  # simulator steps between samples
-    robot_episodes: RobotEpisodeConfig = field(default_factory=RobotEpisodeConfig)
-    town_family: str = "train"
-    n_towns: int = 2
-    route_length_m: float = 200.0
-    driver: DriverConfig = field(default_factory=lambda: DriverConfig(acceleration_noise=0.8, steering_noise=0.04))
+    # How the world draws its episodes: an instance of its suite's episode_config_type (robot:
+    # RobotEpisodeConfig; driving: DrivingDataEpisodes; parking: ParkingEpisodeConfig); None: its defaults.
+    episode_config: Any = None
     raster: RasterSpec | None = None  # None: the world's default raster
     # Noise on the executed control while collecting, and which future is the label (DART).
     perturbation: ControlPerturbation = field(default_factory=ControlPerturbation)
     # Label the last H·dt of each episode with the clean expert's roll-out continued past its end.
     label_tail: bool = False
-    # Driving: each route's car is spawned off its lane centre by a seeded uniform draw within
-    # ±start_spread[0] m sideways and ±start_spread[1] rad in heading (its expert drives it back),
-    # so that the data holds slow, off-centre states; the driver's noise barely moves a slow car.
-    start_spread: tuple[float, float] = (0.0, 0.0)
     # DAgger: episodes driven by a trained model, after the n_episodes expert ones (sims.on_policy).
     on_policy: OnPolicyEpisodes | None = None
     # DAgger's earlier rounds, in order: their episodes come after the expert's and before
@@ -80,13 +72,19 @@ class DatasetSpec:
     def __post_init__(self) -> None:
         if self.world not in SIM_WORLDS:
             raise ValueError(f"DatasetSpec.world must be one of {', '.join(map(repr, SIM_WORLDS))}, got {self.world!r}")
-        SIM_WORLDS[self.world].check_dataset_spec(self)
+        suite = SIM_WORLDS[self.world]
+        if self.episode_config is None:
+            object.__setattr__(self, "episode_config", suite.episode_config_type())
+        elif type(self.episode_config) is not suite.episode_config_type:
+            raise ValueError(f"DatasetSpec.episode_config of a {self.world} data set must be a "
+                             f"{suite.episode_config_type.__name__}, got {type(self.episode_config).__name__}")
+        suite.check_dataset_spec(self)
         object.__setattr__(self, "previous_rounds", tuple(self.previous_rounds))
         if self.previous_rounds and self.on_policy is None:
             raise ValueError("DatasetSpec.previous_rounds: earlier DAgger rounds need on_policy, the newest round")
         if not all(isinstance(r, OnPolicyEpisodes) for r in self.previous_rounds):
             raise ValueError(f"DatasetSpec.previous_rounds must hold OnPolicyEpisodes, got {self.previous_rounds!r}")
-        for name, minimum in (("n_episodes", 1), ("sample_every", 1), ("n_towns", 1)):
+        for name, minimum in (("n_episodes", 1), ("sample_every", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
                 raise ValueError(f"DatasetSpec.{name} must be an integer >= {minimum}, got {value!r}")
@@ -126,8 +124,9 @@ class DatasetSpec:
         return self.raster or SIM_WORLDS[self.world].default_raster
 
     def key(self) -> str:
-        fields = {name: value for name, value in asdict(self).items()
-                  if name not in _KEYED_WHEN_SET or _differs(value, _KEYED_WHEN_SET[name])}
+        fields = {name: value for name, value in asdict(self).items() if name != "episode_config"
+                  and (name not in _KEYED_WHEN_SET or _differs(value, _KEYED_WHEN_SET[name]))}
+        fields.update(_episode_key_fields(self))
         content = {"format": FORMAT_VERSION, "spec": fields}
         extras = SIM_WORLDS[self.world].dataset_key_extras(self)
         if extras:  # e.g. the driving towns' layout parameters
@@ -139,6 +138,19 @@ class DatasetSpec:
                     del plain["drop_repeats"]
         text = json.dumps(content, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def _episode_key_fields(spec: DatasetSpec) -> dict[str, Any]:
+    """The key's entries for the spec's episode configuration. Before each world had its own
+    configuration type, every data set's key held the robot's and the driving world's fields
+    side by side, the other world's at their defaults; those two worlds' defaults
+    (``SimWorld.keyed_in_every_dataset``) are keyed that way still, so no cached data set changes key."""
+    fields: dict[str, Any] = {}
+    for suite in SIM_WORLDS.values():
+        if suite.keyed_in_every_dataset and suite.name != spec.world:
+            fields.update(suite.episode_key_fields(suite.episode_config_type()))
+    fields.update(SIM_WORLDS[spec.world].episode_key_fields(spec.episode_config))
+    return fields
 
 
 def _differs(value: Any, default: Any) -> bool:

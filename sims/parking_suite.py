@@ -10,7 +10,8 @@ import numpy as np
 
 from .environment import Environment, EpisodeRecord, Outcome
 from .geometry import wrap_angle
-from .parking import ParkingEnvironment, ParkingEnvironmentConfig, ParkingExpert, boxes_raster, generate_parking_episode
+from .parking import (ParkingEnvironment, ParkingEnvironmentConfig, ParkingEpisodeConfig, ParkingExpert, boxes_raster,
+                      generate_parking_episode)
 from .raster import RasterSpec
 from .simulator import Controller
 from .trackers import Tracker, VehiclePidTracker
@@ -37,13 +38,11 @@ class ParkingSim(SimWorld):
     scene_arrays: ClassVar[Mapping[str, tuple[str, int]]] = {"boxes": ("box_offsets", 4)}
     metrics_type: ClassVar[type] = ParkingRowMetrics
     gym_id = "Parking"
-
-    def check_dataset_spec(self, spec: DataSpec) -> None:
-        if any(spec.start_spread):
-            raise ValueError("DatasetSpec.start_spread is the driving world's; parking starts are drawn per lot")
+    episode_config_type: ClassVar[type] = ParkingEpisodeConfig
 
     def data_episode(self, spec: DataSpec, index: int) -> tuple[Environment, Controller]:
-        return ParkingEnvironment(generate_parking_episode(spec.seed * DATA_SEED_STRIDE + index)), ParkingExpert()
+        episode = generate_parking_episode(spec.seed * DATA_SEED_STRIDE + index, spec.episode_config)
+        return ParkingEnvironment(episode), ParkingExpert()
 
     def episode_scene(self, env: Environment) -> dict[str, np.ndarray]:
         return {"boxes": env.episode.boxes}

@@ -38,14 +38,11 @@ class RobotSim(SimWorld):
     scene_arrays: ClassVar[Mapping[str, tuple[str, int]]] = {"obstacles": ("obstacle_offsets", 3)}
     metrics_type: ClassVar[type] = RobotRowMetrics
     gym_id = "RobotNavigation"
-
-    def check_dataset_spec(self, spec: DataSpec) -> None:
-        if any(spec.start_spread):
-            raise ValueError("DatasetSpec.start_spread is the driving world's; the robot's starts are drawn "
-                             "by DatasetSpec.robot_episodes")
+    episode_config_type: ClassVar[type] = RobotEpisodeConfig
+    keyed_in_every_dataset = True
 
     def data_episode(self, spec: DataSpec, index: int) -> tuple[Environment, Controller]:
-        episode = generate_robot_episode(spec.seed * 100_003 + index, spec.robot_episodes)
+        episode = generate_robot_episode(spec.seed * 100_003 + index, spec.episode_config)
         return RobotEnvironment(episode), DwaExpert()
 
     def episode_scene(self, env: Environment) -> dict[str, np.ndarray]:

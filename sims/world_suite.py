@@ -10,6 +10,7 @@ and gives the closed loop its expert, its tracker and its per-episode metrics.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from dataclasses import asdict
 from typing import Any, ClassVar, Mapping
 
 import numpy as np
@@ -38,6 +39,12 @@ class SimWorld(ABC):
     # The frozen dataclass of the world's entries in an episode's result row (episode_metrics).
     metrics_type: ClassVar[type]
     gym_id: ClassVar[str]  # registered with gymnasium as dcil/GYM_ID-v0 (sims.gym_envs)
+    # The frozen dataclass of how the world draws a data set's episodes (DatasetSpec.episode_config;
+    # its defaults when the spec gives none).
+    episode_config_type: ClassVar[type]
+    # Whether every data set's cache key holds this world's default episode fields (the robot's and
+    # the driving world's did before each world had its own type; see DatasetSpec.key).
+    keyed_in_every_dataset: ClassVar[bool] = False
 
     def structure(self) -> World:
         """The world's NLP structure (``dcil_opt.WORLDS``)."""
@@ -45,6 +52,10 @@ class SimWorld(ABC):
 
     def check_dataset_spec(self, spec: DataSpec) -> None:
         """Raise ``ValueError`` naming the field when ``spec`` is inconsistent for this world."""
+
+    def episode_key_fields(self, config: Any) -> dict[str, Any]:
+        """The data-set cache key's entries for an episode configuration of this world."""
+        return {f"{self.name}_episodes": asdict(config)}
 
     def dataset_key_extras(self, spec: DataSpec) -> dict[str, Any]:
         """What else determines this world's data sets besides the spec's fields (hashed into the

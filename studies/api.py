@@ -3,7 +3,7 @@
 Each function is what the matching command line does (``python -m solvers``, ``python -m
 studies.train``, one closed-loop episode, ``python -m studies.NAME``), for notebooks and scripts::
 
-    from studies.api import solve, train_model, simulate, run_study
+    from studies.api import solve, train_model, scenario, simulate, run_study
 
 Bad input raises ``ValueError`` (an :class:`~dcil_opt.InstanceError` for instance fields) naming
 the field. The design notes (``docs/design.md``) describe the instance and plan formats and the
@@ -30,6 +30,7 @@ from .models import DEFAULT_CACHE
 from .profiles import PROFILES, training_setup
 from .runner import EXIT_USAGE
 from .train import trained_stages
+from .worlds import study_world
 
 STUDIES = ("infeasible_start", "loss_ablation", "closed_loop", "runtime")
 TRAINABLE = TRAINED_METHODS  # dkm-corr and qp plan with the dkm model, the hybrids with dcil's
@@ -73,6 +74,13 @@ class Simulation:
     animation: Path | None = None
 
 
+def scenario(world: str, seed: int, time_limit_s: float | None = None, **start: Any) -> Scenario:
+    """A closed-loop scenario of ``world``: its episode (or route) ``seed`` and the world's own start
+    fields ``start`` (e.g. driving's ``route_length_m``, the robot's ``margin_depth_m``; the others
+    at their defaults)."""
+    return study_world(world).scenario(seed, time_limit_s, **start)
+
+
 def simulate(scenario: Scenario, method: str, models: Mapping[str, str | Path] | None = None,
              animation: str | Path | None = None) -> Simulation:
     """Run ``method`` (a backend name or ``"expert"``) closed loop on ``scenario``. ``models`` maps
@@ -112,4 +120,4 @@ def run_study(name: str, profile: str = "default", out: str | Path | None = None
     return json.loads((folder / "results.json").read_text())
 
 
-__all__ = ["solve", "train_model", "simulate", "Simulation", "run_study", "Scenario", "STUDIES", "TRAINABLE"]
+__all__ = ["solve", "train_model", "scenario", "simulate", "Simulation", "run_study", "Scenario", "STUDIES", "TRAINABLE"]

@@ -105,21 +105,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# Flags that change the world's own episode configuration (DatasetSpec.episode_config): flag, field.
+EPISODE_FLAGS = (("route_length", "route_length_m"), ("towns", "n_towns"), ("town_family", "town_family"),
+                 ("start_spread", "start_spread"), ("driver_noise", "driver"))
+
+
 def setup_of(args: argparse.Namespace, method: str) -> TrainingSetup:
     """The ``--profile`` setup of ``method`` (``default`` unless asked) with the flags' changes."""
     base = training_setup(args.world, method, args.profile, args.seed)
     data: dict[str, Any] = {}
-    for flag, field in (("episodes", "n_episodes"), ("sample_every", "sample_every"),
-                        ("route_length", "route_length_m"), ("towns", "n_towns"), ("town_family", "town_family")):
+    for flag, field in (("episodes", "n_episodes"), ("sample_every", "sample_every")):
         if getattr(args, flag) is not None:
             data[field] = getattr(args, flag)
     if args.label_tail is not None:
         data["label_tail"] = args.label_tail == "on"
-    if args.driver_noise is not None:
-        data["driver"] = dataclasses.replace(base.dataset.driver, acceleration_noise=args.driver_noise[0],
-                                             steering_noise=args.driver_noise[1])
-    if args.start_spread is not None:
-        data["start_spread"] = tuple(args.start_spread)
+    config = base.dataset.episode_config  # how the world draws its data episodes
+    changes = {field: (flag, getattr(args, flag)) for flag, field in EPISODE_FLAGS if getattr(args, flag) is not None}
+    for field, (flag, _) in changes.items():
+        if field not in {f.name for f in dataclasses.fields(config)}:
+            raise UsageError(f"--{flag.replace('_', '-')}: the {args.world} world's data sets have no {field}")
+    values = {field: value for field, (_, value) in changes.items()}
+    if "driver" in values:  # --driver-noise: the driver's own noise; the rest of the driver as the profile's
+        acceleration, steering = values["driver"]
+        values["driver"] = dataclasses.replace(config.driver, acceleration_noise=acceleration, steering_noise=steering)
+    if values:
+        data["episode_config"] = dataclasses.replace(config, **values)
     if args.dart is not None:
         data["perturbation"] = ControlPerturbation(tuple(args.dart), labels=LabelSource.EXPERT)
     training: dict[str, Any] = {}

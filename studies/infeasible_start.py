@@ -114,9 +114,7 @@ FIGURE_METHODS = ("ipopt", "ipopt-soft", "dcil")
 
 def _robustness_figure(world: str, by_method, starts: Sequence[Scenario]):
     """Paper-style panels for the start with the largest offset: t = 0 and after recovery."""
-    candidates = [s for s in starts if s.world == world]
-    # The start farthest outside; of equally far ones, the least turned.
-    scenario = max(candidates, key=lambda s: (study_world(world).start_offset(s), -abs(s.heading_offset_rad)))
+    scenario = study_world(world).figure_start([s for s in starts if s.world == world])
     env = environment(scenario)
     panels = []
     for method in [m for m in FIGURE_METHODS if m in by_method]:
@@ -154,7 +152,8 @@ def _window(executed: np.ndarray, plan, state: np.ndarray, margin: float = 6.0):
 
 
 def _success_vs_offset(world: str, by_method) -> list[Series]:
-    offset = lambda row: study_world(world).start_offset(Scenario(**row["scenario"]))  # noqa: E731
+    suite = study_world(world)
+    offset = lambda row: suite.start_offset(suite.scenario_of_record(row["scenario"]))  # noqa: E731
     series = []
     for method, results in by_method.items():
         values: dict[float, list[float]] = {}

@@ -70,6 +70,8 @@ class EpisodeRow:
             elif field.name == "error":
                 if value is not None:
                     row["error"] = value
+            elif field.name == "scenario":
+                row["scenario"] = value.as_record()
             else:
                 row[field.name] = dataclasses.asdict(value) if dataclasses.is_dataclass(value) else value
         return row

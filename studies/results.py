@@ -241,8 +241,11 @@ def git_commit(folder: Path | None = None) -> str:
 
 
 def plain(value: Any) -> Any:
-    """``value`` as JSON-ready data: arrays to lists, NumPy scalars to numbers, NaN/inf to None."""
+    """``value`` as JSON-ready data: arrays to lists, NumPy scalars to numbers, NaN/inf to None; a
+    dataclass as its fields, or as its ``as_record()`` where it defines one (a ``Scenario``)."""
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        if callable(getattr(value, "as_record", None)):
+            return plain(value.as_record())
         return plain({f.name: getattr(value, f.name) for f in dataclasses.fields(value)})
     if isinstance(value, Mapping):
         return {str(k): plain(v) for k, v in value.items()}

@@ -25,7 +25,7 @@ from reports import Bar, Report, Table, bar_chart, method_label
 from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, run_episode
 from solvers import make_planner
 
-from .episodes import (ALL_METHODS, MODEL_OF, STUDY_IPOPT, EpisodeTask, Scenario, environment,
+from .episodes import (ALL_METHODS, MODEL_OF, STUDY_IPOPT, EpisodeTask, environment,
                        run_episode_task, study_planner)
 from .executors import Executor
 from .models import load_policy
@@ -210,7 +210,7 @@ def _ipopt_time(plan: Plan) -> float:
 def _closed_loop_route_ipopt(route_length_m: float, max_steps: int) -> np.ndarray:
     """Wall time (s) of every ipopt plan() call while driving a test-town route in the closed loop."""
     planner = _RecordingPlanner(make_planner("ipopt", options=STUDY_IPOPT))
-    env = environment(Scenario("driving", 0, town_seed=0, route_length_m=route_length_m))
+    env = environment(study_world("driving").scenario(0, town_seed=0, route_length_m=route_length_m))
     run_episode(env, PlannerController(planner, study_world("driving").sim.tracker(), FailurePolicy.BRAKE),
                 SimulatorConfig(max_steps=max_steps))
     return np.array([plan.solve_time_s for _, _, plan in planner.steps])
@@ -222,7 +222,7 @@ def _rendered_driving_steps(policy, count: int) -> list[float]:
     planner = make_planner("dcil", policy=policy)
     walls = []
     for k in range(count):
-        env = environment(Scenario("driving", k, town_seed=k % 2, route_length_m=100.0))
+        env = environment(study_world("driving").scenario(k, town_seed=k % 2, route_length_m=100.0))
         state = env.initial_state()
         if k == 0:  # builds the generated functions outside the timing
             planner.plan(env.instance(state, env.initial_control(), 0.0, observe=planner.observation_spec))
@@ -263,7 +263,7 @@ def _closed_loop_hybrid(policy, episodes: int, steps: int) -> tuple[float, float
     hybrid = _RecordingPlanner(make_planner("hybrid", policy=policy, options=STUDY_IPOPT))
     cold = make_planner("ipopt", options=STUDY_IPOPT)
     for k in range(episodes):
-        env = environment(Scenario("robot", k))
+        env = environment(study_world("robot").scenario(k))
         run_episode(env, PlannerController(hybrid, study_world("robot").sim.tracker(), FailurePolicy.BRAKE),
                     SimulatorConfig(max_steps=steps))
     warm = [(instance, plan) for instance, start, plan in hybrid.steps
@@ -284,7 +284,7 @@ def _parallel_speedup(profile: str) -> dict:
     two (each pool's start-up included, as a study pays it)."""
     # Enough work (about 40 s on one process) that the pools' start-up (~3 s) is not the measurement.
     count, seconds = (2, 1.0) if profile == "smoke" else (16, 30.0)
-    tasks = [EpisodeTask(Scenario("robot", k, time_limit_s=seconds), "ipopt") for k in range(count)]
+    tasks = [EpisodeTask(study_world("robot").scenario(k, seconds), "ipopt") for k in range(count)]
     walls = {}
     for workers in (1, 2):
         started = time.perf_counter()

@@ -102,3 +102,35 @@ def test_layers_import_downward_only():
                    if target.split(".")[0] != module.split(".")[0]
                    and target.split(".")[0] not in ALLOWED[module.split(".")[0]])
     assert wrong == []
+
+
+# The parking world was added as the plug-in proof: outside its own modules only the registries
+# (and the size benchmark, which sweeps every world's sizes) may name it.
+PARKING_MODULES = {"dcil_opt.worlds.parking", "sims.parking", "sims.parking_suite", "studies.worlds.parking"}
+REGISTRIES = {"dcil_opt.worlds", "dcil_opt.limits", "sims.worlds", "studies.worlds", "studies.size_limits"}
+
+
+def _names_in_code(path: Path) -> set[str]:
+    """Identifiers, attribute names and string constants of a module, docstrings excepted."""
+    tree = ast.parse(path.read_text())
+    docstrings = {id(body[0].value) for node in ast.walk(tree)
+                  if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef))
+                  and (body := node.body) and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)}
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Name):
+            names.add(node.id)
+        elif isinstance(node, ast.Attribute):
+            names.add(node.attr)
+        elif isinstance(node, ast.alias):
+            names.add(node.name)
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docstrings:
+            names.add(node.value)
+    return names
+
+
+def test_the_third_world_is_named_only_by_its_own_modules_and_the_registries():
+    naming = sorted(name for name, (path, _) in _modules().items()
+                    if name not in PARKING_MODULES | REGISTRIES
+                    and any("parking" in word.lower() for word in _names_in_code(path)))
+    assert naming == []

@@ -7,9 +7,12 @@ they never branch on the world's name.
 
 from __future__ import annotations
 
+import dataclasses
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, ClassVar, Mapping, Sequence
+
+import numpy as np
 
 from dcil_opt.losses import SoftLossConfig
 from reports import Table
@@ -32,6 +35,18 @@ class ProfileSizes:
     # DAgger (studies.profiles.DaggerStage): this many on-policy episodes per round; 0: none.
     dagger_episodes: int = 0
     dagger_rounds: int = 1
+
+
+@dataclass(frozen=True)
+class MarginStart:
+    """A start of a world whose infeasible starts spawn the ego inside an added obstacle's safety
+    margin (the robot's and the parking world's ``Scenario.start``)."""
+
+    margin_depth_m: float = 0.0  # how deep inside the margin; 0: no obstacle added
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.margin_depth_m) and self.margin_depth_m >= 0):
+            raise ValueError(f"Scenario.start.margin_depth_m must be finite and >= 0 m, got {self.margin_depth_m!r}")
 
 
 def mean_line(summary: Mapping[str, Any], scale: float = 1.0) -> str:
@@ -70,6 +85,25 @@ class StudyWorld(ABC):
     value_ranges: ClassVar[dict[str, tuple[float, float]]] = {}
     # Whether a study runs this world when --worlds does not name the worlds.
     default_study: ClassVar[bool] = True
+    # The frozen dataclass of the world's own start fields (Scenario.start), all with defaults.
+    start_type: ClassVar[type]
+
+    def scenario(self, seed: int, time_limit_s: float | None = None, **start: Any) -> Scenario:
+        """A scenario of this world: ``start`` names fields of :attr:`start_type` (the others at
+        their defaults)."""
+        return Scenario(self.name, seed, self.start_type(**start), time_limit_s)
+
+    def scenario_of_record(self, record: Mapping[str, Any]) -> Scenario:
+        """The scenario of a results row's ``scenario`` record (``Scenario.as_record``)."""
+        start = {f.name: record[f.name] for f in dataclasses.fields(self.start_type)}
+        return self.scenario(record["seed"], record["time_limit_s"], **start)
+
+    def start_of(self, scenario: Scenario) -> Any:
+        """``scenario.start``, checked to be this world's."""
+        if scenario.world != self.name or type(scenario.start) is not self.start_type:
+            raise ValueError(f"Scenario.start of a {self.name} scenario must be a {self.start_type.__name__}, "
+                             f"got {type(scenario.start).__name__} ({scenario.world} scenario)")
+        return scenario.start
 
     @property
     def sim(self) -> SimWorld:
@@ -84,7 +118,7 @@ class StudyWorld(ABC):
         """The network fields of ``TrainingConfig`` at ``profile``."""
 
     def dataset_fields(self, profile: str) -> dict[str, Any]:
-        """The world's own ``DatasetSpec`` fields at ``profile``."""
+        """The ``DatasetSpec`` fields the world sets at ``profile`` (its ``episode_config`` among them)."""
         return {}
 
     @abstractmethod
@@ -106,6 +140,10 @@ class StudyWorld(ABC):
     @abstractmethod
     def start_offset(self, scenario: Scenario) -> float:
         """How far outside the feasible set ``scenario`` starts (units of :attr:`start_offset_label`)."""
+
+    def figure_start(self, starts: Sequence[Scenario]) -> Scenario:
+        """The start the robustness figure draws: the one farthest outside the feasible set."""
+        return max(starts, key=self.start_offset)
 
     @abstractmethod
     def panel_scene(self, env: Environment) -> dict[str, Any]:

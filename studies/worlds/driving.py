@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, ClassVar, Mapping, Sequence
+
+import numpy as np
 
 from dcil_opt.losses import SoftLossConfig
 from reports import MeanStd, Table, method_label
 from sims.driving import DrivingEnvironment, DrivingEpisode
+from sims.driving_suite import DrivingDataEpisodes
 from sims.environment import Environment
 from sims.raster import RasterSpec
 from sims.town import offset_polyline
@@ -16,8 +20,28 @@ from ..scenario import Scenario
 from .base import ProfileSizes, StudyWorld
 
 
+@dataclass(frozen=True)
+class DrivingStart:
+    """Where a driving scenario's route is and how the car is spawned on it (``Scenario.start``)."""
+
+    town_seed: int = 0  # which test town
+    route_length_m: float = 200.0
+    lateral_offset_m: float = 0.0  # +4 m is the opposite lane's centre
+    heading_offset_rad: float = 0.0
+    start_speed: float = 0.0  # m/s
+
+    def __post_init__(self) -> None:
+        for name in ("route_length_m", "lateral_offset_m", "heading_offset_rad", "start_speed"):
+            if not np.isfinite(getattr(self, name)):
+                raise ValueError(f"Scenario.start.{name} must be finite, got {getattr(self, name)!r}")
+        if self.route_length_m <= 0 or self.start_speed < 0:
+            raise ValueError("Scenario.start: route_length_m must be > 0 m and start_speed >= 0 m/s, got "
+                             f"{self.route_length_m!r} and {self.start_speed!r}")
+
+
 class DrivingStudy(StudyWorld):
     name = "driving"
+    start_type: ClassVar[type] = DrivingStart
     # The paper's SDE weights. Its controls are in m/s^2 and rad, where one std of the labels'
     # steering (0.088 rad) costs 1/246 of one of their acceleration (1.379 m/s^2) in the lambda_u
     # term, and a standing car's steering, which the positions do not pin down, was learnt badly
@@ -67,35 +91,40 @@ class DrivingStudy(StudyWorld):
                     resnet_blocks=(1, 1, 1, 1), parameter_features=profile == "default")
 
     def dataset_fields(self, profile: str) -> dict[str, Any]:
-        return {"route_length_m": 80.0 if profile == "smoke" else 200.0}
+        return {"episode_config": DrivingDataEpisodes(route_length_m=80.0 if profile == "smoke" else 200.0)}
 
     def environment(self, scenario: Scenario) -> Environment:
-        episode = DrivingEpisode("test", scenario.town_seed, scenario.seed, scenario.route_length_m,
-                                 scenario.lateral_offset_m, scenario.heading_offset_rad, scenario.start_speed)
+        start = self.start_of(scenario)
+        episode = DrivingEpisode("test", start.town_seed, scenario.seed, start.route_length_m, start.lateral_offset_m,
+                                 start.heading_offset_rad, start.start_speed)
         return DrivingEnvironment(episode)
 
     def closed_loop_scenarios(self, profile: str) -> list[Scenario]:
         # The test routes of studies.diagnose (where the profile's sizes were measured), each with the
         # world's own time limit: the route at half the speed limit plus 60 s.
         if profile == "smoke":
-            return [Scenario("driving", 0, route_length_m=30.0, time_limit_s=1.5)]
+            return [self.scenario(0, time_limit_s=1.5, route_length_m=30.0)]
         routes, length = (12, 200.0) if profile == "default" else (25, 300.0)
         return [self.test_scenario(r, length_m=length) for r in range(routes)]
 
     def infeasible_starts(self, profile: str) -> list[Scenario]:
         if profile == "smoke":
-            return [Scenario("driving", 0, route_length_m=40.0, lateral_offset_m=4.0, time_limit_s=1.0)]
+            return [self.scenario(0, time_limit_s=1.0, route_length_m=40.0, lateral_offset_m=4.0)]
         if profile == "default":
             starts = [(0, 1.0, 0.0), (0, 2.0, 0.0), (0, 3.0, 0.0), (0, 4.0, 0.0), (1, 2.5, 0.3), (1, 4.0, -0.3)]
             limit, route = 8.0, 60.0
         else:
             starts = [(r, lat, yaw) for r in range(25) for lat in (1.0, 2.0, 3.0, 4.0) for yaw in (-0.3, 0.0, 0.3)]
             limit, route = 12.0, 100.0
-        return [Scenario("driving", r, route_length_m=route, lateral_offset_m=lat, heading_offset_rad=yaw,
-                         time_limit_s=limit) for r, lat, yaw in starts]
+        return [self.scenario(r, time_limit_s=limit, route_length_m=route, lateral_offset_m=lat, heading_offset_rad=yaw)
+                for r, lat, yaw in starts]
 
     def start_offset(self, scenario: Scenario) -> float:
-        return abs(scenario.lateral_offset_m)
+        return abs(self.start_of(scenario).lateral_offset_m)
+
+    def figure_start(self, starts: Sequence[Scenario]) -> Scenario:
+        # Of the starts equally far outside, the least turned.
+        return max(starts, key=lambda s: (self.start_offset(s), -abs(self.start_of(s).heading_offset_rad)))
 
     def panel_scene(self, env: Environment) -> dict[str, Any]:
         route, half = env.route, env.town.config.lane_width_m / 2
@@ -119,12 +148,12 @@ class DrivingStudy(StudyWorld):
                       "blocked [/km]", "outside [/km]", "wrong [/km]"), tuple(rows))
 
     def scenario_label(self, scenario: Scenario) -> str:
-        return (f"driving-test{scenario.town_seed}-route{scenario.seed}-lat{scenario.lateral_offset_m:+.1f}"
-                f"-yaw{scenario.heading_offset_rad:+.2f}")
+        start = self.start_of(scenario)
+        return (f"driving-test{start.town_seed}-route{scenario.seed}-lat{start.lateral_offset_m:+.1f}"
+                f"-yaw{start.heading_offset_rad:+.2f}")
 
     def test_scenario(self, index: int, time_limit_s: float | None = None, length_m: float | None = None) -> Scenario:
-        return Scenario("driving", index, town_seed=index % 2, route_length_m=200.0 if length_m is None else length_m,
-                        time_limit_s=time_limit_s)
+        return self.scenario(index, time_limit_s, town_seed=index % 2, route_length_m=200.0 if length_m is None else length_m)
 
 
 INFRACTIONS = ("collision_layout", "red_light", "blocked", "outside_lane", "wrong_lane")  # Table II's order

@@ -17,7 +17,7 @@ from sims.parking import ParkingEnvironment, ParkingEpisode, ParkingEpisodeConfi
 from sims.raster import RasterSpec
 
 from ..scenario import Scenario
-from .base import ProfileSizes, StudyWorld
+from .base import MarginStart, ProfileSizes, StudyWorld
 
 TEST_SEED_OFFSET = 900_000  # test lots never share a seed with the data sets' lots
 PROBE_BOX_HALF_M = 0.5  # the box added beside the car for a start inside its margin
@@ -39,6 +39,7 @@ class ParkingStudy(StudyWorld):
     key_metrics = (("parked [%]", "goal_reached"), ("CR [%]", "collision"), ("final distance [m]", "final_distance_m"),
                    ("time [s]", "duration_s"))
     task_column = ("parked [%]", "goal_reached", 100.0)
+    start_type: ClassVar[type] = MarginStart
     start_offset_label = "depth inside the safety margin [m]"
     robustness_caption = "the car spawned inside a box's safety margin (grey: boxes)"
     view_margin_m = 3.0
@@ -53,28 +54,28 @@ class ParkingStudy(StudyWorld):
         return dict(encoder="lenet", measurement_hidden=None, measurement_inputs=None)
 
     def environment(self, scenario: Scenario) -> Environment:
+        depth = self.start_of(scenario).margin_depth_m
         config = ParkingEpisodeConfig(time_limit_s=scenario.time_limit_s or ParkingEpisodeConfig().time_limit_s)
         episode = generate_parking_episode(TEST_SEED_OFFSET + scenario.seed, config)
-        if scenario.margin_depth_m > 0:
-            episode = _with_margin_box(episode, scenario.margin_depth_m)
+        if depth > 0:
+            episode = _with_margin_box(episode, depth)
         return ParkingEnvironment(episode)
 
     def closed_loop_scenarios(self, profile: str) -> list[Scenario]:
         # About three times the expert's time (8-10 s): a stuck car ends by timeout.
         if profile == "smoke":
-            return [Scenario("parking", 0, time_limit_s=2.0)]
+            return [self.scenario(0, time_limit_s=2.0)]
         count = 30 if profile == "default" else 76
-        return [Scenario("parking", i, time_limit_s=30.0) for i in range(count)]
+        return [self.scenario(i, time_limit_s=30.0) for i in range(count)]
 
     def infeasible_starts(self, profile: str) -> list[Scenario]:
         if profile == "smoke":
-            return [Scenario("parking", 0, margin_depth_m=0.05, time_limit_s=1.5)]
+            return [self.scenario(0, time_limit_s=1.5, margin_depth_m=0.05)]
         count = 6 if profile == "default" else 76
-        return [Scenario("parking", i, margin_depth_m=(0.03, 0.06, 0.09)[i % 3], time_limit_s=15.0)
-                for i in range(count)]
+        return [self.scenario(i, time_limit_s=15.0, margin_depth_m=(0.03, 0.06, 0.09)[i % 3]) for i in range(count)]
 
     def start_offset(self, scenario: Scenario) -> float:
-        return scenario.margin_depth_m
+        return self.start_of(scenario).margin_depth_m
 
     def panel_scene(self, env: Environment) -> dict[str, Any]:
         paths = [Path2D(_rectangle(box), "boxes" if i == 0 else "_boxes", None, "-", 0.8)
@@ -91,10 +92,11 @@ class ParkingStudy(StudyWorld):
                      ("method", "parked [%]", "CR [%]", "time [s]", "final distance [m]"), rows)
 
     def scenario_label(self, scenario: Scenario) -> str:
-        return f"parking-{scenario.seed}" + (f"-margin{scenario.margin_depth_m:.2f}" if scenario.margin_depth_m else "")
+        depth = self.start_of(scenario).margin_depth_m
+        return f"parking-{scenario.seed}" + (f"-margin{depth:.2f}" if depth else "")
 
     def test_scenario(self, index: int, time_limit_s: float | None = None, length_m: float | None = None) -> Scenario:
-        return Scenario("parking", index, time_limit_s=time_limit_s)
+        return self.scenario(index, time_limit_s)
 
 
 def _rectangle(box: np.ndarray) -> np.ndarray:
@@ -107,7 +109,7 @@ def _with_margin_box(episode: ParkingEpisode, depth: float) -> ParkingEpisode:
     ``depth`` m inside the box's safety distance (radius + margin) but not touching it."""
     world = episode.world
     if not 0 < depth < world.obstacle_margin:
-        raise ValueError(f"Scenario.margin_depth_m must be in (0, {world.obstacle_margin}) m, got {depth}")
+        raise ValueError(f"Scenario.start.margin_depth_m must be in (0, {world.obstacle_margin}) m, got {depth}")
     footprint, heading = world.footprint, episode.start[2]
     centres = footprint.centre_points([*episode.start, 0.0])
     left = np.array([-np.sin(heading), np.cos(heading)])

@@ -16,7 +16,7 @@ from sims.raster import RasterSpec
 from sims.robot import RobotEpisode, RobotEpisodeConfig
 
 from ..scenario import Scenario
-from .base import ProfileSizes, StudyWorld
+from .base import MarginStart, ProfileSizes, StudyWorld
 
 TEST_SEED_OFFSET = 900_000  # robot test episodes never share a seed with the data sets' episodes
 
@@ -46,6 +46,7 @@ class RobotStudy(StudyWorld):
     key_metrics = (("GRR [%]", "goal_reached"), ("CR [%]", "collision"), ("KCV [%]", "kcv_percent"),
                    ("time [s]", "duration_s"))
     task_column = ("goal [%]", "goal_reached", 100.0)
+    start_type: ClassVar[type] = MarginStart
     start_offset_label = "depth inside the safety margin [m]"
     robustness_caption = "the robot spawned inside an obstacle's safety margin (grey: obstacles, dotted: margins)"
     view_margin_m = 2.5  # the robot moves about 1 m in the first seconds (0.2 m/s^2)
@@ -68,28 +69,29 @@ class RobotStudy(StudyWorld):
         return {"label_tail": True}
 
     def environment(self, scenario: Scenario) -> Environment:
+        depth = self.start_of(scenario).margin_depth_m
         config = RobotEpisodeConfig(time_limit_s=scenario.time_limit_s or RobotEpisodeConfig().time_limit_s)
         episode = generate_robot_episode(TEST_SEED_OFFSET + scenario.seed, config)
-        if scenario.margin_depth_m > 0:
-            episode = _with_margin_obstacle(episode, scenario.margin_depth_m)
+        if depth > 0:
+            episode = _with_margin_obstacle(episode, depth)
         return RobotEnvironment(episode)
 
     def closed_loop_scenarios(self, profile: str) -> list[Scenario]:
         # About twice the expert's time (26 s on average): a stuck method ends by timeout instead
         # of idling through the world's own blocked window (20 s).
         if profile == "smoke":
-            return [Scenario("robot", 0, time_limit_s=2.0)]
+            return [self.scenario(0, time_limit_s=2.0)]
         count, limit = (30, 50.0) if profile == "default" else (76, 90.0)
-        return [Scenario("robot", i, time_limit_s=limit) for i in range(count)]
+        return [self.scenario(i, time_limit_s=limit) for i in range(count)]
 
     def infeasible_starts(self, profile: str) -> list[Scenario]:
         if profile == "smoke":
-            return [Scenario("robot", 0, margin_depth_m=0.05, time_limit_s=1.5)]
+            return [self.scenario(0, time_limit_s=1.5, margin_depth_m=0.05)]
         count, depths, limit = (6, (0.03, 0.06, 0.09), 15.0) if profile == "default" else (76, (0.03, 0.06, 0.09), 40.0)
-        return [Scenario("robot", i, margin_depth_m=depths[i % len(depths)], time_limit_s=limit) for i in range(count)]
+        return [self.scenario(i, time_limit_s=limit, margin_depth_m=depths[i % len(depths)]) for i in range(count)]
 
     def start_offset(self, scenario: Scenario) -> float:
-        return scenario.margin_depth_m
+        return self.start_of(scenario).margin_depth_m
 
     def panel_scene(self, env: Environment) -> dict[str, Any]:
         obstacles = env.episode.obstacles
@@ -113,10 +115,11 @@ class RobotStudy(StudyWorld):
                      tuple(rows))
 
     def scenario_label(self, scenario: Scenario) -> str:
-        return f"robot-{scenario.seed}" + (f"-margin{scenario.margin_depth_m:.2f}" if scenario.margin_depth_m else "")
+        depth = self.start_of(scenario).margin_depth_m
+        return f"robot-{scenario.seed}" + (f"-margin{depth:.2f}" if depth else "")
 
     def test_scenario(self, index: int, time_limit_s: float | None = None, length_m: float | None = None) -> Scenario:
-        return Scenario("robot", index, time_limit_s=time_limit_s)
+        return self.scenario(index, time_limit_s)
 
 
 def _circle(disc: np.ndarray) -> np.ndarray:
@@ -129,7 +132,7 @@ def _with_margin_obstacle(episode: RobotEpisode, depth: float) -> RobotEpisode:
     safety distance r_robot + r + margin (but not touching it: depth < margin)."""
     world = episode.world
     if not 0 < depth < world.obstacle_margin:
-        raise ValueError(f"Scenario.margin_depth_m must be in (0, {world.obstacle_margin}) m, got {depth}")
+        raise ValueError(f"Scenario.start.margin_depth_m must be in (0, {world.obstacle_margin}) m, got {depth}")
     radius = 1.0
     bearing = episode.start[2] + np.pi / 4
     distance = world.robot_radius + radius + world.obstacle_margin - depth

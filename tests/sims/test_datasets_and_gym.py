@@ -12,11 +12,13 @@ from gymnasium.utils.env_checker import check_env
 import sims
 from dcil_opt import WORLDS
 from sims.datasets import DatasetSpec, build_dataset, split_episodes
+from sims.driving_suite import DrivingDataEpisodes
 from sims.town import TOWN_FAMILIES
 from studies.profiles import training_setup
 
 SMOKE = {"robot": DatasetSpec("robot", n_episodes=4, seed=1, sample_every=3),
-         "driving": DatasetSpec("driving", n_episodes=3, seed=1, sample_every=3, route_length_m=60.0)}
+         "driving": DatasetSpec("driving", n_episodes=3, seed=1, sample_every=3,
+                                episode_config=DrivingDataEpisodes(route_length_m=60.0))}
 
 
 @pytest.mark.parametrize("world", WORLDS)
@@ -79,7 +81,8 @@ def test_the_curved_training_family_bulges_its_roads_as_the_test_family_does():
         return float(max(offsets))
 
     assert bulge("train") < 1e-6 and 1.0 < bulge("train_curved") <= 6.0 + 1e-6
-    assert DatasetSpec("driving", n_episodes=3, town_family="train_curved").key() != DatasetSpec("driving", n_episodes=3).key()
+    curved = DrivingDataEpisodes(town_family="train_curved")
+    assert DatasetSpec("driving", n_episodes=3, episode_config=curved).key() != DatasetSpec("driving", n_episodes=3).key()
 
 
 def test_the_driving_key_covers_the_drivers_revision(monkeypatch):

@@ -158,7 +158,7 @@ def test_on_policy_data_are_keyed_by_the_worlds_tracker(monkeypatch):
 
 def test_the_driving_labeller_is_the_driver_without_its_noise():
     spec = DatasetSpec("driving", n_episodes=2)
-    assert spec.driver.acceleration_noise > 0  # the demonstrations' driver is noisy
+    assert spec.episode_config.driver.acceleration_noise > 0  # the demonstrations' driver is noisy
     labeller = sim_world("driving").label_expert(spec, 1)
     assert isinstance(labeller, RuleBasedDriver)
     assert (labeller.config.acceleration_noise, labeller.config.steering_noise) == (0.0, 0.0)

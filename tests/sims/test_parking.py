@@ -10,7 +10,7 @@ from dcil_opt import NUMPY
 from dcil_opt.worlds.parking import BOX_DISTANCE_SMOOTHING_M, ParkingWorld, box_signed_distance
 from solvers import make_planner
 from studies.episodes import environment
-from studies.scenario import Scenario
+from studies.worlds import study_world
 
 
 @pytest.mark.parametrize("point, distance", [((3.0, 0.0), 2.0), ((4.0, 6.0), 5.0), ((0.5, 0.0), -0.5),
@@ -32,8 +32,8 @@ def test_ipopt_plans_end_at_rest_clear_of_the_boxes():
 
 def test_a_margin_start_is_that_deep_inside_the_added_box_margin():
     for depth in (0.03, 0.06, 0.09):
-        env = environment(Scenario("parking", 2, margin_depth_m=depth))
+        env = environment(study_world("parking").scenario(2, margin_depth_m=depth))
         assert env.constraint_violation(env.initial_state()) == pytest.approx(depth, abs=1e-6)
         assert env.clearance(env.initial_state()) > 0.0  # inside the margin, not touching
     with pytest.raises(ValueError, match="margin_depth_m"):
-        environment(Scenario("parking", 2, margin_depth_m=0.2))
+        environment(study_world("parking").scenario(2, margin_depth_m=0.2))

@@ -8,7 +8,7 @@ import pytest
 from sims import DrivingEnvironment, RobotEnvironment, generate_robot_episode
 from sims.datasets import DatasetSpec, build_dataset
 from sims.driver import NOISY_DRIVER, RuleBasedDriver
-from sims.driving_suite import data_route
+from sims.driving_suite import DrivingDataEpisodes, data_route
 from sims.dwa import DwaExpert
 from sims.geometry import project_on_polyline
 from sims.perturbation import ControlPerturbation, LabelSource, PerturbedExpert, expert_future
@@ -74,7 +74,8 @@ def test_bad_perturbations_are_refused():
     with pytest.raises(ValueError, match="labels|LabelSource|valid"):
         ControlPerturbation((0.1, 0.1), labels="sometimes")
     with pytest.raises(ValueError, match="perturbation"):
-        DatasetSpec("driving", n_episodes=1, driver=NOISY_DRIVER, perturbation=ControlPerturbation((0.5, 0.02)))
+        DatasetSpec("driving", n_episodes=1, episode_config=DrivingDataEpisodes(driver=NOISY_DRIVER),
+                    perturbation=ControlPerturbation((0.5, 0.02)))
     env = _robot()
     expert = PerturbedExpert(DwaExpert(), ControlPerturbation((0.1, 0.1, 0.1)), seed=0)
     with pytest.raises(ValueError, match="control_std"):
@@ -101,7 +102,7 @@ def test_tail_labels_extend_the_episode_and_keep_the_rest(tmp_path):
 def test_start_spread_spawns_off_centre_within_its_bounds_and_is_seeded():
     """A driving data set's cars start within ±start_spread of the lane centre (drawn from the
     spec's seed and the route's index), and the driver brings them back to the centre."""
-    spec = DatasetSpec("driving", n_episodes=8, seed=3, start_spread=(1.0, 0.2))
+    spec = DatasetSpec("driving", n_episodes=8, seed=3, episode_config=DrivingDataEpisodes(start_spread=(1.0, 0.2)))
     episodes = [data_route(spec, i) for i in range(8)]
     offsets = np.array([(e.lateral_offset_m, e.heading_offset_rad) for e in episodes])
     assert np.all(np.abs(offsets[:, 0]) <= 1.0) and np.all(np.abs(offsets[:, 1]) <= 0.2)
@@ -121,12 +122,14 @@ def test_start_spread_spawns_off_centre_within_its_bounds_and_is_seeded():
 
 def test_start_spread_is_keyed_only_when_set_and_checked():
     plain = DatasetSpec("driving", n_episodes=2)
-    assert DatasetSpec("driving", n_episodes=2, start_spread=(0.0, 0.0)).key() == plain.key()
-    assert DatasetSpec("driving", n_episodes=2, start_spread=(0.5, 0.0)).key() != plain.key()
+    spread = lambda *values: DrivingDataEpisodes(start_spread=values)  # noqa: E731
+    assert DatasetSpec("driving", n_episodes=2, episode_config=spread(0.0, 0.0)).key() == plain.key()
+    assert DatasetSpec("driving", n_episodes=2, episode_config=spread(0.5, 0.0)).key() != plain.key()
     with pytest.raises(ValueError, match="start_spread"):
-        DatasetSpec("driving", n_episodes=2, start_spread=(-1.0, 0.1))
-    with pytest.raises(ValueError, match="start_spread"):
-        DatasetSpec("robot", n_episodes=2, start_spread=(0.5, 0.1))
+        spread(-1.0, 0.1)
+    # Another world's configuration is refused by name (the robot's starts are its own).
+    with pytest.raises(ValueError, match="episode_config.*RobotEpisodeConfig"):
+        DatasetSpec("robot", n_episodes=2, episode_config=spread(0.5, 0.1))
 
 
 class _BrakeAfter:

@@ -38,7 +38,7 @@ def test_each_flag_changes_its_field_only():
     assert _setup("--measurement-inputs", "all").training.measurement_inputs is None
     dart = _setup("--dart", "0.8", "0.04", "--driver-noise", "0", "0").dataset
     assert dart.perturbation.control_std == (0.8, 0.04) and dart.perturbation.labels is LabelSource.EXPERT
-    assert (dart.driver.acceleration_noise, dart.driver.steering_noise) == (0.0, 0.0)
+    assert (dart.episode_config.driver.acceleration_noise, dart.episode_config.driver.steering_noise) == (0.0, 0.0)
     assert base.dagger == DaggerStage(60, rounds=2)  # the driving default's
     assert _setup("--dagger", "0").dagger is None and _setup("--dagger", "30").dagger == DaggerStage(30, rounds=2)
     assert _setup("--dagger-expert-share", "0.2").dagger == DaggerStage(60, expert_share=0.2, rounds=2)
@@ -51,7 +51,7 @@ def test_each_flag_changes_its_field_only():
 
 def test_scenarios_are_test_town_routes():
     starts = scenarios(build_parser().parse_args(["--world", "driving", "--scenarios", "3"]))
-    assert [(s.seed, s.town_seed, s.route_length_m) for s in starts] == [(0, 0, 200.0), (1, 1, 200.0), (2, 0, 200.0)]
+    assert [(s.seed, s.start.town_seed, s.start.route_length_m) for s in starts] == [(0, 0, 200.0), (1, 1, 200.0), (2, 0, 200.0)]
 
 
 @pytest.mark.parametrize("argv, field", [(["--world", "boat"], "--world"), ([], "--world"),
@@ -71,7 +71,11 @@ def test_scenarios_are_test_town_routes():
                                          (["--world", "driving", "--methods", "dcil", "--dagger-driver", "sl"],
                                           "--dagger-driver"),
                                          (["--world", "robot", "--methods", "sl", "--dagger-driver", "sl"],
-                                          "--dagger-driver")])
+                                          "--dagger-driver"),
+                                         # the driving world's episode fields, asked of the robot's data
+                                         (["--world", "robot", "--route-length", "50"], "--route-length"),
+                                         (["--world", "robot", "--start-spread", "1", "0.1"], "--start-spread"),
+                                         (["--world", "driving", "--start-spread", "-1", "0.1"], "start_spread")])
 def test_bad_flags_are_one_line_and_exit_2(argv, field, capsys):
     # A DART perturbation beside the driver's own noise is refused by DatasetSpec, naming the field.
     assert main(argv) == 2

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -16,6 +17,7 @@ import studies.episodes
 from studies import infeasible_start
 from studies.collect import error_lines, group, worlds_section
 from studies.executors import Executor, PersistedTask, run_persisted
+from studies.worlds import study_world
 
 from .conftest import RERUN_WORLDS, world_part
 
@@ -165,7 +167,7 @@ def test_a_planner_that_raises_is_a_counted_failure_not_a_crash(monkeypatch):
             raise RuntimeError("solver blew up")
 
     monkeypatch.setattr(studies.episodes, "make_planner", lambda *args, **kwargs: Exploding())
-    scenario = studies.episodes.Scenario("robot", 0, time_limit_s=1.0)
+    scenario = study_world("robot").scenario(0, time_limit_s=1.0)
     result = studies.episodes.run_episode_task(studies.episodes.EpisodeTask(scenario, "ipopt"))
     assert result.row["outcome"] == "planner_error" and result.row["planner_error"]
     assert "solver blew up" in result.row["error"] and result.row["goal_reached"] is False
@@ -174,13 +176,30 @@ def test_a_planner_that_raises_is_a_counted_failure_not_a_crash(monkeypatch):
     assert "planner error" in error_lines(section)[0]
 
 
-@pytest.mark.parametrize("fields, name", [
-    ({"world": "moon", "seed": 0}, "world"), ({"world": "driving", "seed": 0, "route_length_m": -1.0}, "route_length"),
-    ({"world": "driving", "seed": 0, "lateral_offset_m": float("nan")}, "lateral_offset_m"),
-    ({"world": "robot", "seed": 0, "time_limit_s": 0.0}, "time_limit_s"),
+@pytest.mark.parametrize("world, fields, name", [
+    ("driving", {"route_length_m": -1.0}, "route_length"), ("driving", {"lateral_offset_m": float("nan")}, "lateral_offset_m"),
+    ("robot", {"time_limit_s": 0.0}, "time_limit_s"), ("robot", {"margin_depth_m": -0.1}, "margin_depth_m"),
+    ("parking", {"margin_depth_m": float("inf")}, "margin_depth_m"),
 ])
-def test_scenarios_validate_their_fields(fields, name):
+def test_scenarios_validate_their_fields(world, fields, name):
     with pytest.raises(ValueError, match=name):
-        studies.episodes.Scenario(**fields)
+        study_world(world).scenario(0, **fields)
     with pytest.raises(ValueError, match="method"):
-        studies.episodes.EpisodeTask(studies.episodes.Scenario("robot", 0), "magic")
+        studies.episodes.EpisodeTask(study_world("robot").scenario(0), "magic")
+
+
+def test_a_scenario_takes_its_own_worlds_start_only():
+    driving = study_world("driving").scenario(3, route_length_m=50.0)
+    with pytest.raises(ValueError, match="Scenario.start must be"):
+        studies.episodes.Scenario("robot", 3, {"margin_depth_m": 0.1})
+    # Its world's suite checks the start's type wherever it reads it.
+    with pytest.raises(ValueError, match="Scenario.start of a robot scenario must be a MarginStart"):
+        studies.episodes.environment(dataclasses.replace(driving, world="robot"))
+    with pytest.raises(TypeError, match="town_seed"):
+        study_world("robot").scenario(0, town_seed=1)  # a field of another world's start
+    # Its record is flat, every field of both original worlds in it, and gives the scenario back.
+    record = driving.as_record()
+    assert list(record) == ["world", "seed", "town_seed", "route_length_m", "lateral_offset_m", "heading_offset_rad",
+                            "start_speed", "margin_depth_m", "time_limit_s"]
+    assert record["route_length_m"] == 50.0 and record["margin_depth_m"] == 0.0
+    assert study_world("driving").scenario_of_record(record) == driving

@@ -9,7 +9,8 @@ from dcil_opt.methods import METHODS, PLANNER_METHODS, TRAINED_METHODS, Family, 
 from reports import method_colour, method_label, method_sort_key
 from solvers import MODEL_METHODS, OPTIONAL_MODEL_METHODS, available_planners, make_planner
 from studies import diagnose, train
-from studies.episodes import ALL_METHODS, MODEL_OF, EpisodeTask, Scenario
+from studies.episodes import ALL_METHODS, MODEL_OF, EpisodeTask
+from studies.worlds import study_world
 
 
 def test_every_planner_of_the_catalogue_is_registered_and_nothing_else():
@@ -45,7 +46,7 @@ def test_unknown_methods_are_refused_with_the_known_ones_named():
     with pytest.raises(ValueError, match="unknown method 'nope'.*dcil"):
         method_spec("nope")
     with pytest.raises(ValueError, match="EpisodeTask.method: unknown method 'nope'"):
-        EpisodeTask(Scenario("robot", 0), "nope")
+        EpisodeTask(study_world("robot").scenario(0), "nope")
     with pytest.raises(KeyError, match="unknown method 'nope'"):
         make_planner("nope")
 

@@ -10,13 +10,14 @@ from dcil_opt import DrivingWorld, RobotWorld
 from dcil_opt.policy import normalisation_from
 from dcil_opt.training import TrainingData, _tensors
 from sims.datasets import Dataset, DatasetSpec, build_dataset
+from sims.driving_suite import DrivingDataEpisodes
 from sims.raster import RasterSpec, occupancy_raster
 from studies import models
 from studies.executors import Executor
 
 SPECS = {
     "robot": DatasetSpec("robot", n_episodes=3, sample_every=4, raster=RasterSpec(size_px=24, px_per_m=24 / 12.8)),
-    "driving": DatasetSpec("driving", n_episodes=3, sample_every=8, route_length_m=60.0,
+    "driving": DatasetSpec("driving", n_episodes=3, sample_every=8, episode_config=DrivingDataEpisodes(route_length_m=60.0),
                            raster=RasterSpec(size_px=32, px_per_m=32 / 38.4, ego_row=32 * (1 - 40 / 192))),
 }
 
@@ -118,3 +119,26 @@ def test_the_control_weights_key_a_model_only_when_set():
     # revision 0, whose models stayed valid when it came).
     assert models.model_key(setup.dataset.key(), unweighted) == "21d219b6fb388494c114"
     assert models.model_key(setup.dataset.key(), setup.training) != "21d219b6fb388494c114"
+
+
+def test_the_worlds_own_episode_configurations_kept_every_cached_key():
+    """The robot's and the driving world's data sets (and so their models) kept the cache keys
+    they had when their episode fields were DatasetSpec's own (pinned from then); a parking data
+    set is keyed by its lots' configuration."""
+    import dataclasses
+
+    from sims.datasets import DatasetSpec
+    from sims.parking import ParkingEpisodeConfig
+    from studies.profiles import training_setup
+
+    pinned = {("robot", "default", "dcil", 0): ("34d3b097bd23a99b9b2b", "8e3f7573b1a95137760e"),
+              ("driving", "default", "dcil", 0): ("8a0e1dd87cf128dde3ed", "4f5242acd4877c91f581"),
+              ("robot", "smoke", "il", 1): ("5901d501f6828b5d3b63", None),
+              ("driving", "smoke", "sl", 2): ("c410a03f442c59be1b3a", None)}
+    for (world, profile, method, seed), (data_key, model) in pinned.items():
+        setup = training_setup(world, method, profile, seed)
+        assert setup.dataset.key() == data_key
+        assert model is None or models.model_key(data_key, setup.training) == model
+    lots = DatasetSpec("parking", n_episodes=2)
+    wider = dataclasses.replace(lots, episode_config=ParkingEpisodeConfig(start_lateral=4.0))
+    assert wider.key() != lots.key() and wider.episode_config != lots.episode_config

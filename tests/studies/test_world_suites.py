@@ -28,7 +28,7 @@ def test_unknown_worlds_are_refused_naming_the_known_ones():
         with pytest.raises(ValueError, match="unknown world 'moon'.*robot"):
             lookup("moon")
     with pytest.raises(ValueError, match="Scenario.world must be one of"):
-        Scenario("moon", 0)
+        Scenario("moon", 0, study_world("robot").start_type())
 
 
 @pytest.mark.parametrize("world", list(STUDY_WORLDS))
