@@ -15,12 +15,11 @@ from torch import nn
 
 
 @dataclass(frozen=True)
-class NetworkConfig:
-    encoder: str  # "lenet" or "resnet"
-    image_channels: int
-    image_size: int  # px, square
-    measurement_size: int
-    output_size: int
+class NetworkShape:
+    """The architecture a training configuration chooses; the sizes come from its data
+    (:class:`NetworkConfig`)."""
+
+    encoder: str = "lenet"  # "lenet" or "resnet"
     measurement_hidden: int | None = None  # None: the raw measurement joins the image features
     hidden: int = 200  # DC3
     dropout: float = 0.2
@@ -28,13 +27,30 @@ class NetworkConfig:
     resnet_blocks: tuple[int, ...] = (2, 2, 2, 2)  # ResNet18: (2, 2, 2, 2)
 
     def __post_init__(self) -> None:
+        name = type(self).__name__
         if self.encoder not in ("lenet", "resnet"):
-            raise ValueError(f"NetworkConfig.encoder must be 'lenet' or 'resnet', got {self.encoder!r}")
-        for name in ("image_channels", "image_size", "measurement_size", "output_size", "hidden", "resnet_width"):
+            raise ValueError(f"{name}.encoder must be 'lenet' or 'resnet', got {self.encoder!r}")
+        for field in ("hidden", "resnet_width"):
+            if getattr(self, field) < 1:
+                raise ValueError(f"{name}.{field} must be >= 1, got {getattr(self, field)!r}")
+        if not 0 <= self.dropout < 1:
+            raise ValueError(f"{name}.dropout must be in [0, 1), got {self.dropout!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class NetworkConfig(NetworkShape):
+    """A network's architecture and the sizes of its inputs and output."""
+
+    image_channels: int
+    image_size: int  # px, square
+    measurement_size: int
+    output_size: int
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("image_channels", "image_size", "measurement_size", "output_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"NetworkConfig.{name} must be >= 1, got {getattr(self, name)!r}")
-        if not 0 <= self.dropout < 1:
-            raise ValueError(f"NetworkConfig.dropout must be in [0, 1), got {self.dropout!r}")
 
 
 class LeNetEncoder(nn.Module):

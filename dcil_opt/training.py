@@ -11,7 +11,8 @@ planner and the training log; the log's wall-clock entries are the keys that say
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 import torch
@@ -20,7 +21,7 @@ from tqdm import tqdm
 from .checkpoints import CHECKPOINT_FORMAT, load_checkpoint, save_checkpoint  # noqa: F401 (re-exported)
 from .correction import CorrectionConfig
 from .losses import SoftLossConfig, displacement_errors
-from .networks import NetworkConfig
+from .networks import NetworkConfig, NetworkShape
 from .policy import Policy, PolicyConfig, normalisation_from, output_size
 from .worlds import World
 
@@ -54,12 +55,7 @@ class TrainingConfig:
     seed: int = 0
     loss: SoftLossConfig = field(default_factory=SoftLossConfig)
     correction: CorrectionConfig = field(default_factory=CorrectionConfig)
-    encoder: str = "lenet"
-    measurement_hidden: int | None = None
-    hidden: int = 200
-    dropout: float = 0.2
-    resnet_width: int = 64
-    resnet_blocks: tuple[int, ...] = (2, 2, 2, 2)
+    network: NetworkShape = field(default_factory=NetworkShape)
     device: str = "cpu"
     progress: bool = True
     measurement_inputs: tuple[int, ...] | None = None  # entries of the measurement the network sees; None: all
@@ -79,6 +75,8 @@ class TrainingConfig:
     early_stopping_patience: int | None = 10
 
     def __post_init__(self) -> None:
+        if type(self.network) is not NetworkShape:
+            raise ValueError(f"TrainingConfig.network must be a NetworkShape, got {type(self.network).__name__}")
         for name in ("epochs", "batch_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"TrainingConfig.{name} must be >= 1, got {getattr(self, name)!r}")
@@ -98,6 +96,14 @@ class TrainingConfig:
             raise ValueError("TrainingConfig.measurement_inputs must be None or distinct indices, "
                              f"got {self.measurement_inputs!r}")
 
+    def as_record(self) -> dict[str, Any]:
+        """The configuration as model keys and results.json hold it: the network's fields flat
+        among the others, where they were before the network had its own type (so no key changed)."""
+        record: dict[str, Any] = {}
+        for name, value in asdict(self).items():
+            record.update(value if name == "network" else {name: value})
+        return record
+
     def policy_config(self, world: World, data: TrainingData) -> PolicyConfig:
         size = data.measurements.shape[1]
         inputs = self.measurement_inputs
@@ -106,13 +112,10 @@ class TrainingConfig:
         features = len(world.parameter_feature_names()) if self.parameter_features else 0
         if self.parameter_features and not features:
             raise ValueError(f"TrainingConfig.parameter_features: the {world.name!r} world offers none")
-        network = NetworkConfig(
-            encoder=self.encoder, image_channels=data.images.shape[1], image_size=data.images.shape[-1],
-            measurement_size=(size if inputs is None else len(inputs)) + features,
-            output_size=output_size(self.method, world.nlp()),
-            measurement_hidden=self.measurement_hidden, hidden=self.hidden, dropout=self.dropout,
-            resnet_width=self.resnet_width, resnet_blocks=self.resnet_blocks,
-        )
+        network = NetworkConfig(**asdict(self.network), image_channels=data.images.shape[1],
+                                image_size=data.images.shape[-1],
+                                measurement_size=(size if inputs is None else len(inputs)) + features,
+                                output_size=output_size(self.method, world.nlp()))
         return PolicyConfig(self.method, network, self.loss, self.correction,
                             None if inputs is None else tuple(int(i) for i in inputs), self.parameter_features)
 

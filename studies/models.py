@@ -49,7 +49,7 @@ def world_of(name: str) -> World:
 
 def model_key(dataset_key: str, training: TrainingConfig) -> str:
     """The cache key of the model ``training`` makes from the data set ``dataset_key``."""
-    config = {k: v for k, v in dataclasses.asdict(training).items() if k != "progress"}
+    config = {k: v for k, v in training.as_record().items() if k != "progress"}
     if training.loss.control_weights is None:  # added later: the models trained before keep their keys
         del config["loss"]["control_weights"]
     content = {"dataset": dataset_key, "training": config, "checkpoint": CHECKPOINT_FORMAT, "format": MODEL_FORMAT}

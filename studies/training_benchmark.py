@@ -76,7 +76,7 @@ def benchmark_world(name: str, samples: int, epochs: int, cache: Path) -> dict[s
     data = benchmark_data(name, samples, cache)
     validation = benchmark_data(name, min(samples, 64), cache, seed=1)
     dcil = training_setup(name, "dcil", "default").training
-    print(f"{name} ({dcil.encoder}, {data.images.shape[-1]} px, batch {dcil.batch_size}), one core:")
+    print(f"{name} ({dcil.network.encoder}, {data.images.shape[-1]} px, batch {dcil.batch_size}), one core:")
     rates = {}
     for method in METHODS[:-1]:
         rates[method] = samples_per_s(world, training_setup(name, method, "default").training, data, validation, epochs)

@@ -115,7 +115,8 @@ class StudyWorld(ABC):
 
     @abstractmethod
     def network(self, profile: str) -> dict[str, Any]:
-        """The network fields of ``TrainingConfig`` at ``profile``."""
+        """The ``TrainingConfig`` fields of the network at ``profile``: its ``network`` (a
+        ``NetworkShape``) and what it sees (``measurement_inputs``, ``parameter_features``)."""
 
     def dataset_fields(self, profile: str) -> dict[str, Any]:
         """The ``DatasetSpec`` fields the world sets at ``profile`` (its ``episode_config`` among them)."""

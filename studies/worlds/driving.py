@@ -9,6 +9,7 @@ from typing import Any, ClassVar, Mapping, Sequence
 import numpy as np
 
 from dcil_opt.losses import SoftLossConfig
+from dcil_opt.networks import NetworkShape
 from reports import MeanStd, Table, method_label
 from sims.driving import DrivingEnvironment, DrivingEpisode
 from sims.driving_suite import DrivingDataEpisodes
@@ -86,9 +87,9 @@ class DrivingStudy(StudyWorld):
 
     def network(self, profile: str) -> dict[str, Any]:
         if profile == "paper":
-            return dict(encoder="resnet", measurement_hidden=64, resnet_width=64, resnet_blocks=(2, 2, 2, 2))
-        return dict(encoder="resnet", measurement_hidden=64, resnet_width=8 if profile == "smoke" else 16,
-                    resnet_blocks=(1, 1, 1, 1), parameter_features=profile == "default")
+            return dict(network=NetworkShape("resnet", measurement_hidden=64, resnet_width=64, resnet_blocks=(2, 2, 2, 2)))
+        return dict(network=NetworkShape("resnet", measurement_hidden=64, resnet_width=8 if profile == "smoke" else 16,
+                                         resnet_blocks=(1, 1, 1, 1)), parameter_features=profile == "default")
 
     def dataset_fields(self, profile: str) -> dict[str, Any]:
         return {"episode_config": DrivingDataEpisodes(route_length_m=80.0 if profile == "smoke" else 200.0)}

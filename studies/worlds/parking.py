@@ -10,6 +10,7 @@ import numpy as np
 
 from dcil_opt import NUMPY
 from dcil_opt.losses import SoftLossConfig
+from dcil_opt.networks import NetworkShape
 from dcil_opt.worlds.parking import box_signed_distance
 from reports import MeanStd, Path2D, Table, method_label
 from sims.environment import Environment
@@ -51,7 +52,7 @@ class ParkingStudy(StudyWorld):
         return RasterSpec(size_px=size_px, px_per_m=size_px / 16.0)  # 16 m around the car
 
     def network(self, profile: str) -> dict[str, Any]:
-        return dict(encoder="lenet", measurement_hidden=None, measurement_inputs=None)
+        return dict(network=NetworkShape(encoder="lenet"), measurement_inputs=None)
 
     def environment(self, scenario: Scenario) -> Environment:
         depth = self.start_of(scenario).margin_depth_m

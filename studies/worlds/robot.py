@@ -9,6 +9,7 @@ from typing import Any, ClassVar, Mapping
 import numpy as np
 
 from dcil_opt.losses import SoftLossConfig
+from dcil_opt.networks import NetworkShape
 from reports import MeanStd, Path2D, Table, method_label
 from sims import RobotEnvironment, generate_robot_episode
 from sims.environment import Environment
@@ -61,7 +62,7 @@ class RobotStudy(StudyWorld):
         return RasterSpec(size_px=size_px, px_per_m=size_px / 12.8)  # the paper's 12.8 m robot-centred
 
     def network(self, profile: str) -> dict[str, Any]:
-        return dict(encoder="lenet", measurement_hidden=None, measurement_inputs=ROBOT_MEASUREMENT_INPUTS[profile])
+        return dict(network=NetworkShape(encoder="lenet"), measurement_inputs=ROBOT_MEASUREMENT_INPUTS[profile])
 
     def dataset_fields(self, profile: str) -> dict[str, Any]:
         # The last H·dt before the goal is labelled by the expert continued past it; without it

@@ -18,6 +18,7 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from dcil_opt.networks import NetworkShape
 from dcil_opt.training import TrainingConfig
 from sims.datasets import DatasetSpec, build_dataset
 from sims.raster import RasterSpec
@@ -31,7 +32,7 @@ CASES = settings(max_examples=40, deadline=None, derandomize=True,
 RASTER = RasterSpec(size_px=16, px_per_m=16 / 12.8)
 ONE_EPISODE = DatasetSpec("robot", n_episodes=1, sample_every=8, raster=RASTER)
 THREE_EPISODES = DatasetSpec("robot", n_episodes=3, sample_every=8, raster=RASTER)
-SETUP = TrainingSetup(THREE_EPISODES, TrainingConfig("dcil", epochs=1, batch_size=8, hidden=16, progress=False,
+SETUP = TrainingSetup(THREE_EPISODES, TrainingConfig("dcil", epochs=1, batch_size=8, network=NetworkShape(hidden=16), progress=False,
                                                      measurement_inputs=(2, 3)))
 DAMAGE = st.one_of(
     st.tuples(st.just("truncate"), st.floats(0, 1, exclude_max=True)),
