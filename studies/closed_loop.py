@@ -12,17 +12,15 @@ from __future__ import annotations
 import sys
 from typing import Sequence
 
-from dcil_opt.methods import TRAINED_METHODS
 from reports import Report, bar_chart
 
 from .collect import error_lines, failure_table, group, metric_bars, seed_table, worlds_section
-from .episodes import ALL_METHODS, MODEL_OF, EpisodeTask, Scenario
+from .episodes import MODEL_OF, EpisodeTask, Scenario
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 from .worlds import STUDY_WORLDS, study_world
 
 STUDY = "closed_loop"
 DEFAULT_SEEDS = {"smoke": 1, "default": 1, "paper": 3}
-TRAINED = TRAINED_METHODS
 
 
 def closed_loop_scenarios(profile: str) -> list[Scenario]:
@@ -52,7 +50,8 @@ def episode_tasks(run: StudyRun, starts: Sequence[Scenario], methods: Sequence[s
 
 def run(run: StudyRun) -> list[str]:
     starts = run.options.in_worlds(closed_loop_scenarios(run.options.profile))
-    tasks, trained = episode_tasks(run, starts, ALL_METHODS, TRAINED, with_expert=True)
+    methods = run.options.methods
+    tasks, trained = episode_tasks(run, starts, methods, run.options.trained_methods, with_expert=True)
     results = run.episodes(tasks)
     _add_time_percent(results)
     grouped = group(results)
@@ -62,7 +61,7 @@ def run(run: StudyRun) -> list[str]:
             aggregate = study_world(world).aggregate(data["episodes"])
             if aggregate is not None:
                 data["aggregate"] = aggregate
-    config = {"scenarios": starts, "methods": ("expert",) + ALL_METHODS,
+    config = {"scenarios": starts, "methods": ("expert",) + methods,
               "models": {f"{s.dataset.world}/seed{s.training.seed}/{m.method}": str(m.path) for s, m in trained}}
     result = document(run, section, config)
     report = Report("Closed-loop performance", title_facts(result))
@@ -102,7 +101,7 @@ def _add_time_percent(results) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return run_main(STUDY, __doc__.split("\n\n")[0], DEFAULT_SEEDS, run, argv)
+    return run_main(STUDY, __doc__.split("\n\n")[0], DEFAULT_SEEDS, run, argv, selectable_methods=True)
 
 
 if __name__ == "__main__":

@@ -21,13 +21,14 @@ from reports import (Path2D, Report, Series, Table, TrajectoryPanel, bar_chart, 
 
 from .collect import (START_METRICS, error_lines, failure_table, group,
                       mean_violation_series, metric_bars, metric_table, worlds_section)
-from .episodes import ALL_METHODS, MODEL_OF, EpisodeResult, EpisodeTask, Scenario, environment, scenario_label
+from .closed_loop import episode_tasks
+from .episodes import EpisodeResult, Scenario, environment, scenario_label
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 from .worlds import STUDY_WORLDS, study_world
 
 STUDY = "infeasible_start"
 DEFAULT_SEEDS = {"smoke": 1, "default": 1, "paper": 3}
-TRAINED = TRAINED_METHODS
+TRAINED = TRAINED_METHODS  # what it trains when --methods does not choose
 
 
 def scenarios(profile: str) -> list[Scenario]:
@@ -38,22 +39,14 @@ def scenarios(profile: str) -> list[Scenario]:
 def run(run: StudyRun) -> list[str]:
     options = run.options
     starts = options.in_worlds(scenarios(options.profile))
-    worlds = sorted({s.world for s in starts})
-    setups = [run.setup(world, method, seed) for world in worlds for seed in options.seeds for method in TRAINED]
-    models = run.train(setups)
-    paths = {(s.dataset.world, s.training.seed, m.method): str(m.path) for s, m in zip(setups, models)}
-    tasks = []
-    for scenario in starts:
-        for method in ALL_METHODS:
-            learned = method in MODEL_OF
-            for seed in (options.seeds if learned else options.seeds[:1]):
-                chosen = {m: paths[(scenario.world, seed, m)] for m in TRAINED} if learned else {}
-                tasks.append(EpisodeTask(scenario, method, chosen, seed))
+    methods, trained_methods = options.methods, options.trained_methods
+    tasks, trained = episode_tasks(run, starts, methods, trained_methods, with_expert=False)
     results = run.episodes(tasks)
     grouped = group(results)
     section = worlds_section(grouped, before=START_METRICS)
-    config = {"scenarios": starts, "methods": ALL_METHODS, "trained": TRAINED,
-              "models": {f"{w}/seed{s}/{m}": p for (w, s, m), p in paths.items()},
+    setups = [setup for setup, _ in trained]
+    config = {"scenarios": starts, "methods": methods, "trained": trained_methods,
+              "models": {f"{s.dataset.world}/seed{s.training.seed}/{m.method}": str(m.path) for s, m in trained},
               # Each world's and method's training configuration (the first seed's: only the seed differs).
               "training": {f"{s.dataset.world}/{s.training.method}": s.training for s in setups
                            if s.training.seed == options.seeds[0]},
@@ -179,7 +172,7 @@ def _summary(section) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return run_main(STUDY, __doc__.split("\n\n")[0], DEFAULT_SEEDS, run, argv)
+    return run_main(STUDY, __doc__.split("\n\n")[0], DEFAULT_SEEDS, run, argv, selectable_methods=True)
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
 from dcil_opt.atomic import write_atomic
+from dcil_opt.methods import METHODS, PLANNER_METHODS, TRAINED_METHODS
 from dcil_opt.validation import file_path, one_line
 from reports import Report
 from sims.trackers import tracker_settings
@@ -71,6 +72,13 @@ class StudyOptions:
     animate: int = 0  # the first N episodes are also written as GIFs under OUT/animations/
     dry_run: bool = False  # estimate the training time of every model instead of training and running
     worlds: tuple[str, ...] = DEFAULT_WORLDS  # the worlds whose scenarios the study runs
+    methods: tuple[str, ...] = PLANNER_METHODS  # the methods it runs (--methods), in the catalogue's order
+
+    @property
+    def trained_methods(self) -> tuple[str, ...]:
+        """The trained methods whose models :attr:`methods` plan with (only those are trained)."""
+        needed = {METHODS[method].trained_model for method in self.methods}
+        return tuple(method for method in TRAINED_METHODS if method in needed)
 
     def in_worlds(self, scenarios: Sequence[Any]) -> list[Any]:
         """The scenarios of the chosen worlds, in their order."""
@@ -78,7 +86,7 @@ class StudyOptions:
 
 
 def build_parser(study: str, description: str, default_seeds: Mapping[str, int],
-                 selectable_worlds: bool = True) -> argparse.ArgumentParser:
+                 selectable_worlds: bool = True, selectable_methods: bool = False) -> argparse.ArgumentParser:
     parser = OneLineParser(prog=f"python -m studies.{study}", description=description,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--profile", choices=PROFILES, default="default",
@@ -95,6 +103,10 @@ def build_parser(study: str, description: str, default_seeds: Mapping[str, int],
         parser.add_argument("--worlds", nargs="+", choices=ALL_WORLDS, default=list(DEFAULT_WORLDS),
                             help=f"run the scenarios of these worlds only (default: {' '.join(DEFAULT_WORLDS)}); "
                                  "only their models are trained")
+    if selectable_methods:
+        parser.add_argument("--methods", nargs="+", choices=PLANNER_METHODS, default=list(PLANNER_METHODS),
+                            metavar="METHOD", help="run only these methods (default: all of "
+                            f"{', '.join(PLANNER_METHODS)}); only the models they plan with are trained")
     parser.add_argument("--executor", choices=EXECUTORS, default="process",
                         help="serial: this process; process: a pool on local cores (default); dask: a "
                              "dask.distributed cluster. Results are identical either way")
@@ -120,9 +132,9 @@ def build_parser(study: str, description: str, default_seeds: Mapping[str, int],
     return parser
 
 
-def parse_options(study: str, description: str, argv: Sequence[str] | None,
-                  default_seeds: Mapping[str, int], selectable_worlds: bool = True) -> StudyOptions:
-    args = build_parser(study, description, default_seeds, selectable_worlds).parse_args(argv)
+def parse_options(study: str, description: str, argv: Sequence[str] | None, default_seeds: Mapping[str, int],
+                  selectable_worlds: bool = True, selectable_methods: bool = False) -> StudyOptions:
+    args = build_parser(study, description, default_seeds, selectable_worlds, selectable_methods).parse_args(argv)
     seeds = args.seeds if args.seeds is not None else default_seeds[args.profile]
     if seeds < 1:
         raise UsageError(f"--seeds: must be >= 1, got {seeds}")
@@ -143,8 +155,9 @@ def parse_options(study: str, description: str, argv: Sequence[str] | None,
     if args.cache.exists() and not args.cache.is_dir():
         raise UsageError(f"--cache: {str(args.cache)!r} exists and is not a folder")
     worlds = tuple(world for world in ALL_WORLDS if world in getattr(args, "worlds", DEFAULT_WORLDS))
+    methods = tuple(method for method in PLANNER_METHODS if method in getattr(args, "methods", PLANNER_METHODS))
     return StudyOptions(study, args.profile, out, tuple(range(seeds)), args.executor, args.scheduler, args.workers,
-                        args.device, args.cache, not args.quiet, args.animate, args.dry_run, worlds)
+                        args.device, args.cache, not args.quiet, args.animate, args.dry_run, worlds, methods)
 
 
 @dataclass
@@ -300,11 +313,12 @@ def _write_json(path: Path, data: Any) -> Path:
 
 def main(study: str, description: str, default_seeds: Mapping[str, int],
          run_study: Callable[[StudyRun], list[str]], argv: Sequence[str] | None = None,
-         selectable_worlds: bool = True) -> int:
+         selectable_worlds: bool = True, selectable_methods: bool = False) -> int:
     """Parse the flags, run the study and print its summary; user errors exit 2 with one line.
-    ``selectable_worlds``: whether the study takes ``--worlds`` (a study that needs both does not)."""
+    ``selectable_worlds``: whether the study takes ``--worlds`` (a study that needs both does not);
+    ``selectable_methods``: whether it takes ``--methods`` (a study of fixed methods does not)."""
     try:
-        options = parse_options(study, description, argv, default_seeds, selectable_worlds)
+        options = parse_options(study, description, argv, default_seeds, selectable_worlds, selectable_methods)
     except UsageError as error:
         print(f"error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE

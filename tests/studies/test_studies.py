@@ -10,6 +10,7 @@ import sys
 import pypdf
 import pytest
 
+from dcil_opt.methods import PLANNER_METHODS
 from studies import closed_loop, infeasible_start, loss_ablation, runtime
 from studies.results import validate
 from studies.runner import ALL_WORLDS
@@ -45,7 +46,7 @@ def test_infeasible_start_reports_hard_ipopt_failing(smoke_runs):
     assert set(result["worlds"]) == set(ALL_WORLDS)
     for world in result["worlds"]:
         methods = result["worlds"][world]["methods"]
-        assert set(methods) == set(infeasible_start.ALL_METHODS)
+        assert set(methods) == set(PLANNER_METHODS)
         ipopt = methods["ipopt"]
         assert ipopt["metrics"]["first_step_infeasible"]["mean"] == 1.0  # reported, never replaced
         assert all(row["first_status"] == "infeasible" for row in ipopt["episodes"])
@@ -54,6 +55,32 @@ def test_infeasible_start_reports_hard_ipopt_failing(smoke_runs):
         assert soft["metrics"]["first_step_failed"]["mean"] == 0.0
     # Every world's training configuration is recorded (the third world's once went missing).
     assert set(result["config"]["training"]) == {f"{w}/{m}" for w in ALL_WORLDS for m in infeasible_start.TRAINED}
+
+
+@pytest.mark.parametrize("study", [closed_loop, infeasible_start])
+def test_methods_runs_those_methods_and_trains_only_their_models(study, study_cache, smoke_runs, tmp_path):
+    # hybrid plans with DCIL's model and qp (optionally) with DKM's: only those two are trained.
+    out = tmp_path / "subset"
+    argv = ["--profile", "smoke", "--out", str(out), "--cache", str(study_cache), "--quiet", "--executor", "serial",
+            "--worlds", "robot", "--methods", "hybrid", "ipopt", "qp"]
+    assert study.main(argv) == 0
+    result = json.loads((out / "results.json").read_text())
+    validate(result)
+    expected = ["ipopt", "qp", "hybrid"]  # in the catalogue's order, whatever the flag's
+    assert list(result["worlds"]["robot"]["methods"]) == (["expert"] if study is closed_loop else []) + expected
+    assert sorted(key.split("/")[-1] for key in result["config"]["models"]) == ["dcil", "dkm"]
+    # The same episodes as the full smoke run's for these methods (same models, from the cache).
+    full = json.loads((smoke_runs[study.__name__.split(".")[-1]] / "results.json").read_text())
+    for method in expected:
+        rows = lambda doc: [{k: v for k, v in row.items() if k != "timing"}  # noqa: E731
+                            for row in doc["worlds"]["robot"]["methods"][method]["episodes"]]
+        assert rows(result) == rows(full)
+
+
+def test_methods_refuses_an_unknown_method_in_one_line(capsys):
+    assert closed_loop.main(["--profile", "smoke", "--methods", "ipopt", "magic"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and "--methods" in err
 
 
 def test_loss_ablation_pairs_both_norms(smoke_runs):
