@@ -61,9 +61,9 @@ class DrivingStudy(StudyWorld):
     # default: 120 expert routes sampled every 5th step, with the parameter features, then two
     # DAgger rounds of 60 routes each, driven by the model before (docs/experiments.md: R16 of "Why
     # the driving learners fail", "The steering weight for SL, a second DAgger round, ..." and "The
-    # default at three seeds"): trained from a cold cache, SL completed 34 of 36 route-seed pairs
-    # after round 2 (20 after round 1), DCIL 28 (21). The same 120 routes without DAgger (R14)
-    # gave SL 1 success in 12 test routes.
+    # fixed default end to end"): at seeds 0-2, DCIL completed 34 of 36 route-seed pairs after
+    # round 2 (31 after round 1, 13 after the first stage), SL 29 (26, 7). The same 120 routes
+    # without DAgger (R14) gave SL 1 success in 12 test routes.
     sizes: ClassVar[dict[str, ProfileSizes]] = {"smoke": ProfileSizes(3, 4, 48, 3),
                                                 "default": ProfileSizes(120, 5, 96, 10, dagger_episodes=60, dagger_rounds=2),
                                                 "paper": ProfileSizes(120, 1, 192, 50)}
