@@ -55,6 +55,9 @@ class CasadiFunctions:
     """``(y, p) -> (gradient, Hessian)`` of the objective in y."""
     completion: ca.Function
     """``(x_init (n_x), controls (H * n_u, row-major)) -> y``: the unrolled trajectory."""
+    evaluation: ca.Function
+    """``(y, p) -> (objective, h, g)`` in one call: what a learned plan reports
+    (:meth:`TrajectoryNLP.evaluate_plans`)."""
 
 
 class TrajectoryNLP:
@@ -96,6 +99,7 @@ class TrajectoryNLP:
             group.name: slice(int(offsets[i]), int(offsets[i + 1])) for i, group in enumerate(groups)
         }
         self.inequality_labels: list[str] = [label for g in groups for label in g.labels(horizon)]
+        self._evaluation_maps: dict[int, ca.Function] = {}  # evaluate_plans' function per batch size
 
     # --- sizes -----------------------------------------------------------------------------
     @property
@@ -231,4 +235,19 @@ class TrajectoryNLP:
             objective_derivatives=ca.Function("objective_derivatives", [y, p], [gradient, hessian], ["y", "p"],
                                               ["gradient", "hessian"]),
             completion=ca.Function("completion", [x_init, controls], [completed], ["x_init", "controls"], ["y"]),
+            evaluation=ca.Function("evaluation", [y, p], [objective, h, g], ["y", "p"], ["objective", "h", "g"]),
         )
+
+    def evaluate_plans(self, y: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The objective ``(B,)``, h ``(B, n_h)`` and g ``(B, n_g)`` of NumPy plans ``y (B, n_y)``
+        with ``p (B, n_p)``, from the generated :attr:`CasadiFunctions.evaluation`: the values of
+        :meth:`objective`, :meth:`equalities` and :meth:`inequalities` (to rounding) in one call
+        instead of a few hundred NumPy operations (most of a learned planner's step after the network)."""
+        y, p = np.asarray(y, float), np.asarray(p, float)
+        batch = y.shape[0]
+        if batch not in self._evaluation_maps:
+            function = self.casadi.evaluation
+            self._evaluation_maps[batch] = function if batch == 1 else function.map(batch)
+        objective, h, g = self._evaluation_maps[batch](y.T, p.T)  # CasADi maps over columns
+        return (np.asarray(objective).reshape(batch), np.asarray(h).T.reshape(batch, self.n_h),
+                np.asarray(g).T.reshape(batch, self.n_g))

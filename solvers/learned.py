@@ -112,9 +112,7 @@ class LearnedPlanner(PlannerBase):
             started = time.perf_counter()
             _, y = self._fast(controls, p)
             completion_time = time.perf_counter() - started
-        g = nlp.inequalities(y, p)
-        h = nlp.equalities(y, p)
-        objectives = nlp.objective(y, p)
+        objectives, h, g = nlp.evaluate_plans(y, p)
         plans = []
         for k in range(len(instances)):
             states, controls = nlp.variables.split(y[k])

@@ -78,6 +78,19 @@ def test_numpy_torch_casadi_agree(world_name, function):
 
 
 @pytest.mark.parametrize("world_name", WORLDS)
+@pytest.mark.parametrize("batch", (1, 4))
+def test_generated_plan_evaluation_matches_numpy(world_name, batch):
+    """The learned planners' one-call objective, h and g (the fast path) against NumPy's."""
+    world = WORLDS[world_name]
+    nlp = world.nlp()
+    y, p = random_point(world, seed=7, batch=batch)
+    objective, h, g = nlp.evaluate_plans(y, p)
+    close(objective, nlp.objective(y, p))
+    close(h, nlp.equalities(y, p))
+    close(g, nlp.inequalities(y, p))
+
+
+@pytest.mark.parametrize("world_name", WORLDS)
 def test_every_group_agrees_and_is_labelled(world_name):
     world = WORLDS[world_name]
     nlp = world.nlp()
