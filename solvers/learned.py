@@ -100,7 +100,7 @@ class LearnedPlanner(PlannerBase):
         measurements = torch.as_tensor(np.stack([o.measurement for o in observations]), dtype=torch.float32)
         p = np.stack([i.parameter_vector for i in instances])
         started = time.perf_counter()
-        with torch.no_grad():
+        with torch.inference_mode():  # no autograd bookkeeping at all (the outputs leave torch)
             raw = self.policy.raw_output(images, measurements, torch.as_tensor(p))
             if self._fast is None:
                 y = self.policy.decode(raw, torch.as_tensor(p), correct_now=False, create_graph=False).numpy()
