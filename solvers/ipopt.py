@@ -85,6 +85,9 @@ class IpoptOptions:
             "record_time": True,
             "error_on_fail": False,
             "expand": True,
+            # The parameters' multipliers are never read; computing them costs one more reverse
+            # pass over the whole NLP after every solve (about 3 % of a driving step).
+            "calc_lam_p": False,
         }
 
 
