@@ -172,3 +172,64 @@ class StudyWorld(ABC):
     def test_scenario(self, index: int, time_limit_s: float | None = None,
                       length_m: float | None = None) -> Scenario:
         """Unseen test episode ``index`` (an episode, or a test-town route of ``length_m``)."""
+
+
+@dataclass(frozen=True)
+class StartCounts:
+    """How many scenarios a study of a profile starts, and their time limit."""
+
+    count: int
+    time_limit_s: float
+    margin_depths_m: tuple[float, ...] = (0.0,)  # cycled over the scenarios (0: a feasible start)
+
+
+class MarginStartWorld(StudyWorld):
+    """A world whose unseen episodes are its generator's episodes at seeds beyond the data sets',
+    and whose infeasible starts add an obstacle beside the ego, ``MarginStart.margin_depth_m``
+    inside its safety margin (the robot and the parking world). A subclass gives its counts per
+    profile, :meth:`test_episode`, :meth:`with_margin` and :meth:`environment_of`."""
+
+    start_type: ClassVar[type] = MarginStart
+    start_offset_label = "depth inside the safety margin [m]"
+    test_seed_offset: ClassVar[int] = 900_000  # unseen episodes never share a seed with the data sets'
+    closed_loop_counts: ClassVar[dict[str, StartCounts]]  # per profile
+    infeasible_counts: ClassVar[dict[str, StartCounts]]  # per profile
+
+    @abstractmethod
+    def test_episode(self, seed: int, time_limit_s: float | None) -> Any:
+        """The generator's episode of ``seed`` (already offset past the data sets') with the time
+        limit, or the world's own where None."""
+
+    @abstractmethod
+    def with_margin(self, episode: Any, depth_m: float) -> Any:
+        """``episode`` with an obstacle added whose safety margin the start is ``depth_m`` inside."""
+
+    @abstractmethod
+    def environment_of(self, episode: Any) -> Environment:
+        """The closed-loop environment of an episode."""
+
+    def environment(self, scenario: Scenario) -> Environment:
+        depth = self.start_of(scenario).margin_depth_m
+        episode = self.test_episode(self.test_seed_offset + scenario.seed, scenario.time_limit_s)
+        return self.environment_of(self.with_margin(episode, depth) if depth > 0 else episode)
+
+    def _scenarios(self, counts: StartCounts) -> list[Scenario]:
+        depths = counts.margin_depths_m
+        return [self.scenario(i, time_limit_s=counts.time_limit_s, margin_depth_m=depths[i % len(depths)])
+                for i in range(counts.count)]
+
+    def closed_loop_scenarios(self, profile: str) -> list[Scenario]:
+        return self._scenarios(self.closed_loop_counts[profile])
+
+    def infeasible_starts(self, profile: str) -> list[Scenario]:
+        return self._scenarios(self.infeasible_counts[profile])
+
+    def start_offset(self, scenario: Scenario) -> float:
+        return self.start_of(scenario).margin_depth_m
+
+    def scenario_label(self, scenario: Scenario) -> str:
+        depth = self.start_of(scenario).margin_depth_m
+        return f"{self.name}-{scenario.seed}" + (f"-margin{depth:.2f}" if depth else "")
+
+    def test_scenario(self, index: int, time_limit_s: float | None = None, length_m: float | None = None) -> Scenario:
+        return self.scenario(index, time_limit_s)

@@ -17,14 +17,12 @@ from sims.environment import Environment
 from sims.parking import ParkingEnvironment, ParkingEpisode, ParkingEpisodeConfig, generate_parking_episode
 from sims.raster import RasterSpec
 
-from ..scenario import Scenario
-from .base import MarginStart, ProfileSizes, StudyWorld
+from .base import MarginStartWorld, ProfileSizes, StartCounts
 
-TEST_SEED_OFFSET = 900_000  # test lots never share a seed with the data sets' lots
 PROBE_BOX_HALF_M = 0.5  # the box added beside the car for a start inside its margin
 
 
-class ParkingStudy(StudyWorld):
+class ParkingStudy(MarginStartWorld):
     name = "parking"
     default_study: ClassVar[bool] = False  # a study runs it when --worlds names it
     loss: ClassVar[SoftLossConfig] = SoftLossConfig(lambda_g=0.5, lambda_h=0.5)
@@ -40,13 +38,16 @@ class ParkingStudy(StudyWorld):
     key_metrics = (("parked [%]", "goal_reached"), ("CR [%]", "collision"), ("final distance [m]", "final_distance_m"),
                    ("time [s]", "duration_s"))
     task_column = ("parked [%]", "goal_reached", 100.0)
-    start_type: ClassVar[type] = MarginStart
-    start_offset_label = "depth inside the safety margin [m]"
     robustness_caption = "the car spawned inside a box's safety margin (grey: boxes)"
     view_margin_m = 3.0
     headline = ("parking: parked rate", "goal_reached", 100.0)
     summary_columns = (("parked", "goal_reached", 100.0), ("CR", "collision", 100.0), ("time", "duration_s", 1.0),
                        ("dist", "final_distance_m", 1.0))
+
+    # Closed loop: about three times the expert's time (8-10 s), so a stuck car ends by timeout.
+    closed_loop_counts = {"smoke": StartCounts(1, 2.0), "default": StartCounts(30, 30.0), "paper": StartCounts(76, 30.0)}
+    infeasible_counts = {"smoke": StartCounts(1, 1.5, (0.05,)), "default": StartCounts(6, 15.0, (0.03, 0.06, 0.09)),
+                         "paper": StartCounts(76, 15.0, (0.03, 0.06, 0.09))}
 
     def raster(self, size_px: int) -> RasterSpec:
         return RasterSpec(size_px=size_px, px_per_m=size_px / 16.0)  # 16 m around the car
@@ -54,29 +55,14 @@ class ParkingStudy(StudyWorld):
     def network(self, profile: str) -> dict[str, Any]:
         return dict(network=NetworkShape(encoder="lenet"), measurement_inputs=None)
 
-    def environment(self, scenario: Scenario) -> Environment:
-        depth = self.start_of(scenario).margin_depth_m
-        config = ParkingEpisodeConfig(time_limit_s=scenario.time_limit_s or ParkingEpisodeConfig().time_limit_s)
-        episode = generate_parking_episode(TEST_SEED_OFFSET + scenario.seed, config)
-        if depth > 0:
-            episode = _with_margin_box(episode, depth)
+    def test_episode(self, seed: int, time_limit_s: float | None) -> ParkingEpisode:
+        return generate_parking_episode(seed, ParkingEpisodeConfig(time_limit_s=time_limit_s or ParkingEpisodeConfig().time_limit_s))
+
+    def with_margin(self, episode: ParkingEpisode, depth_m: float) -> ParkingEpisode:
+        return _with_margin_box(episode, depth_m)
+
+    def environment_of(self, episode: ParkingEpisode) -> Environment:
         return ParkingEnvironment(episode)
-
-    def closed_loop_scenarios(self, profile: str) -> list[Scenario]:
-        # About three times the expert's time (8-10 s): a stuck car ends by timeout.
-        if profile == "smoke":
-            return [self.scenario(0, time_limit_s=2.0)]
-        count = 30 if profile == "default" else 76
-        return [self.scenario(i, time_limit_s=30.0) for i in range(count)]
-
-    def infeasible_starts(self, profile: str) -> list[Scenario]:
-        if profile == "smoke":
-            return [self.scenario(0, time_limit_s=1.5, margin_depth_m=0.05)]
-        count = 6 if profile == "default" else 76
-        return [self.scenario(i, time_limit_s=15.0, margin_depth_m=(0.03, 0.06, 0.09)[i % 3]) for i in range(count)]
-
-    def start_offset(self, scenario: Scenario) -> float:
-        return self.start_of(scenario).margin_depth_m
 
     def panel_scene(self, env: Environment) -> dict[str, Any]:
         paths = [Path2D(_rectangle(box), "boxes" if i == 0 else "_boxes", None, "-", 0.8)
@@ -91,13 +77,6 @@ class ParkingStudy(StudyWorld):
         return Table("table_parking", "Closed loop, parking world: parked ↑, collisions ↓, time ↓ and the final "
                      "distance to the bay's centre ↓. Mean ± std over episodes and seeds.",
                      ("method", "parked [%]", "CR [%]", "time [s]", "final distance [m]"), rows)
-
-    def scenario_label(self, scenario: Scenario) -> str:
-        depth = self.start_of(scenario).margin_depth_m
-        return f"parking-{scenario.seed}" + (f"-margin{depth:.2f}" if depth else "")
-
-    def test_scenario(self, index: int, time_limit_s: float | None = None, length_m: float | None = None) -> Scenario:
-        return self.scenario(index, time_limit_s)
 
 
 def _rectangle(box: np.ndarray) -> np.ndarray:

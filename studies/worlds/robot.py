@@ -16,10 +16,7 @@ from sims.environment import Environment
 from sims.raster import RasterSpec
 from sims.robot import RobotEpisode, RobotEpisodeConfig
 
-from ..scenario import Scenario
-from .base import MarginStart, ProfileSizes, StudyWorld
-
-TEST_SEED_OFFSET = 900_000  # robot test episodes never share a seed with the data sets' episodes
+from .base import MarginStartWorld, ProfileSizes, StartCounts
 
 # The robot networks of the smaller profiles see [d_goal, theta_goal] of the paper's MRE measurement
 # [v, omega, d_goal, theta_goal], not the previous control. With it, the policies trained on the
@@ -31,7 +28,7 @@ TEST_SEED_OFFSET = 900_000  # robot test episodes never share a seed with the da
 ROBOT_MEASUREMENT_INPUTS = {"smoke": (2, 3), "default": (2, 3), "paper": None}
 
 
-class RobotStudy(StudyWorld):
+class RobotStudy(MarginStartWorld):
     name = "robot"
     loss: ClassVar[SoftLossConfig] = SoftLossConfig(lambda_g=0.5, lambda_h=0.5)  # paper MRE
     correction_step = 1e-3  # the paper's
@@ -47,8 +44,6 @@ class RobotStudy(StudyWorld):
     key_metrics = (("GRR [%]", "goal_reached"), ("CR [%]", "collision"), ("KCV [%]", "kcv_percent"),
                    ("time [s]", "duration_s"))
     task_column = ("goal [%]", "goal_reached", 100.0)
-    start_type: ClassVar[type] = MarginStart
-    start_offset_label = "depth inside the safety margin [m]"
     robustness_caption = "the robot spawned inside an obstacle's safety margin (grey: obstacles, dotted: margins)"
     view_margin_m = 2.5  # the robot moves about 1 m in the first seconds (0.2 m/s^2)
     expert_relative: ClassVar[dict[str, str]] = {"time_percent_of_expert": "duration_s"}
@@ -57,6 +52,12 @@ class RobotStudy(StudyWorld):
     headline = ("robot: goal reaching rate", "goal_reached", 100.0)
     summary_columns = (("GRR", "goal_reached", 100.0), ("CR", "collision", 100.0), ("Time", "time_percent_of_expert", 1.0),
                        ("KCV%", "kcv_percent", 1.0))
+
+    # Closed loop: about twice the expert's time (26 s on average), so a stuck method ends by
+    # timeout instead of idling through the world's own blocked window (20 s).
+    closed_loop_counts = {"smoke": StartCounts(1, 2.0), "default": StartCounts(30, 50.0), "paper": StartCounts(76, 90.0)}
+    infeasible_counts = {"smoke": StartCounts(1, 1.5, (0.05,)), "default": StartCounts(6, 15.0, (0.03, 0.06, 0.09)),
+                         "paper": StartCounts(76, 40.0, (0.03, 0.06, 0.09))}
 
     def raster(self, size_px: int) -> RasterSpec:
         return RasterSpec(size_px=size_px, px_per_m=size_px / 12.8)  # the paper's 12.8 m robot-centred
@@ -69,30 +70,14 @@ class RobotStudy(StudyWorld):
         # the learners circled within 1-3 m of goals they never saw approached.
         return {"label_tail": True}
 
-    def environment(self, scenario: Scenario) -> Environment:
-        depth = self.start_of(scenario).margin_depth_m
-        config = RobotEpisodeConfig(time_limit_s=scenario.time_limit_s or RobotEpisodeConfig().time_limit_s)
-        episode = generate_robot_episode(TEST_SEED_OFFSET + scenario.seed, config)
-        if depth > 0:
-            episode = _with_margin_obstacle(episode, depth)
+    def test_episode(self, seed: int, time_limit_s: float | None) -> RobotEpisode:
+        return generate_robot_episode(seed, RobotEpisodeConfig(time_limit_s=time_limit_s or RobotEpisodeConfig().time_limit_s))
+
+    def with_margin(self, episode: RobotEpisode, depth_m: float) -> RobotEpisode:
+        return _with_margin_obstacle(episode, depth_m)
+
+    def environment_of(self, episode: RobotEpisode) -> Environment:
         return RobotEnvironment(episode)
-
-    def closed_loop_scenarios(self, profile: str) -> list[Scenario]:
-        # About twice the expert's time (26 s on average): a stuck method ends by timeout instead
-        # of idling through the world's own blocked window (20 s).
-        if profile == "smoke":
-            return [self.scenario(0, time_limit_s=2.0)]
-        count, limit = (30, 50.0) if profile == "default" else (76, 90.0)
-        return [self.scenario(i, time_limit_s=limit) for i in range(count)]
-
-    def infeasible_starts(self, profile: str) -> list[Scenario]:
-        if profile == "smoke":
-            return [self.scenario(0, time_limit_s=1.5, margin_depth_m=0.05)]
-        count, depths, limit = (6, (0.03, 0.06, 0.09), 15.0) if profile == "default" else (76, (0.03, 0.06, 0.09), 40.0)
-        return [self.scenario(i, time_limit_s=limit, margin_depth_m=depths[i % len(depths)]) for i in range(count)]
-
-    def start_offset(self, scenario: Scenario) -> float:
-        return self.start_of(scenario).margin_depth_m
 
     def panel_scene(self, env: Environment) -> dict[str, Any]:
         obstacles = env.episode.obstacles
@@ -114,13 +99,6 @@ class RobotStudy(StudyWorld):
                      "time on the episodes both finished) ↓, KCV (% of checks, tolerance 1e-4; total count) ↓. Mean "
                      "± std over episodes and seeds.", ("method", "GRR [%]", "CR [%]", "Time [%]", "KCV [% (#)]"),
                      tuple(rows))
-
-    def scenario_label(self, scenario: Scenario) -> str:
-        depth = self.start_of(scenario).margin_depth_m
-        return f"robot-{scenario.seed}" + (f"-margin{depth:.2f}" if depth else "")
-
-    def test_scenario(self, index: int, time_limit_s: float | None = None, length_m: float | None = None) -> Scenario:
-        return self.scenario(index, time_limit_s)
 
 
 def _circle(disc: np.ndarray) -> np.ndarray:
