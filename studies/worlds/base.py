@@ -176,7 +176,8 @@ class StudyWorld(ABC):
 
 @dataclass(frozen=True)
 class StartCounts:
-    """How many scenarios a study of a profile starts, and their time limit."""
+    """How many scenarios a study of a profile starts, their time limit and the margin depths
+    cycled over them."""
 
     count: int
     time_limit_s: float
