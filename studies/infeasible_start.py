@@ -15,7 +15,6 @@ from typing import Sequence
 
 import numpy as np
 
-from dcil_opt.methods import TRAINED_METHODS
 from reports import (Path2D, Report, Series, Table, TrajectoryPanel, bar_chart, line_plot, method_label,
                      trajectory_panels)
 
@@ -28,7 +27,6 @@ from .worlds import STUDY_WORLDS, study_world
 
 STUDY = "infeasible_start"
 DEFAULT_SEEDS = {"smoke": 1, "default": 1, "paper": 3}
-TRAINED = TRAINED_METHODS  # what it trains when --methods does not choose
 
 
 def scenarios(profile: str) -> list[Scenario]:

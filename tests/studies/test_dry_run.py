@@ -6,6 +6,7 @@ import re
 
 import pytest
 
+from dcil_opt.methods import TRAINED_METHODS
 from dcil_opt.training import load_checkpoint
 from sims.datasets import build_dataset
 from studies import estimate, infeasible_start, loss_ablation, runner
@@ -55,9 +56,9 @@ def _dry_run(module, cache, out, capsys) -> list[tuple[str, ...]]:
 
 def test_infeasible_start_dry_run_estimates_every_model(cache, tmp_path, guarded, capsys):
     rows = _dry_run(infeasible_start, cache, tmp_path / "out", capsys)
-    assert len(rows) == sum(guarded) == 2 * len(infeasible_start.TRAINED)  # both worlds, seed 0
+    assert len(rows) == sum(guarded) == 2 * len(TRAINED_METHODS)  # both worlds, seed 0
     assert {(world, method) for world, method, _, _ in rows} == {
-        (world, method) for world in ("robot", "driving") for method in infeasible_start.TRAINED}
+        (world, method) for world in ("robot", "driving") for method in TRAINED_METHODS}
 
 
 def test_loss_ablation_dry_run_reports_the_models_of_both_norms(cache, tmp_path, guarded, capsys):

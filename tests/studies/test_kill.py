@@ -23,6 +23,7 @@ import sys
 import time
 from pathlib import Path
 
+from dcil_opt.methods import TRAINED_METHODS
 from dcil_opt.training import load_checkpoint
 from sims.datasets import build_dataset
 from studies import infeasible_start
@@ -98,7 +99,7 @@ def rerun_matches(reference: Path, reference_cache: Path, out: Path, cache: Path
 
 def test_killed_while_building_a_data_set(smoke_runs, study_cache, tmp_path):
     cache = smoke_copy(study_cache, tmp_path)
-    key = training_setup("robot", infeasible_start.TRAINED[0], "smoke").dataset.key()
+    key = training_setup("robot", TRAINED_METHODS[0], "smoke").dataset.key()
     for suffix in ("npz", "json"):
         (cache / f"dataset-{key}.{suffix}").unlink()
     out = tmp_path / "out"
@@ -106,12 +107,12 @@ def test_killed_while_building_a_data_set(smoke_runs, study_cache, tmp_path):
     assert not (cache / f"dataset-{key}.npz").exists()  # killed mid-build: no data set under its name
     assert_cache_whole(cache)
     rerun_matches(smoke_runs["infeasible_start"], study_cache, out, cache)
-    assert build_dataset(training_setup("robot", infeasible_start.TRAINED[0], "smoke").dataset, cache).cache_hit
+    assert build_dataset(training_setup("robot", TRAINED_METHODS[0], "smoke").dataset, cache).cache_hit
 
 
 def test_killed_while_training(smoke_runs, study_cache, tmp_path):
     cache = smoke_copy(study_cache, tmp_path)
-    setup = training_setup("robot", infeasible_start.TRAINED[0], "smoke")  # the study's first training job
+    setup = training_setup("robot", TRAINED_METHODS[0], "smoke")  # the study's first training job
     path = model_path(cache, setup.training.method, model_key(setup.dataset.key(), setup.training))
     path.unlink()
     others = {p: p.stat().st_mtime_ns for p in (cache / "models").glob("*.pt")}

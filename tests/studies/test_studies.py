@@ -10,7 +10,7 @@ import sys
 import pypdf
 import pytest
 
-from dcil_opt.methods import PLANNER_METHODS
+from dcil_opt.methods import PLANNER_METHODS, TRAINED_METHODS
 from studies import closed_loop, infeasible_start, loss_ablation, runtime
 from studies.results import validate
 from studies.runner import ALL_WORLDS
@@ -54,7 +54,7 @@ def test_infeasible_start_reports_hard_ipopt_failing(smoke_runs):
         soft = methods["ipopt-soft"]
         assert soft["metrics"]["first_step_failed"]["mean"] == 0.0
     # Every world's training configuration is recorded (the third world's once went missing).
-    assert set(result["config"]["training"]) == {f"{w}/{m}" for w in ALL_WORLDS for m in infeasible_start.TRAINED}
+    assert set(result["config"]["training"]) == {f"{w}/{m}" for w in ALL_WORLDS for m in TRAINED_METHODS}
 
 
 @pytest.mark.parametrize("study", [closed_loop, infeasible_start])
