@@ -91,6 +91,8 @@ METHODS: dict[str, MethodSpec] = {spec.name: spec for spec in (
                options=SolverOptions.IPOPT),
 )}
 
+# The paper's method: the closed-loop study pairs every other planner with trained models against it.
+REFERENCE_METHOD = "dcil"
 PLANNER_METHODS = tuple(name for name, spec in METHODS.items() if spec.is_planner)
 # The methods a model is trained for (the others plan with one of theirs), in catalogue order.
 TRAINED_METHODS = tuple(name for name, spec in METHODS.items() if spec.trained_model == name)

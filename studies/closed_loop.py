@@ -5,6 +5,8 @@ Robot: goal reaching rate (GRR), collision rate (CR), time as % of the expert's 
 episode, kinematic constraint violations (KCV). Driving, on routes of the unseen test town:
 success rate, driving score, route completion, infraction penalty and infractions per km
 (layout collisions, red lights, blocked, outside lane, wrong lane), with Roach's coefficients.
+Every other method that plans with trained models is paired against DCIL, the paper's method
+(DCIL - method, by training seed and episode; ``comparisons`` in results.json).
 """
 
 from __future__ import annotations
@@ -12,10 +14,12 @@ from __future__ import annotations
 import sys
 from typing import Sequence
 
-from reports import Report, bar_chart
+from dcil_opt.methods import REFERENCE_METHOD
+from reports import Report, bar_chart, method_label
 
 from .collect import error_lines, failure_table, group, metric_bars, seed_table, worlds_section
 from .episodes import MODEL_OF, EpisodeTask, Scenario
+from .pairing import difference_lines, difference_table, key_metrics, paired_metrics
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 from .worlds import STUDY_WORLDS, study_world
 
@@ -63,7 +67,9 @@ def run(run: StudyRun) -> list[str]:
                 data["aggregate"] = aggregate
     config = {"scenarios": starts, "methods": ("expert",) + methods,
               "models": {f"{s.dataset.world}/seed{s.training.seed}/{m.method}": str(m.path) for s, m in trained}}
-    result = document(run, section, config)
+    against = against_reference(section)
+    comparisons = {f"{REFERENCE_METHOD}_minus_method": against} if against else None
+    result = document(run, section, config, comparisons)
     report = Report("Closed-loop performance", title_facts(result))
     for world in section:
         report.add_table(study_world(world).closed_loop_table(section[world]))
@@ -71,6 +77,9 @@ def run(run: StudyRun) -> list[str]:
         table = seed_table(world, section[world], STUDY)
         if table is not None:
             report.add_table(table)
+    for world, comparison in against.items():
+        report.add_table(difference_table(f"{STUDY}_{world}_against_{REFERENCE_METHOD}",
+                                          f"{method_label(REFERENCE_METHOD)} - method", world, comparison))
     for world in section:
         report.add_table(failure_table(world, section[world], STUDY))
     panels = []
@@ -83,7 +92,24 @@ def run(run: StudyRun) -> list[str]:
                       "none where fewer than 2 episodes leave it undefined).")
     write_outputs(run, result, report)
     summaries = [line for world in section for line in study_world(world).summary_lines(section[world])]
-    return error_lines(section) + summaries
+    differences = difference_lines(f"{REFERENCE_METHOD} - method", against) if against else []
+    return error_lines(section) + summaries + differences
+
+
+def against_reference(section) -> dict:
+    """Per world that ran the reference method (DCIL) and another method with trained models:
+    reference - method for each such method and key metric, paired by (seed, episode)."""
+    comparisons: dict = {}
+    for world, entry in section.items():
+        methods = entry["methods"]
+        if REFERENCE_METHOD not in methods:
+            continue
+        reference = methods[REFERENCE_METHOD]["episodes"]
+        compared = {method: paired_metrics(reference, data["episodes"], key_metrics(world))
+                    for method, data in methods.items() if method in MODEL_OF and method != REFERENCE_METHOD}
+        if compared:
+            comparisons[world] = compared
+    return comparisons
 
 
 def _add_time_percent(results) -> None:

@@ -15,11 +15,11 @@ from typing import Sequence
 
 import numpy as np
 
-from reports import Interval, Report, Series, Table, line_plot, method_label
+from reports import Report, Series, line_plot, method_label
 
 from .closed_loop import closed_loop_scenarios, episode_tasks
 from .collect import error_lines, group, metric_table, worlds_section
-from .results import paired_difference
+from .pairing import difference_lines, difference_table, key_metrics, metric_scale, paired_metrics
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 from .worlds import study_world
 
@@ -27,12 +27,6 @@ STUDY = "loss_ablation"
 DEFAULT_SEEDS = {"smoke": 1, "default": 2, "paper": 5}
 METHODS = ("sl", "dcil")
 NORMS = ("unsquared", "squared")
-RATE_METRICS = ("goal_reached", "collision", "success")  # booleans: reported in %
-
-
-def _key_metrics(world: str) -> tuple[str, ...]:
-    """The metrics each world's paired difference is taken on, its headline first (the world's suite's)."""
-    return tuple(metric for _, metric in study_world(world).key_metrics)
 
 
 def run(run: StudyRun) -> list[str]:
@@ -53,56 +47,29 @@ def run(run: StudyRun) -> list[str]:
     result = document(run, section, config, {"squared_minus_unsquared": comparisons, "training_curves": curves})
     report = Report("Soft-loss norm: unsquared vs squared", title_facts(result))
     for world in section:
-        columns = [(name, metric, 100.0 if metric in RATE_METRICS else 1.0)
-                   for name, metric in study_world(world).key_metrics]
+        columns = [(name, metric, metric_scale(metric)) for name, metric in study_world(world).key_metrics]
         report.add_table(metric_table(f"loss_ablation_{world}", f"Loss ablation, {world} world: closed-loop metrics "
                                       "per method and norm, mean ± std over episodes and seeds.", section[world],
                                       columns))
-        report.add_table(difference_table(world, comparisons[world]))
+        report.add_table(difference_table(f"loss_ablation_{world}_difference", "squared - unsquared", world,
+                                          comparisons[world]))
     for world in section:
         report.add_figure(f"training_curves_{world}", _curve_figure(curves[world]),
                           f"Training curves, {world} world: validation loss and mean inequality violation per "
                           "epoch, mean over seeds (bands: min-max). Solid: unsquared norm; dashed: squared.")
     write_outputs(run, result, report)
-    return error_lines(section) + _summary(comparisons)
-
-
-def _headers(world: str) -> tuple[str, ...]:
-    return tuple(header for header, _ in study_world(world).key_metrics)
+    return error_lines(section) + difference_lines("squared - unsquared", comparisons)
 
 
 def paired_comparisons(section) -> dict:
-    """squared - unsquared per method and metric, paired by (seed, episode). The rows' values go
-    in as they are, so a rate's booleans get the paired interval for proportions."""
+    """squared - unsquared per world, method and key metric, paired by (seed, episode)."""
     comparisons: dict = {}
     for world, entry in section.items():
-        comparisons[world] = {}
-        for method in METHODS:
-            rows = {norm: {(r["seed"], r["episode_id"]): r for r in entry["methods"].get(f"{method}/{norm}",
-                                                                                          {"episodes": []})["episodes"]}
-                    for norm in NORMS}
-            keys = sorted(set(rows["squared"]) & set(rows["unsquared"]))
-            comparisons[world][method] = {
-                metric: paired_difference([rows["squared"][k].get(metric) for k in keys],
-                                          [rows["unsquared"][k].get(metric) for k in keys])
-                for metric in _key_metrics(world)}
+        rows = {label: data["episodes"] for label, data in entry["methods"].items()}
+        comparisons[world] = {method: paired_metrics(rows.get(f"{method}/squared", []), rows.get(f"{method}/unsquared", []),
+                                                     key_metrics(world))
+                              for method in METHODS}
     return comparisons
-
-
-def difference_table(world: str, comparison) -> Table:
-    rows = []
-    for method, metrics in comparison.items():
-        cells: list = [method_label(method)]
-        for metric in _key_metrics(world):
-            cells.append(Interval.of(metrics[metric], 100.0 if metric in RATE_METRICS else 1.0))
-        cells.append(metrics[_key_metrics(world)[0]]["n"])
-        rows.append(tuple(cells))
-    return Table(f"loss_ablation_{world}_difference",
-                 f"Paired difference squared - unsquared, {world} world (same seed and episode): mean and 95 % "
-                 "confidence interval (rates, in percentage points: Newcombe's hybrid score interval for paired "
-                 "proportions; other metrics: Student t on the differences; n/a: fewer than 2 pairs); n pairs. "
-                 "An interval that contains 0 is no evidence of a difference.",
-                 ("method", *_headers(world), "pairs"), tuple(rows))
 
 
 def training_curves(trained) -> dict:
@@ -128,22 +95,6 @@ def _curve_figure(curves):
                                                                                   values.max(axis=0))))
         panels.append((title, series))
     return line_plot(panels, "epoch", ["validation loss [-]", "mean violation [m, rad, m/s]"], logy=True)
-
-
-def _summary(comparisons) -> list[str]:
-    lines = ["squared - unsquared (mean [95 % CI], paired by seed and episode):"]
-    for world, methods in comparisons.items():
-        metric = _key_metrics(world)[0]
-        for method, metrics in methods.items():
-            d = metrics[metric]
-            if d["mean"] is None:
-                text = "n/a"
-            elif d["ci95_low"] is None:
-                text = f"{d['mean']:+.3f} [CI undefined]"
-            else:
-                text = f"{d['mean']:+.3f} [{d['ci95_low']:+.3f}, {d['ci95_high']:+.3f}] ({d['interval']})"
-            lines.append(f"  {world:<8} {method:<5} {metric}: {text} over {d['n']} pairs")
-    return lines
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -65,7 +65,8 @@ class StudyWorld(ABC):
     metrics: ClassVar[tuple[str, ...]]
     rate: ClassVar[str]
     score: ClassVar[str]
-    # The loss ablation's paired metrics, (table header, metric), the first one its headline.
+    # The paired comparisons' metrics (loss ablation; closed loop against the reference method),
+    # (table header, metric), the first one its headline.
     key_metrics: ClassVar[tuple[tuple[str, str], ...]]
     # The infeasible starts' task column (header, metric, scale), how far outside the feasible set a
     # start is (its axis label), and what the robustness figure shows.

@@ -12,6 +12,8 @@ import pytest
 
 from dcil_opt.methods import PLANNER_METHODS, TRAINED_METHODS
 from studies import closed_loop, infeasible_start, loss_ablation, runtime
+from studies.episodes import MODEL_OF
+from studies.pairing import key_metrics
 from studies.results import validate
 from studies.runner import ALL_WORLDS
 
@@ -102,6 +104,26 @@ def test_closed_loop_has_the_paper_tables(smoke_runs):
     result = json.loads((out / "results.json").read_text())
     assert "expert" in result["worlds"]["robot"]["methods"]
     assert "red_light_per_km" in result["worlds"]["driving"]["methods"]["dcil"]["aggregate"]
+
+
+def test_closed_loop_pairs_every_trained_planner_against_dcil(smoke_runs):
+    out = smoke_runs["closed_loop"]
+    result = json.loads((out / "results.json").read_text())
+    comparisons = result["comparisons"]["dcil_minus_method"]
+    assert set(comparisons) == set(ALL_WORLDS)
+    for world, compared in comparisons.items():
+        methods = result["worlds"][world]["methods"]
+        assert set(compared) == {m for m in methods if m in MODEL_OF} - {"dcil"}  # not the expert nor ipopt
+        assert (out / "tables" / f"closed_loop_{world}_against_dcil.tex").exists()
+        reference = {(r["seed"], r["episode_id"]): r for r in methods["dcil"]["episodes"]}
+        for method, metrics in compared.items():
+            other = {(r["seed"], r["episode_id"]): r for r in methods[method]["episodes"]}
+            assert set(metrics) == set(key_metrics(world))
+            for metric, summary in metrics.items():
+                pairs = [(reference[k][metric], other[k][metric]) for k in sorted(reference.keys() & other.keys())
+                         if reference[k][metric] is not None and other[k][metric] is not None]
+                assert summary["n"] == len(pairs) > 0
+                assert summary["mean"] == pytest.approx(sum(float(a) - float(b) for a, b in pairs) / len(pairs))
 
 
 def test_runtime_prints_every_ratio(smoke_runs):

@@ -1,0 +1,42 @@
+"""Paired differences between two arms of a study, on hand-built rows with known answers."""
+
+from __future__ import annotations
+
+import pytest
+
+from studies.pairing import difference_lines, paired_metrics
+from studies.results import newcombe_paired_interval
+
+
+def _row(seed: int, episode: str, success: bool, score: float) -> dict:
+    return {"seed": seed, "episode_id": episode, "success": success, "driving_score": score}
+
+
+def test_pairs_by_seed_and_episode_and_leaves_out_what_one_arm_lacks():
+    treatment = [_row(0, "a", True, 90.0), _row(0, "b", False, 40.0), _row(1, "a", True, 80.0)]
+    # Listed in another order, with an episode the treatment never ran (seed 1, "c").
+    control = [_row(1, "c", True, 100.0), _row(1, "a", True, 70.0), _row(0, "b", False, 50.0), _row(0, "a", False, 30.0)]
+    paired = paired_metrics(treatment, control, ("success", "driving_score"))
+    success, score = paired["success"], paired["driving_score"]
+    assert success["n"] == score["n"] == 3
+    assert success["mean"] == pytest.approx(1 / 3)  # only (0, a) differs: True against False
+    # The paired 2x2 table (both, only treatment, only control, neither) = (1, 1, 0, 1).
+    assert success["interval"] == "newcombe-paired"
+    assert (success["ci95_low"], success["ci95_high"]) == pytest.approx(newcombe_paired_interval(1, 1, 0, 1))
+    assert score["mean"] == pytest.approx((60.0 - 10.0 + 10.0) / 3)  # 90-30, 40-50, 80-70
+    assert score["interval"] == "student-t"
+
+
+def test_a_missing_value_drops_only_that_pair():
+    treatment = [_row(0, "a", True, 90.0), _row(0, "b", True, None)]
+    control = [_row(0, "a", True, 80.0), _row(0, "b", False, 10.0)]
+    paired = paired_metrics(treatment, control, ("success", "driving_score"))
+    assert paired["success"]["n"] == 2 and paired["driving_score"]["n"] == 1
+    assert paired["driving_score"]["ci95_low"] is None  # one pair: no interval
+
+
+def test_the_printed_lines_name_the_difference_and_the_pairs():
+    paired = paired_metrics([_row(0, "a", True, 90.0)], [_row(0, "a", True, 80.0)], ("driving_score", "success"))
+    lines = difference_lines("dcil - method", {"driving": {"sl": paired}})
+    assert lines[0].startswith("dcil - method")
+    assert "driving_score: +10.000 [CI undefined] over 1 pairs" in lines[1]
