@@ -19,7 +19,8 @@ from reports import Report, bar_chart, method_label
 
 from .collect import error_lines, failure_table, group, metric_bars, seed_table, worlds_section
 from .episodes import MODEL_OF, EpisodeTask, Scenario
-from .pairing import difference_lines, difference_table, key_metrics, paired_metrics
+from .pairing import (difference_lines, difference_table, key_metrics, keyed_rows, metric_range, paired_metrics,
+                      seed_differences)
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 from .worlds import STUDY_WORLDS, study_world
 
@@ -79,7 +80,9 @@ def run(run: StudyRun) -> list[str]:
             report.add_table(table)
     for world, comparison in against.items():
         report.add_table(difference_table(f"{STUDY}_{world}_against_{REFERENCE_METHOD}",
-                                          f"{method_label(REFERENCE_METHOD)} - method", world, comparison))
+                                          f"{method_label(REFERENCE_METHOD)} - method", world,
+                                          {method: c["over_pairs"] for method, c in comparison.items()},
+                                          {method: c["over_seeds"] for method, c in comparison.items()}))
     for world in section:
         report.add_table(failure_table(world, section[world], STUDY))
     panels = []
@@ -92,21 +95,30 @@ def run(run: StudyRun) -> list[str]:
                       "none where fewer than 2 episodes leave it undefined).")
     write_outputs(run, result, report)
     summaries = [line for world in section for line in study_world(world).summary_lines(section[world])]
-    differences = difference_lines(f"{REFERENCE_METHOD} - method", against) if against else []
+    differences = difference_lines(f"{REFERENCE_METHOD} - method", {
+        world: {method: c["over_pairs"] for method, c in comparison.items()} for world, comparison in against.items()})
     return error_lines(section) + summaries + differences
 
 
 def against_reference(section) -> dict:
     """Per world that ran the reference method (DCIL) and another method with trained models:
-    reference - method for each such method and key metric, paired by (seed, episode)."""
+    reference - method for each such method and key metric, paired by (seed, episode): over the
+    pairs, each seed's difference of the means, and over the seeds."""
     comparisons: dict = {}
     for world, entry in section.items():
         methods = entry["methods"]
         if REFERENCE_METHOD not in methods:
             continue
-        reference = methods[REFERENCE_METHOD]["episodes"]
-        compared = {method: paired_metrics(reference, data["episodes"], key_metrics(world))
-                    for method, data in methods.items() if method in MODEL_OF and method != REFERENCE_METHOD}
+        reference, metrics = keyed_rows(methods[REFERENCE_METHOD]["episodes"]), key_metrics(world)
+        compared = {}
+        for method, data in methods.items():
+            if method in MODEL_OF and method != REFERENCE_METHOD:
+                other = keyed_rows(data["episodes"])
+                seeds = {metric: seed_differences(reference, other, metric, metric_range(world, metric))
+                         for metric in metrics}
+                compared[method] = {"over_pairs": paired_metrics(reference, other, metrics),
+                                    "per_seed": {metric: per_seed for metric, (per_seed, _) in seeds.items()},
+                                    "over_seeds": {metric: summary for metric, (_, summary) in seeds.items()}}
         if compared:
             comparisons[world] = compared
     return comparisons

@@ -19,12 +19,11 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-import numpy as np
-
 from dcil_opt.atomic import write_atomic
 
 from .collect import failure_counts
-from .results import Summary, paired_difference, plain, summarise, summarise_seeds
+from .pairing import paired_metrics, seed_differences
+from .results import Summary, plain, summarise, summarise_seeds
 from .runner import EXIT_USAGE, OneLineParser, UsageError
 from .worlds import STUDY_WORLDS, study_world
 
@@ -88,22 +87,14 @@ def paired_summary(treatment: Rows, control: Rows, world: str) -> dict[str, Any]
     """Treatment minus control on the shared (seed, episode) pairs: over the pairs and over the seeds."""
     suite = study_world(world)
     keys = sorted(set(treatment) & set(control))
-    seeds = sorted({seed for seed, _ in keys})
-    result: dict[str, Any] = {"pairs": len(keys), "seeds": seeds}
-    for name in (suite.rate, suite.score):
-        per_seed = [float(np.nanmean([_number(treatment[k].get(name)) for k in keys if k[0] == seed])
-                          - np.nanmean([_number(control[k].get(name)) for k in keys if k[0] == seed])) for seed in seeds]
-        # A difference of two means lies within the metric's range's width either way.
-        lowest, highest = (0.0, 1.0) if name == suite.rate else suite.value_ranges.get(name, (-np.inf, np.inf))
-        result[name] = {"over_pairs": paired_difference([treatment[k].get(name) for k in keys],
-                                                        [control[k].get(name) for k in keys]),
-                        "per_seed": per_seed,
-                        "over_seeds": summarise(per_seed, "continuous", value_range=(lowest - highest, highest - lowest))}
+    result: dict[str, Any] = {"pairs": len(keys), "seeds": sorted({seed for seed, _ in keys})}
+    metrics = (suite.rate, suite.score)
+    over_pairs = paired_metrics(treatment, control, metrics)
+    for name in metrics:
+        per_seed, over_seeds = seed_differences(treatment, control, name,
+                                                (0.0, 1.0) if name == suite.rate else suite.value_ranges.get(name))
+        result[name] = {"over_pairs": over_pairs[name], "per_seed": per_seed, "over_seeds": over_seeds}
     return result
-
-
-def _number(value: Any) -> float:
-    return float("nan") if value is None else float(value)
 
 
 def _interval(summary: Summary, scale: float, digits: int, sign: str = "") -> str:

@@ -19,7 +19,7 @@ from reports import Report, Series, line_plot, method_label
 
 from .closed_loop import closed_loop_scenarios, episode_tasks
 from .collect import error_lines, group, metric_table, worlds_section
-from .pairing import difference_lines, difference_table, key_metrics, metric_scale, paired_metrics
+from .pairing import difference_lines, difference_table, key_metrics, keyed_rows, metric_scale, paired_metrics
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 from .worlds import study_world
 
@@ -65,9 +65,9 @@ def paired_comparisons(section) -> dict:
     """squared - unsquared per world, method and key metric, paired by (seed, episode)."""
     comparisons: dict = {}
     for world, entry in section.items():
-        rows = {label: data["episodes"] for label, data in entry["methods"].items()}
-        comparisons[world] = {method: paired_metrics(rows.get(f"{method}/squared", []), rows.get(f"{method}/unsquared", []),
-                                                     key_metrics(world))
+        rows = {label: keyed_rows(data["episodes"]) for label, data in entry["methods"].items()}
+        comparisons[world] = {method: paired_metrics(rows.get(f"{method}/squared", {}),
+                                                     rows.get(f"{method}/unsquared", {}), key_metrics(world))
                               for method in METHODS}
     return comparisons
 

@@ -1,34 +1,68 @@
 """Paired differences between two arms of a study, episode by episode: the loss ablation's
-squared - unsquared norm, the closed loop's reference method - every other trained planner.
+squared - unsquared norm, the closed loop's reference method - every other trained planner, and
+``studies.compare``'s treatment - control.
 
 Two arms are paired by (training seed, episode): both ran the same start with models of the same
 seed, so the pair's difference removes what the episode and the seed's data contribute to both.
-Rates get Newcombe's paired interval, other metrics the Student-t interval on the differences
-(:func:`studies.results.paired_difference`).
+Over the pairs, rates get Newcombe's paired interval and other metrics the Student-t interval on
+the differences (:func:`studies.results.paired_difference`). Over the seeds, each seed's
+difference of the two arms' means gets the Student-t interval: the episodes of one model succeed
+or fail together, so this is the honest width of one configuration against another.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping, Sequence
+
+import numpy as np
 
 from reports import Interval, Table, method_label
 
-from .results import Summary, paired_difference
+from .results import Summary, ValueRange, paired_difference, summarise
 from .worlds import study_world
 
 RATE_METRICS = ("goal_reached", "collision", "success")  # booleans: reported in percentage points
+Keyed = Mapping[tuple[int, str], Mapping[str, Any]]  # (training seed, episode id) -> result row
 Comparison = Mapping[str, Mapping[str, Summary]]  # method -> metric -> paired summary
 
 
-def paired_metrics(treatment: Sequence[Mapping[str, Any]], control: Sequence[Mapping[str, Any]],
-                   metrics: Sequence[str]) -> dict[str, Summary]:
-    """``treatment - control`` of each metric over the episodes both arms ran, paired by training
-    seed and episode (an episode only one arm ran is left out). The rows' values go in as they
-    are, so a rate's booleans get the paired interval for proportions."""
-    by_key = [{(row["seed"], row["episode_id"]): row for row in rows} for rows in (treatment, control)]
-    keys = sorted(set(by_key[0]) & set(by_key[1]))
-    return {metric: paired_difference([by_key[0][k].get(metric) for k in keys], [by_key[1][k].get(metric) for k in keys])
+def keyed_rows(rows: Sequence[Mapping[str, Any]]) -> dict[tuple[int, str], Mapping[str, Any]]:
+    """Result rows by (training seed, episode id), what two arms are paired on."""
+    return {(int(row["seed"]), str(row["episode_id"])): row for row in rows}
+
+
+def paired_metrics(treatment: Keyed, control: Keyed, metrics: Sequence[str]) -> dict[str, Summary]:
+    """``treatment - control`` of each metric over the pairs both arms ran (a key only one arm has
+    is left out). The rows' values go in as they are, so a rate's booleans get the paired
+    interval for proportions."""
+    keys = sorted(treatment.keys() & control.keys())
+    return {metric: paired_difference([treatment[k].get(metric) for k in keys], [control[k].get(metric) for k in keys])
             for metric in metrics}
+
+
+def seed_differences(treatment: Keyed, control: Keyed, metric: str,
+                     value_range: ValueRange | None = None) -> tuple[list[float], Summary]:
+    """Per training seed, the treatment's mean of ``metric`` less the control's over that seed's
+    pairs; and their Student-t summary over the seeds, intersected with the range a difference of
+    two means in ``value_range`` can take (a rate's: [-1, 1])."""
+    keys = sorted(treatment.keys() & control.keys())
+    per_seed = []
+    for seed in sorted({seed for seed, _ in keys}):
+        ours = [_number(treatment[k].get(metric)) for k in keys if k[0] == seed]
+        theirs = [_number(control[k].get(metric)) for k in keys if k[0] == seed]
+        with np.errstate(invalid="ignore"):  # a seed without values: NaN, left out of the summary
+            per_seed.append(float(np.nanmean(ours) - np.nanmean(theirs)) if _any(ours) and _any(theirs) else math.nan)
+    lowest, highest = value_range or (-math.inf, math.inf)
+    return per_seed, summarise(per_seed, "continuous", value_range=(lowest - highest, highest - lowest))
+
+
+def _number(value: Any) -> float:
+    return math.nan if value is None else float(value)
+
+
+def _any(values: Sequence[float]) -> bool:
+    return any(not math.isnan(v) for v in values)
 
 
 def key_metrics(world: str) -> tuple[str, ...]:
@@ -40,18 +74,37 @@ def metric_scale(metric: str) -> float:
     return 100.0 if metric in RATE_METRICS else 1.0
 
 
-def difference_table(name: str, what: str, world: str, comparison: Comparison) -> Table:
+def metric_range(world: str, metric: str) -> ValueRange | None:
+    """The values one episode's ``metric`` can take: [0, 1] for a rate, else the world's range."""
+    return (0.0, 1.0) if metric in RATE_METRICS else study_world(world).value_ranges.get(metric)
+
+
+def difference_table(name: str, what: str, world: str, comparison: Comparison,
+                     over_seeds: Comparison | None = None) -> Table:
     """Methods as rows, the world's key metrics' paired differences (mean [95 % CI]) and the
-    number of pairs as columns; ``what`` names the difference (e.g. "squared - unsquared")."""
+    number of pairs as columns; ``what`` names the difference (e.g. "squared - unsquared"). With
+    ``over_seeds`` (method -> metric -> summary over the seeds), the differences over the seeds of
+    the headline metric and of the world's rate follow as the last columns."""
+    suite = study_world(world)
     metrics = key_metrics(world)
-    rows = tuple((method_label(method), *[Interval.of(summaries[metric], metric_scale(metric)) for metric in metrics],
-                  summaries[metrics[0]]["n"]) for method, summaries in comparison.items())
+    header_of = {metric: header for header, metric in suite.key_metrics}
+    seed_metrics = tuple(dict.fromkeys((metrics[0], suite.rate))) if over_seeds is not None else ()
+    rows = []
+    for method, summaries in comparison.items():
+        rows.append((method_label(method),
+                     *[Interval.of(summaries[metric], metric_scale(metric)) for metric in metrics],
+                     summaries[metrics[0]]["n"],
+                     *[Interval.of(over_seeds[method][metric], metric_scale(metric)) for metric in seed_metrics]))
     caption = (f"Paired difference {what}, {world} world (same seed and episode): mean and 95 % confidence interval "
                "(rates, in percentage points: Newcombe's hybrid score interval for paired proportions; other "
-               "metrics: Student t on the differences; n/a: fewer than 2 pairs); n pairs. An interval that "
-               "contains 0 is no evidence of a difference.")
-    headers = tuple(header for header, _ in study_world(world).key_metrics)
-    return Table(name, caption, ("method", *headers, "pairs"), rows)
+               "metrics: Student t on the differences; n/a: fewer than 2 pairs); n pairs.")
+    if seed_metrics:
+        caption += (" \"over seeds\": over the training seeds (each seed's difference of the means, Student t over "
+                    "the seeds; n/a below 2 seeds), the uncertainty of one configuration against the other.")
+    caption += " An interval that contains 0 is no evidence of a difference."
+    headers = (*[header_of[metric] for metric in metrics], "pairs",
+               *[f"{header_of.get(metric, metric)} over seeds" for metric in seed_metrics])
+    return Table(name, caption, ("method", *headers), tuple(rows))
 
 
 def difference_lines(what: str, comparisons: Mapping[str, Comparison]) -> list[str]:

@@ -116,14 +116,17 @@ def test_closed_loop_pairs_every_trained_planner_against_dcil(smoke_runs):
         assert set(compared) == {m for m in methods if m in MODEL_OF} - {"dcil"}  # not the expert nor ipopt
         assert (out / "tables" / f"closed_loop_{world}_against_dcil.tex").exists()
         reference = {(r["seed"], r["episode_id"]): r for r in methods["dcil"]["episodes"]}
-        for method, metrics in compared.items():
+        for method, comparison in compared.items():
             other = {(r["seed"], r["episode_id"]): r for r in methods[method]["episodes"]}
-            assert set(metrics) == set(key_metrics(world))
-            for metric, summary in metrics.items():
+            assert set(comparison["over_pairs"]) == set(comparison["over_seeds"]) == set(key_metrics(world))
+            for metric, summary in comparison["over_pairs"].items():
                 pairs = [(reference[k][metric], other[k][metric]) for k in sorted(reference.keys() & other.keys())
                          if reference[k][metric] is not None and other[k][metric] is not None]
                 assert summary["n"] == len(pairs) > 0
                 assert summary["mean"] == pytest.approx(sum(float(a) - float(b) for a, b in pairs) / len(pairs))
+                # One seed: its difference of the means is the pairs' mean difference; no interval over 1 seed.
+                assert comparison["per_seed"][metric] == [pytest.approx(summary["mean"])]
+                assert comparison["over_seeds"][metric]["interval"] == "undefined"
 
 
 def test_runtime_prints_every_ratio(smoke_runs):
