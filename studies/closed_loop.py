@@ -48,7 +48,9 @@ def episode_tasks(run: StudyRun, starts: Sequence[Scenario], methods: Sequence[s
         for method in methods:
             learned = method in MODEL_OF
             for seed in (run.options.seeds if learned else run.options.seeds[:1]):
-                chosen = {m: paths[(scenario.world, seed, m)] for m in trained} if learned else {}
+                # Only the model the method plans with: a task's stored result (its content hash) must
+                # not depend on which other methods the run trains, so a subset run's episodes resume.
+                chosen = {MODEL_OF[method]: paths[(scenario.world, seed, MODEL_OF[method])]} if learned else {}
                 tasks.append(EpisodeTask(scenario, method, chosen, seed, norm if learned else ""))
     return tasks, list(zip(setups, models))
 
