@@ -100,7 +100,7 @@ def _robustness_caption(world: str) -> str:
             "executed path (solid) and the plan of that moment. One row per method.")
 
 
-FIGURE_METHODS = ("ipopt", "ipopt-soft", "dcil")
+FIGURE_METHODS = ("ipopt", "ipopt-soft", "dcil")  # the paper's figure; without them, the first that ran
 
 
 def _robustness_figure(world: str, by_method, starts: Sequence[Scenario]):
@@ -108,7 +108,8 @@ def _robustness_figure(world: str, by_method, starts: Sequence[Scenario]):
     scenario = study_world(world).figure_start([s for s in starts if s.world == world])
     env = environment(scenario)
     panels = []
-    for method in [m for m in FIGURE_METHODS if m in by_method]:
+    shown = [m for m in FIGURE_METHODS if m in by_method] or list(by_method)[:len(FIGURE_METHODS)]
+    for method in shown:
         result = next(r for r in by_method[method] if r.row["episode_id"] == scenario_label(scenario))
         panels += _panels(world, env, method, result)
     return trajectory_panels(panels, rows=max(1, len(panels) // 2))

@@ -79,6 +79,16 @@ def test_methods_runs_those_methods_and_trains_only_their_models(study, study_ca
         assert rows(result) == rows(full)
 
 
+def test_infeasible_start_without_the_papers_figure_methods_draws_the_ones_it_ran(study_cache, tmp_path):
+    # The robustness figure shows ipopt, ipopt-soft and DCIL; a run of none of them once crashed there.
+    out = tmp_path / "learners"
+    argv = ["--profile", "smoke", "--out", str(out), "--cache", str(study_cache), "--quiet", "--executor", "serial",
+            "--worlds", "robot", "--methods", "il", "qp"]
+    assert infeasible_start.main(argv) == 0
+    assert (out / "figures" / "robustness_robot.pdf").exists()
+    assert list(json.loads((out / "results.json").read_text())["worlds"]["robot"]["methods"]) == ["qp", "il"]
+
+
 def test_methods_refuses_an_unknown_method_in_one_line(capsys):
     assert closed_loop.main(["--profile", "smoke", "--methods", "ipopt", "magic"]) == 2
     err = capsys.readouterr().err
