@@ -51,8 +51,8 @@ def seed_differences(treatment: Keyed, control: Keyed, metric: str,
     for seed in sorted({seed for seed, _ in keys}):
         ours = [_number(treatment[k].get(metric)) for k in keys if k[0] == seed]
         theirs = [_number(control[k].get(metric)) for k in keys if k[0] == seed]
-        with np.errstate(invalid="ignore"):  # a seed without values: NaN, left out of the summary
-            per_seed.append(float(np.nanmean(ours) - np.nanmean(theirs)) if _any(ours) and _any(theirs) else math.nan)
+        # A seed without values on one side gives NaN, which the summary leaves out.
+        per_seed.append(float(np.nanmean(ours) - np.nanmean(theirs)) if _any(ours) and _any(theirs) else math.nan)
     lowest, highest = value_range or (-math.inf, math.inf)
     return per_seed, summarise(per_seed, "continuous", value_range=(lowest - highest, highest - lowest))
 
