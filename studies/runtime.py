@@ -7,6 +7,8 @@ targets; a missed target is printed with its gap, never hidden. The hybrid is me
 those first steps, where it has DCIL's primal plan and the multipliers estimated there
 (solvers.multipliers), and on the steps of closed-loop episodes, where the previous step's
 multipliers warm-start IPOPT (docs/design.md §5), each against a cold IPOPT solve of the same instance.
+The process pool's speed-up is timed on ``closed_loop``'s whole evaluation phase at the same
+profile (seed 0), run serially and on two worker processes.
 """
 
 from __future__ import annotations
@@ -25,8 +27,8 @@ from reports import Bar, Report, Table, bar_chart, method_label
 from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, run_episode
 from solvers import make_planner
 
-from .episodes import (ALL_METHODS, MODEL_OF, STUDY_IPOPT, EpisodeTask, environment,
-                       run_episode_task, study_planner)
+from .closed_loop import closed_loop_scenarios, episode_tasks
+from .episodes import ALL_METHODS, MODEL_OF, STUDY_IPOPT, environment, run_episode_task, study_planner
 from .executors import Executor
 from .models import load_policy
 from .results import summarise
@@ -59,6 +61,8 @@ ROUTE_STEPS = {"smoke": (30.0, 5), "default": (200.0, 2000), "paper": (200.0, 20
 # Closed-loop hybrid steps measured: (episodes, steps per episode).
 CLOSED_LOOP_STEPS = {"smoke": (1, 4), "default": (4, 30), "paper": (10, 50)}
 PARALLEL_TARGET = 1.8  # docs/design.md §8: 2 worker processes >= 1.8 x one
+PARALLEL_RATIO = "closed_loop's evaluation phase on 2 worker processes: speed-up over 1"
+WORLDS = ("robot", "driving")  # what this study measures
 
 
 def instances(world: str, count: int, observe) -> list[ProblemInstance]:
@@ -94,16 +98,16 @@ def run(run: StudyRun) -> list[str]:
 def _run(run: StudyRun) -> list[str]:
     steps = STEPS[run.options.profile]
     seed = run.options.seeds[0]
-    setups = [run.setup(world, method, seed) for world in ("robot", "driving") for method in TRAINED]
+    setups = [run.setup(world, method, seed) for world in WORLDS for method in TRAINED]
     models = run.train(setups)
     run.stop_if_dry_run()  # the checkpoints are read next
     paths = {(s.dataset.world, m.method): str(m.path) for s, m in zip(setups, models)}
     # Every model of a world and profile observes the same raster; the checkpoints say which.
-    observes = {world: load_policy(paths[(world, "dcil")]).observation_spec for world in ("robot", "driving")}
+    observes = {world: load_policy(paths[(world, "dcil")]).observation_spec for world in WORLDS}
     section: dict = {}
     plans_of: dict = {}
     with run.phase("benchmark"):
-        for world in ("robot", "driving"):
+        for world in WORLDS:
             batch = instances(world, steps, observes[world])
             section[world] = {"methods": {}}
             for method in ALL_METHODS:
@@ -121,7 +125,7 @@ def _run(run: StudyRun) -> list[str]:
                                "mean_ms": 1e3 * float(np.mean(walls))},
                 }
         ratios = _ratios(plans_of, paths, observes["robot"], run.options.profile)
-        ratios["episodes with 2 worker processes: speed-up over 1"] = _parallel_speedup(run.options.profile)
+        ratios[PARALLEL_RATIO] = _parallel_speedup(run)
     config = {"steps": steps, "methods": ALL_METHODS, "torch_threads": 1, "ipopt": STUDY_IPOPT,
               "models": {f"{w}/{m}": p for (w, m), p in paths.items()}}
     result = document(run, section, config, {"timing": {"ratios": ratios}})
@@ -153,7 +157,7 @@ def _ratios(plans_of, paths, observe, profile: str) -> dict:
     per_sample, network_per_sample = _batched_dcil(load_policy(paths[("robot", "dcil")]), observe, STEPS[profile])
     hybrid_loop = _closed_loop_hybrid(load_policy(paths[("robot", "dcil")]), *CLOSED_LOOP_STEPS[profile])
     own_qp = {world: float(1e3 * (np.median(plans_of[(world, "qp")][0]) - np.median(plans_of[(world, "dkm")][0])))
-              for world in ("robot", "driving")}
+              for world in WORLDS}
     route_walls = _closed_loop_route_ipopt(*ROUTE_STEPS[profile])
     rendered = _rendered_driving_steps(load_policy(paths[("driving", "dcil")]), STEPS[profile])
     batch_one = float(np.median(dcil_walls))
@@ -279,19 +283,21 @@ def _closed_loop_hybrid(policy, episodes: int, steps: int) -> tuple[float, float
     return float(hybrid_iterations / max(cold_iterations, 1)), float(wall), summary
 
 
-def _parallel_speedup(profile: str) -> dict:
-    """Wall time of the same robot ipopt episodes on a pool of one worker process and on a pool of
-    two (each pool's start-up included, as a study pays it)."""
-    # Enough work (about 40 s on one process) that the pools' start-up (~3 s) is not the measurement.
-    count, seconds = (2, 1.0) if profile == "smoke" else (16, 30.0)
-    tasks = [EpisodeTask(study_world("robot").scenario(k, seconds), "ipopt") for k in range(count)]
+def _parallel_speedup(run: StudyRun) -> dict:
+    """Wall time of ``closed_loop``'s evaluation phase at this profile (every method's episodes in
+    both worlds, seed 0, the expert's included) run serially in this process, as ``--workers 1``
+    runs it, and on a pool of two worker processes, the pool's start-up included."""
+    starts = [scenario for scenario in closed_loop_scenarios(run.options.profile) if scenario.world in WORLDS]
+    tasks, _ = episode_tasks(run, starts, run.options.methods, run.options.trained_methods, with_expert=True)
     walls = {}
     for workers in (1, 2):
         started = time.perf_counter()
-        with Executor("process", workers=workers, progress=False) as executor:
-            executor.map(run_episode_task, tasks, "process")
+        with Executor("process", workers=workers, progress=run.options.progress) as executor:
+            executor.map(run_episode_task, tasks, f"evaluation phase on {workers} process{'es' if workers > 1 else ''}")
         walls[workers] = time.perf_counter() - started
-    return _verdict(walls[1] / walls[2], PARALLEL_TARGET, higher_is_better=True)
+    note = f"closed_loop's {len(tasks)} episodes: {walls[1]:.0f} s serially, {walls[2]:.0f} s on the pool of 2"
+    verdict = _verdict(walls[1] / walls[2], PARALLEL_TARGET, higher_is_better=True, note=note)
+    return {**verdict, "episodes": len(tasks), "wall_s": {"1": walls[1], "2": walls[2]}}
 
 
 def _latency_table(section) -> Table:

@@ -142,8 +142,15 @@ def test_closed_loop_pairs_every_trained_planner_against_dcil(smoke_runs):
 def test_runtime_prints_every_ratio(smoke_runs):
     result = json.loads((smoke_runs["runtime"] / "results.json").read_text())
     ratios = result["comparisons"]["timing"]["ratios"]
-    assert set(ratios) == set(runtime.TARGETS) | {"episodes with 2 worker processes: speed-up over 1"}
+    assert set(ratios) == set(runtime.TARGETS) | {runtime.PARALLEL_RATIO}
     assert all(r["verdict"] == "meets" or r["verdict"].startswith("misses") for r in ratios.values())
+    # The speed-up is timed on closed_loop's own evaluation phase: every episode it runs, both arms.
+    closed = json.loads((smoke_runs["closed_loop"] / "results.json").read_text())
+    episodes = sum(len(entry["episodes"]) for world in runtime.WORLDS
+                   for entry in closed["worlds"][world]["methods"].values())
+    speedup = ratios[runtime.PARALLEL_RATIO]
+    assert speedup["episodes"] == episodes
+    assert speedup["measured"] == pytest.approx(speedup["wall_s"]["1"] / speedup["wall_s"]["2"])
 
 
 def test_worlds_narrows_a_study_to_one_world(smoke_runs, study_cache, tmp_path):
