@@ -39,7 +39,7 @@ class Executor:
     """
 
     def __init__(self, kind: str = "serial", workers: int | None = None, progress: bool = True,
-                 scheduler: str | None = None, retries: int = 2):
+                 scheduler: str | None = None, retries: int = 2, serial_when_one_worker: bool = True):
         if kind not in EXECUTORS:
             raise ValueError(f"--executor: expected one of {EXECUTORS}, got {kind!r}")
         if scheduler is not None and kind != "dask":
@@ -47,6 +47,9 @@ class Executor:
         self.kind, self.scheduler, self.retries = kind, scheduler, retries
         self.workers = max(1, workers or os.cpu_count() or 1)
         self.progress = progress
+        # One worker runs the tasks in this process (no pool to start) unless told otherwise: the
+        # runtime study's speed-up compares a pool of one worker process with a pool of two.
+        self.serial_when_one_worker = serial_when_one_worker
         self._pool: concurrent.futures.ProcessPoolExecutor | None = None
 
     def __enter__(self) -> "Executor":
@@ -73,7 +76,7 @@ class Executor:
         try:
             if self.kind == "dask":
                 return self._dask(function, tasks, bar)
-            if self.kind == "serial" or len(tasks) <= 1 or self.workers == 1:
+            if self.kind == "serial" or len(tasks) <= 1 or (self.workers == 1 and self.serial_when_one_worker):
                 results = []
                 with _torch_threads(1):  # as in a worker: results must not depend on this machine's cores
                     for task in tasks:

@@ -8,7 +8,7 @@ those first steps, where it has DCIL's primal plan and the multipliers estimated
 (solvers.multipliers), and on the steps of closed-loop episodes, where the previous step's
 multipliers warm-start IPOPT (docs/design.md §5), each against a cold IPOPT solve of the same instance.
 The process pool's speed-up is timed on ``closed_loop``'s whole evaluation phase at the same
-profile (seed 0), run serially and on two worker processes.
+profile (seed 0), on one worker process and on two.
 """
 
 from __future__ import annotations
@@ -50,8 +50,9 @@ TARGETS = {  # docs/design.md §8
     "hybrid IPOPT wall / cold (robot closed loop: plus previous multipliers, median)": 0.5,
     "QP safety layer p50 (robot) [ms]": 1.0,
     "QP safety layer p50 (driving) [ms]": 1.0,
-    # 0.35 x the 60.1 ms p50 that this study measured before the driving work of the speed issue.
+    # 0.35 x the 60.1 ms and 0.7 x the 6.7 ms p50 that this study measured before the speed issue's work.
     "driving ipopt p50, first steps [ms]": 21.0,
+    "robot ipopt p50, first steps [ms]": 4.7,
     "driving ipopt p50, every step of a closed-loop route [ms]": 50.0,
     "driving ipopt p95, every step of a closed-loop route [ms]": 100.0,
     "learned driving step with its BEV rendered p50 (DCIL) [ms]": 5.0,
@@ -176,6 +177,7 @@ def _ratios(plans_of, paths, observe, profile: str) -> dict:
         "QP safety layer p50 (robot) [ms]": own_qp["robot"],
         "QP safety layer p50 (driving) [ms]": own_qp["driving"],
         "driving ipopt p50, first steps [ms]": float(1e3 * np.median(plans_of[("driving", "ipopt")][0])),
+        "robot ipopt p50, first steps [ms]": float(1e3 * np.median(walls)),
         "driving ipopt p50, every step of a closed-loop route [ms]": float(1e3 * np.median(route_walls)),
         "driving ipopt p95, every step of a closed-loop route [ms]": float(1e3 * np.percentile(route_walls, 95)),
         "learned driving step with its BEV rendered p50 (DCIL) [ms]": float(1e3 * np.median(rendered)),
@@ -285,17 +287,19 @@ def _closed_loop_hybrid(policy, episodes: int, steps: int) -> tuple[float, float
 
 def _parallel_speedup(run: StudyRun) -> dict:
     """Wall time of ``closed_loop``'s evaluation phase at this profile (every method's episodes in
-    both worlds, seed 0, the expert's included) run serially in this process, as ``--workers 1``
-    runs it, and on a pool of two worker processes, the pool's start-up included."""
+    both worlds, seed 0, the expert's included) on a pool of one worker process and on a pool of
+    two, each pool's start-up included. (One worker is a pool here, not this process, so that
+    both arms run the same episodes in the same kind of process: 2 worker processes against 1.)"""
     starts = [scenario for scenario in closed_loop_scenarios(run.options.profile) if scenario.world in WORLDS]
     tasks, _ = episode_tasks(run, starts, run.options.methods, run.options.trained_methods, with_expert=True)
     walls = {}
     for workers in (1, 2):
         started = time.perf_counter()
-        with Executor("process", workers=workers, progress=run.options.progress) as executor:
+        with Executor("process", workers=workers, progress=run.options.progress,
+                      serial_when_one_worker=False) as executor:
             executor.map(run_episode_task, tasks, f"evaluation phase on {workers} process{'es' if workers > 1 else ''}")
         walls[workers] = time.perf_counter() - started
-    note = f"closed_loop's {len(tasks)} episodes: {walls[1]:.0f} s serially, {walls[2]:.0f} s on the pool of 2"
+    note = f"closed_loop's {len(tasks)} episodes: {walls[1]:.0f} s on a pool of 1, {walls[2]:.0f} s on a pool of 2"
     verdict = _verdict(walls[1] / walls[2], PARALLEL_TARGET, higher_is_better=True, note=note)
     return {**verdict, "episodes": len(tasks), "wall_s": {"1": walls[1], "2": walls[2]}}
 

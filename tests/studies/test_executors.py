@@ -45,6 +45,16 @@ def test_every_executor_keeps_the_task_order(kind):
         assert executor.map(square, list(range(7)), "squares") == [x * x for x in range(7)]
 
 
+def test_one_worker_runs_here_unless_a_pool_is_asked_for():
+    """One worker runs the tasks in this process; ``serial_when_one_worker=False`` (the runtime
+    study's pool of one) starts a single worker process instead."""
+    with Executor("process", workers=1, progress=False) as executor:
+        assert set(executor.map(worker_pid, list(range(4)), "here")) == {os.getpid()}
+    with Executor("process", workers=1, progress=False, serial_when_one_worker=False) as executor:
+        pids = executor.map(worker_pid, list(range(4)), "pool")
+    assert len(set(pids)) == 1 and os.getpid() not in pids
+
+
 def test_one_process_pool_serves_every_map_until_closed():
     """A study's phases share the workers (each builds its solvers once); close ends them."""
     with Executor("process", workers=2, progress=False) as executor:
