@@ -241,10 +241,17 @@ def generated_correction(nlp: TrajectoryNLP, config: CorrectionConfig, device: t
     autograd path; built once per NLP and correction (the same object for every call)."""
     if config.backend == "autograd" or device.type != "cpu":
         return None  # on an accelerator the steps stay there, in torch
-    fast = _fast_correction(nlp, config.step_size, config.n_steps, tuple(sorted(config.alpha.items())))
+    fast = shared_fast_correction(nlp, config)
     if config.backend == "auto" and fast.instructions > GENERATED_INSTRUCTION_LIMIT:
         return None
     return fast
+
+
+def shared_fast_correction(nlp: TrajectoryNLP, config: CorrectionConfig) -> FastCorrection:
+    """The :class:`FastCorrection` of ``nlp`` and ``config``'s step size, step count and alpha,
+    built once per process: the driving one's graph takes seconds to build, and every closed-loop
+    episode makes a new planner."""
+    return _fast_correction(nlp, config.step_size, config.n_steps, tuple(sorted(config.alpha.items())))
 
 
 @lru_cache(maxsize=16)

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from dcil_opt import Observation, Plan, ProblemInstance, SolveStatus
-from dcil_opt.correction import FastCorrection
+from dcil_opt.correction import shared_fast_correction
 from dcil_opt.observation import ObservationSpec
 from dcil_opt.methods import METHODS, POLICY_METHODS, PolicyOutput
 from dcil_opt.policy import Policy
@@ -55,10 +55,10 @@ class LearnedPlanner(PlannerBase):
         if spec is None or spec.name not in POLICY_METHODS or spec.trained_model != policy.method:
             raise ValueError(f"a {policy.method!r} checkpoint cannot serve as planner {self.name!r}")
         self.corrects = spec.corrects
-        # Control methods complete (and correct) through one generated function; n_steps = 0 is
-        # the completion alone (DKM).
+        # Control methods complete (and correct) through one generated function, shared by every
+        # planner of this NLP and correction in the process; n_steps = 0 is the completion alone (DKM).
         correction = policy.config.correction if self.corrects else replace(policy.config.correction, n_steps=0)
-        self._fast = None if spec.output is PolicyOutput.TRAJECTORY else FastCorrection(policy.nlp, correction)
+        self._fast = None if spec.output is PolicyOutput.TRAJECTORY else shared_fast_correction(policy.nlp, correction)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, method: str | None = None) -> "LearnedPlanner":

@@ -56,6 +56,19 @@ def test_planner_generated_completion_matches_the_policys_torch_path(method):
     np.testing.assert_allclose(plan.states, states, atol=1e-9)
 
 
+def test_planners_of_one_model_share_their_generated_correction_and_plan_alike():
+    """Every closed-loop episode makes a new planner; the generated correction is built once per
+    NLP and correction, and a second planner's plans are the first one's, bit for bit."""
+    policy, _ = trained("robot", "dcil")
+    first, second = LearnedPlanner(policy), LearnedPlanner(policy)
+    assert first._fast is second._fast
+    dkm = LearnedPlanner(trained("robot", "dkm")[0])
+    assert dkm._fast is not first._fast  # no correction steps: another function
+    _, instance = robot_step()
+    a, b = first.plan(instance), second.plan(instance)
+    assert np.array_equal(a.states, b.states) and np.array_equal(a.controls, b.controls)
+
+
 def test_batched_planning_matches_one_by_one():
     policy, _ = trained("robot", "dcil")
     planner = LearnedPlanner(policy)
