@@ -19,8 +19,7 @@ from reports import Report, bar_chart, method_label
 
 from .collect import error_lines, failure_table, group, metric_bars, seed_table, worlds_section
 from .episodes import MODEL_OF, EpisodeTask, Scenario
-from .pairing import (difference_lines, difference_table, key_metrics, keyed_rows, metric_range, paired_metrics,
-                      seed_differences)
+from .pairing import arm_comparison, difference_lines, difference_table, keyed_rows
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 from .worlds import STUDY_WORLDS, study_world
 
@@ -105,22 +104,16 @@ def run(run: StudyRun) -> list[str]:
 def against_reference(section) -> dict:
     """Per world that ran the reference method (DCIL) and another method with trained models:
     reference - method for each such method and key metric, paired by (seed, episode): over the
-    pairs, each seed's difference of the means, and over the seeds."""
+    pairs, each seed's difference of the means, over the seeds, and as relative changes
+    (:func:`~studies.pairing.arm_comparison`)."""
     comparisons: dict = {}
     for world, entry in section.items():
         methods = entry["methods"]
         if REFERENCE_METHOD not in methods:
             continue
-        reference, metrics = keyed_rows(methods[REFERENCE_METHOD]["episodes"]), key_metrics(world)
-        compared = {}
-        for method, data in methods.items():
-            if method in MODEL_OF and method != REFERENCE_METHOD:
-                other = keyed_rows(data["episodes"])
-                seeds = {metric: seed_differences(reference, other, metric, metric_range(world, metric))
-                         for metric in metrics}
-                compared[method] = {"over_pairs": paired_metrics(reference, other, metrics),
-                                    "per_seed": {metric: per_seed for metric, (per_seed, _) in seeds.items()},
-                                    "over_seeds": {metric: summary for metric, (_, summary) in seeds.items()}}
+        reference = keyed_rows(methods[REFERENCE_METHOD]["episodes"])
+        compared = {method: arm_comparison(reference, keyed_rows(data["episodes"]), world)
+                    for method, data in methods.items() if method in MODEL_OF and method != REFERENCE_METHOD}
         if compared:
             comparisons[world] = compared
     return comparisons

@@ -4,7 +4,10 @@ SL and DCIL are trained with the unsquared soft loss (the default, as DC3's code
 and with the squared one, for several seeds, and driven closed loop in both worlds. Reported:
 mean ± std per method and norm, the paired difference squared - unsquared (same seed, same
 episode) with its 95 % confidence interval (Newcombe's paired interval for rates, Student t on
-the differences otherwise), and the training curves (loss, violation).
+the differences otherwise), the same over the training seeds (Student t on each seed's difference
+of the means), the relative change of each metric's mean, 100 (squared / unsquared - 1) % (the
+paper's "drops by about 15 %"; over the pairs with the delta method's interval, over the seeds
+with Student t), and the training curves (loss, violation).
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from reports import Report, Series, line_plot, method_label
 
 from .closed_loop import closed_loop_scenarios, episode_tasks
 from .collect import error_lines, group, metric_table, worlds_section
-from .pairing import difference_lines, difference_table, key_metrics, keyed_rows, metric_scale, paired_metrics
+from .pairing import arm_comparison, difference_lines, difference_table, keyed_rows, metric_scale
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
 from .worlds import study_world
 
@@ -51,23 +54,32 @@ def run(run: StudyRun) -> list[str]:
         report.add_table(metric_table(f"loss_ablation_{world}", f"Loss ablation, {world} world: closed-loop metrics "
                                       "per method and norm, mean ± std over episodes and seeds.", section[world],
                                       columns))
-        report.add_table(difference_table(f"loss_ablation_{world}_difference", "squared - unsquared", world,
-                                          comparisons[world]))
+        report.add_table(difference_table(
+            f"loss_ablation_{world}_difference", "squared - unsquared", world,
+            *[{method: c[part] for method, c in comparisons[world].items()} for part in ("over_pairs", "over_seeds")],
+            relative={method: c["relative_over_pairs"] for method, c in comparisons[world].items()},
+            relative_over_seeds={method: c["relative_over_seeds"] for method, c in comparisons[world].items()}))
     for world in section:
         report.add_figure(f"training_curves_{world}", _curve_figure(curves[world]),
                           f"Training curves, {world} world: validation loss and mean inequality violation per "
                           "epoch, mean over seeds (bands: min-max). Solid: unsquared norm; dashed: squared.")
     write_outputs(run, result, report)
-    return error_lines(section) + difference_lines("squared - unsquared", comparisons)
+    over_pairs = {world: {method: c["over_pairs"] for method, c in methods.items()}
+                  for world, methods in comparisons.items()}
+    relative = {world: {method: c["relative_over_pairs"] for method, c in methods.items()}
+                for world, methods in comparisons.items()}
+    return (error_lines(section) + difference_lines("squared - unsquared", over_pairs)
+            + difference_lines("squared relative to unsquared [%]", relative))
 
 
 def paired_comparisons(section) -> dict:
-    """squared - unsquared per world, method and key metric, paired by (seed, episode)."""
+    """squared against unsquared per world and method (:func:`~studies.pairing.arm_comparison`):
+    every key metric's difference and relative change, paired by (seed, episode) and over the seeds."""
     comparisons: dict = {}
     for world, entry in section.items():
         rows = {label: keyed_rows(data["episodes"]) for label, data in entry["methods"].items()}
-        comparisons[world] = {method: paired_metrics(rows.get(f"{method}/squared", {}),
-                                                     rows.get(f"{method}/unsquared", {}), key_metrics(world))
+        comparisons[world] = {method: arm_comparison(rows.get(f"{method}/squared", {}),
+                                                     rows.get(f"{method}/unsquared", {}), world)
                               for method in METHODS}
     return comparisons
 

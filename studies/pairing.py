@@ -7,19 +7,21 @@ seed, so the pair's difference removes what the episode and the seed's data cont
 Over the pairs, rates get Newcombe's paired interval and other metrics the Student-t interval on
 the differences (:func:`studies.results.paired_difference`). Over the seeds, each seed's
 difference of the two arms' means gets the Student-t interval: the episodes of one model succeed
-or fail together, so this is the honest width of one configuration against another.
+or fail together, so this is the honest width of one configuration against another. A relative
+change (the treatment's mean in percent of the control's, less 100) is summarised both ways too
+(:func:`arm_comparison`).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from reports import Interval, Table, method_label
 
-from .results import Summary, ValueRange, paired_difference, summarise
+from .results import Summary, ValueRange, paired_difference, paired_relative_change, summarise
 from .worlds import study_world
 
 RATE_METRICS = ("goal_reached", "collision", "success")  # booleans: reported in percentage points
@@ -46,15 +48,51 @@ def seed_differences(treatment: Keyed, control: Keyed, metric: str,
     """Per training seed, the treatment's mean of ``metric`` less the control's over that seed's
     pairs; and their Student-t summary over the seeds, intersected with the range a difference of
     two means in ``value_range`` can take (a rate's: [-1, 1])."""
+    lowest, highest = value_range or (-math.inf, math.inf)
+    return _over_seeds(treatment, control, metric, lambda ours, theirs: ours - theirs,
+                       (lowest - highest, highest - lowest))
+
+
+def seed_relative_changes(treatment: Keyed, control: Keyed, metric: str) -> tuple[list[float], Summary]:
+    """Per training seed, ``100 (treatment's mean / control's mean - 1)`` of ``metric`` over that
+    seed's pairs [%] (NaN where the control's mean is 0); and their Student-t summary over the
+    seeds (a relative change cannot fall below -100 % for a metric that is never negative)."""
+    return _over_seeds(treatment, control, metric,
+                       lambda ours, theirs: 100.0 * (ours / theirs - 1.0) if theirs != 0 else math.nan,
+                       (-100.0, math.inf))
+
+
+def _over_seeds(treatment: Keyed, control: Keyed, metric: str, statistic: Callable[[float, float], float],
+                value_range: ValueRange) -> tuple[list[float], Summary]:
+    """``statistic(treatment's mean, control's mean)`` per training seed over that seed's pairs,
+    and its Student-t summary over the seeds within ``value_range``."""
     keys = sorted(treatment.keys() & control.keys())
     per_seed = []
     for seed in sorted({seed for seed, _ in keys}):
         ours = [_number(treatment[k].get(metric)) for k in keys if k[0] == seed]
         theirs = [_number(control[k].get(metric)) for k in keys if k[0] == seed]
         # A seed without values on one side gives NaN, which the summary leaves out.
-        per_seed.append(float(np.nanmean(ours) - np.nanmean(theirs)) if _any(ours) and _any(theirs) else math.nan)
-    lowest, highest = value_range or (-math.inf, math.inf)
-    return per_seed, summarise(per_seed, "continuous", value_range=(lowest - highest, highest - lowest))
+        per_seed.append(float(statistic(np.nanmean(ours), np.nanmean(theirs))) if _any(ours) and _any(theirs)
+                        else math.nan)
+    return per_seed, summarise(per_seed, "continuous", value_range=value_range)
+
+
+def arm_comparison(treatment: Keyed, control: Keyed, world: str) -> dict[str, dict[str, Any]]:
+    """``treatment - control`` on each of the world's key metrics: over the (seed, episode) pairs,
+    per seed and over the seeds; and the relative change ``100 (treatment / control - 1)`` [%] of
+    the means, over the pairs (delta method) and over the seeds (Student t on each seed's change)."""
+    metrics = key_metrics(world)
+    seeds = {metric: seed_differences(treatment, control, metric, metric_range(world, metric)) for metric in metrics}
+    relative = {metric: seed_relative_changes(treatment, control, metric) for metric in metrics}
+    keys = sorted(treatment.keys() & control.keys())
+    return {"over_pairs": paired_metrics(treatment, control, metrics),
+            "per_seed": {metric: per_seed for metric, (per_seed, _) in seeds.items()},
+            "over_seeds": {metric: summary for metric, (_, summary) in seeds.items()},
+            "relative_over_pairs": {metric: paired_relative_change([treatment[k].get(metric) for k in keys],
+                                                                   [control[k].get(metric) for k in keys])
+                                    for metric in metrics},
+            "relative_per_seed": {metric: per_seed for metric, (per_seed, _) in relative.items()},
+            "relative_over_seeds": {metric: summary for metric, (_, summary) in relative.items()}}
 
 
 def _number(value: Any) -> float:
@@ -80,30 +118,43 @@ def metric_range(world: str, metric: str) -> ValueRange | None:
 
 
 def difference_table(name: str, what: str, world: str, comparison: Comparison,
-                     over_seeds: Comparison | None = None) -> Table:
+                     over_seeds: Comparison | None = None, relative: Comparison | None = None,
+                     relative_over_seeds: Comparison | None = None) -> Table:
     """Methods as rows, the world's key metrics' paired differences (mean [95 % CI]) and the
     number of pairs as columns; ``what`` names the difference (e.g. "squared - unsquared"). With
     ``over_seeds`` (method -> metric -> summary over the seeds), the differences over the seeds of
-    the headline metric and of the world's rate follow as the last columns."""
+    the headline metric and of the world's rate follow as the last columns; with ``relative`` (and
+    ``relative_over_seeds``), the headline metric's relative change [%] over the pairs (and over
+    the seeds) after them."""
     suite = study_world(world)
     metrics = key_metrics(world)
+    headline = metrics[0]
     header_of = {metric: header for header, metric in suite.key_metrics}
-    seed_metrics = tuple(dict.fromkeys((metrics[0], suite.rate))) if over_seeds is not None else ()
+    seed_metrics = tuple(dict.fromkeys((headline, suite.rate))) if over_seeds is not None else ()
+    relative_parts = [part for part in (relative, relative_over_seeds) if part is not None]
     rows = []
     for method, summaries in comparison.items():
         rows.append((method_label(method),
                      *[Interval.of(summaries[metric], metric_scale(metric)) for metric in metrics],
-                     summaries[metrics[0]]["n"],
-                     *[Interval.of(over_seeds[method][metric], metric_scale(metric)) for metric in seed_metrics]))
+                     summaries[headline]["n"],
+                     *[Interval.of(over_seeds[method][metric], metric_scale(metric)) for metric in seed_metrics],
+                     *[Interval.of(part[method][headline], 1.0) for part in relative_parts]))
     caption = (f"Paired difference {what}, {world} world (same seed and episode): mean and 95 % confidence interval "
                "(rates, in percentage points: Newcombe's hybrid score interval for paired proportions; other "
                "metrics: Student t on the differences; n/a: fewer than 2 pairs); n pairs.")
     if seed_metrics:
         caption += (" \"over seeds\": over the training seeds (each seed's difference of the means, Student t over "
                     "the seeds; n/a below 2 seeds), the uncertainty of one configuration against the other.")
+    if relative_parts:
+        caption += (f" \"relative\": the change of the mean {header_of[headline].split(' [')[0]} in percent of the control's, "
+                    "over the pairs (delta method for a ratio of paired means)"
+                    + (" and over the seeds (each seed's change, Student t)" if relative_over_seeds is not None else "")
+                    + "; n/a where the control's mean is 0.")
     caption += " An interval that contains 0 is no evidence of a difference."
+    relative_headers = [f"{header_of[headline].split(' [')[0]} relative [%]" + suffix
+                        for part, suffix in ((relative, ""), (relative_over_seeds, " over seeds")) if part is not None]
     headers = (*[header_of[metric] for metric in metrics], "pairs",
-               *[f"{header_of.get(metric, metric)} over seeds" for metric in seed_metrics])
+               *[f"{header_of.get(metric, metric)} over seeds" for metric in seed_metrics], *relative_headers)
     return Table(name, caption, ("method", *headers), tuple(rows))
 
 

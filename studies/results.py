@@ -10,7 +10,9 @@ Intervals: a rate (values that are all booleans) gets the Wilson score interval,
 metric the Student-t one (``"student-t-in-range"``: intersected with the range the metric's values
 can take, e.g. [0, 100] for a driving score; the true mean lies inside that range, so the
 intersection keeps the interval's coverage and only drops impossible values), a paired difference of rates Newcombe's hybrid score interval (1998,
-method 10) and a paired difference of continuous values the t interval on the differences. Each
+method 10) and a paired difference of continuous values the t interval on the differences; a
+paired relative change (:func:`paired_relative_change`) the delta method's interval for a ratio of
+means. Each
 summary names its method under ``interval``; with fewer than 2 samples it is ``"undefined"`` and
 the bounds are None (one sample says nothing about the spread).
 
@@ -184,6 +186,36 @@ def paired_difference(treatment: Sequence[float | bool | None], control: Sequenc
              for x, y in ((True, True), (True, False), (False, True), (False, False))]
     bounds = newcombe_paired_interval(*table) if n >= MIN_SAMPLES else None
     return _summary(mean, _spread(differences), bounds, n, "newcombe-paired")
+
+
+def paired_relative_change(treatment: Sequence[float | bool | None],
+                           control: Sequence[float | bool | None]) -> Summary:
+    """``100 (mean(treatment) / mean(control) - 1)``, in percent, over paired values (a pair with a
+    missing side is left out; booleans count as 0/1), e.g. "the squared loss lowers the driving
+    score by 15 %".
+
+    The interval is the delta method's for a ratio of paired means: with R the ratio and C̄ the
+    control's mean, each pair's linearised value z = (treatment - R control) / C̄ has mean 0 and
+    Var(R) ≈ var(z) / n, so R gets the Student-t interval of z (n - 1 degrees of freedom; ``std``
+    is 100 std(z)). The pairing enters through the covariance inside var(z). Undefined below 2
+    pairs; the mean is None where the control's mean is 0.
+    """
+    if len(treatment) != len(control):
+        raise ValueError("paired_relative_change needs the same number of values on both sides")
+    pairs = np.array([(float(a), float(b)) for a, b in zip(treatment, control) if _present(a) and _present(b)],
+                     dtype=float).reshape(-1, 2)
+    n = len(pairs)
+    control_mean = float(pairs[:, 1].mean()) if n else 0.0
+    if control_mean == 0.0:
+        return _summary(None, None, None, n, "delta-method-ratio")
+    ratio = float(pairs[:, 0].mean()) / control_mean
+    linearised = (pairs[:, 0] - ratio * pairs[:, 1]) / control_mean
+    bounds = _t_bounds(linearised)  # around z's mean, 0 up to rounding
+    if bounds is not None:
+        bounds = (100.0 * (ratio - 1.0 + bounds[0]), 100.0 * (ratio - 1.0 + bounds[1]))
+    spread = _spread(linearised)
+    return _summary(100.0 * (ratio - 1.0), None if spread is None else 100.0 * spread, bounds, n,
+                    "delta-method-ratio")
 
 
 def summarise_rows(rows: Sequence[Mapping[str, Any]], metrics: Sequence[str],

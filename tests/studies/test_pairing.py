@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from studies.pairing import difference_lines, keyed_rows, paired_metrics, seed_differences
-from studies.results import newcombe_paired_interval
+from studies.pairing import (arm_comparison, difference_lines, key_metrics, keyed_rows, paired_metrics,
+                             seed_differences, seed_relative_changes)
+from studies.results import newcombe_paired_interval, paired_relative_change
 
 
 def _row(seed: int, episode: str, success: bool, score: float) -> dict:
@@ -66,3 +67,33 @@ def test_a_seed_without_values_is_left_out_of_the_summary():
     per_seed, summary = seed_differences(keyed_rows(treatment), keyed_rows(control), "driving_score", (0.0, 100.0))
     assert per_seed[0] == pytest.approx(10.0) and np.isnan(per_seed[1]) and per_seed[2] == pytest.approx(10.0)
     assert summary["n"] == 2 and summary["mean"] == pytest.approx(10.0)
+
+
+def test_seed_relative_changes_are_each_seeds_change_of_the_means_in_percent():
+    treatment = [_row(0, "a", True, 80.0), _row(0, "b", True, 90.0), _row(1, "a", True, 45.0),
+                 _row(2, "a", True, 0.0)]
+    control = [_row(0, "a", True, 100.0), _row(0, "b", True, 100.0), _row(1, "a", True, 50.0),
+               _row(2, "a", True, 0.0)]
+    per_seed, summary = seed_relative_changes(keyed_rows(treatment), keyed_rows(control), "driving_score")
+    assert per_seed[:2] == pytest.approx([-15.0, -10.0]) and np.isnan(per_seed[2])  # a control mean of 0
+    assert summary["n"] == 2 and summary["mean"] == pytest.approx(-12.5)
+    assert summary["ci95_low"] >= -100.0  # a mean of a score >= 0 cannot fall by more than 100 %
+
+
+def test_arm_comparison_holds_differences_and_relative_changes_of_every_key_metric():
+    treatment = [_row(s, e, True, 85.0 + s + i) for s in range(3) for i, e in enumerate("abc")]
+    control = [_row(s, e, s != 1, 100.0 + s + i) for s in range(3) for i, e in enumerate("abc")]
+    comparison = arm_comparison(keyed_rows(treatment), keyed_rows(control), "driving")
+    metrics = set(key_metrics("driving"))
+    assert set(comparison) == {"over_pairs", "per_seed", "over_seeds", "relative_over_pairs", "relative_per_seed",
+                               "relative_over_seeds"}
+    assert all(set(part) == metrics for part in comparison.values())
+    assert comparison["over_pairs"]["driving_score"]["mean"] == pytest.approx(-15.0)
+    expected = paired_relative_change([r["driving_score"] for r in treatment], [r["driving_score"] for r in control])
+    assert comparison["relative_over_pairs"]["driving_score"] == pytest.approx(expected)
+    assert comparison["relative_per_seed"]["driving_score"] == pytest.approx(
+        [100 * (86 / 101 - 1), 100 * (87 / 102 - 1), 100 * (88 / 103 - 1)])
+    # Seed 1's control never succeeds: no relative change there, and the summary rests on the other two.
+    success = comparison["relative_per_seed"]["success"]
+    assert success[0] == success[2] == 0.0 and np.isnan(success[1])
+    assert comparison["relative_over_seeds"]["success"]["n"] == 2

@@ -13,8 +13,8 @@ from scipy import optimize, stats
 
 from sims.metrics import recovery
 from studies.collect import seed_table
-from studies.results import (newcombe_paired_interval, paired_difference, plain, summarise, summarise_seeds,
-                             wilson_interval, without_timing)
+from studies.results import (newcombe_paired_interval, paired_difference, paired_relative_change, plain, summarise,
+                             summarise_seeds, wilson_interval, without_timing)
 from studies.worlds import STUDY_WORLDS, study_world
 
 from .conftest import STUDIES
@@ -208,6 +208,35 @@ def test_paired_difference_uses_pairs_not_groups():
         paired_difference([1.0], [1.0, 2.0])
 
 
+def test_paired_relative_change_is_the_ratio_of_the_means_with_the_delta_method_interval():
+    control = np.array([60.0, 80.0, 90.0, 100.0])
+    exact = paired_relative_change(list(0.85 * control), list(control))
+    assert exact["mean"] == pytest.approx(-15.0) and exact["interval"] == "delta-method-ratio"
+    assert exact["ci95_low"] == pytest.approx(-15.0) and exact["ci95_high"] == pytest.approx(-15.0)  # no spread
+    treatment = [50.0, 70.0, 95.0, 85.0]
+    ratio = np.mean(treatment) / control.mean()
+    z = (np.array(treatment) - ratio * control) / control.mean()
+    half = 100 * stats.t.ppf(0.975, 3) * z.std(ddof=1) / 2.0  # sqrt(4 pairs)
+    summary = paired_relative_change(treatment, list(control))
+    assert summary["mean"] == pytest.approx(100 * (ratio - 1))
+    assert (summary["ci95_low"], summary["ci95_high"]) == pytest.approx((summary["mean"] - half, summary["mean"] + half))
+    assert paired_relative_change([1.0, None, 3.0], [2.0, 2.0, None])["interval"] == "undefined"  # one pair left
+    assert paired_relative_change([1.0, 2.0], [0.0, 0.0])["mean"] is None  # no change relative to a mean of 0
+    with pytest.raises(ValueError):
+        paired_relative_change([1.0], [1.0, 2.0])
+
+
+def test_paired_relative_change_covers_the_true_ratio_about_95_percent_of_the_time():
+    # Paired scores whose true means differ by -15 %, correlated within a pair as two arms on one episode.
+    rng = np.random.default_rng(0)
+    covered = 0
+    for _ in range(2000):
+        episode = rng.normal(90.0, 8.0, 36)
+        summary = paired_relative_change(list(0.85 * episode + rng.normal(0.0, 6.0, 36)), list(episode))
+        covered += summary["ci95_low"] <= -15.0 <= summary["ci95_high"]
+    assert 0.93 <= covered / 2000 <= 0.97
+
+
 def test_recovery_needs_to_stay_inside():
     dt = 0.1
     back_and_held = recovery([0.5, 0.3, 0.0] + [0.0] * 10, dt)
@@ -253,7 +282,9 @@ def test_every_study_summarises_rates_as_booleans(smoke_runs):
                            for r in ablation["worlds"][world]["methods"][f"{method}/{norm}"]["episodes"]}
                     for norm in ("squared", "unsquared")}
             keys = sorted(set(runs["squared"]) & set(runs["unsquared"]))
-            for metric, difference in differences.items():
-                expected = paired_difference([runs["squared"][k].get(metric) for k in keys],
-                                             [runs["unsquared"][k].get(metric) for k in keys])
-                assert difference == pytest.approx(expected), (world, method, metric)
+            for metric, difference in differences["over_pairs"].items():
+                squared = [runs["squared"][k].get(metric) for k in keys]
+                unsquared = [runs["unsquared"][k].get(metric) for k in keys]
+                assert difference == pytest.approx(paired_difference(squared, unsquared)), (world, method, metric)
+                assert differences["relative_over_pairs"][metric] == pytest.approx(
+                    paired_relative_change(squared, unsquared)), (world, method, metric)

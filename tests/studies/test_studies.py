@@ -103,7 +103,10 @@ def test_loss_ablation_pairs_both_norms(smoke_runs):
                                                            "dcil/squared"}
         for method in ("sl", "dcil"):
             differences = result["comparisons"]["squared_minus_unsquared"][world][method]
-            assert all(d["n"] == 1 for d in differences.values())
+            assert all(d["n"] == 1 for d in differences["over_pairs"].values())
+            # One pair and one seed: every interval is undefined, never of zero width.
+            assert all(d["interval"] == "undefined" for part in ("over_pairs", "over_seeds", "relative_over_pairs",
+                                                                "relative_over_seeds") for d in differences[part].values())
         curves = result["comparisons"]["training_curves"][world]
         assert set(curves) == {"sl/unsquared", "sl/squared", "dcil/unsquared", "dcil/squared"}
 
