@@ -53,13 +53,15 @@ def seed_differences(treatment: Keyed, control: Keyed, metric: str,
                        (lowest - highest, highest - lowest))
 
 
-def seed_relative_changes(treatment: Keyed, control: Keyed, metric: str) -> tuple[list[float], Summary]:
+def seed_relative_changes(treatment: Keyed, control: Keyed, metric: str,
+                          value_range: ValueRange | None = None) -> tuple[list[float], Summary]:
     """Per training seed, ``100 (treatment's mean / control's mean - 1)`` of ``metric`` over that
     seed's pairs [%] (NaN where the control's mean is 0); and their Student-t summary over the
-    seeds (a relative change cannot fall below -100 % for a metric that is never negative)."""
+    seeds, kept above -100 % where ``value_range`` says the metric is never negative."""
+    floor = -100.0 if value_range is not None and value_range[0] >= 0.0 else -math.inf
     return _over_seeds(treatment, control, metric,
                        lambda ours, theirs: 100.0 * (ours / theirs - 1.0) if theirs != 0 else math.nan,
-                       (-100.0, math.inf))
+                       (floor, math.inf))
 
 
 def _over_seeds(treatment: Keyed, control: Keyed, metric: str, statistic: Callable[[float, float], float],
@@ -83,7 +85,8 @@ def arm_comparison(treatment: Keyed, control: Keyed, world: str) -> dict[str, di
     the means, over the pairs (delta method) and over the seeds (Student t on each seed's change)."""
     metrics = key_metrics(world)
     seeds = {metric: seed_differences(treatment, control, metric, metric_range(world, metric)) for metric in metrics}
-    relative = {metric: seed_relative_changes(treatment, control, metric) for metric in metrics}
+    relative = {metric: seed_relative_changes(treatment, control, metric, metric_range(world, metric))
+                for metric in metrics}
     keys = sorted(treatment.keys() & control.keys())
     return {"over_pairs": paired_metrics(treatment, control, metrics),
             "per_seed": {metric: per_seed for metric, (per_seed, _) in seeds.items()},
@@ -130,6 +133,7 @@ def difference_table(name: str, what: str, world: str, comparison: Comparison,
     metrics = key_metrics(world)
     headline = metrics[0]
     header_of = {metric: header for header, metric in suite.key_metrics}
+    headline_name = header_of[headline].split(" [")[0]  # without its unit
     seed_metrics = tuple(dict.fromkeys((headline, suite.rate))) if over_seeds is not None else ()
     relative_parts = [part for part in (relative, relative_over_seeds) if part is not None]
     rows = []
@@ -146,12 +150,12 @@ def difference_table(name: str, what: str, world: str, comparison: Comparison,
         caption += (" \"over seeds\": over the training seeds (each seed's difference of the means, Student t over "
                     "the seeds; n/a below 2 seeds), the uncertainty of one configuration against the other.")
     if relative_parts:
-        caption += (f" \"relative\": the change of the mean {header_of[headline].split(' [')[0]} in percent of the control's, "
+        caption += (f" \"relative\": the change of the mean {headline_name} in percent of the control's, "
                     "over the pairs (delta method for a ratio of paired means)"
                     + (" and over the seeds (each seed's change, Student t)" if relative_over_seeds is not None else "")
                     + "; n/a where the control's mean is 0.")
     caption += " An interval that contains 0 is no evidence of a difference."
-    relative_headers = [f"{header_of[headline].split(' [')[0]} relative [%]" + suffix
+    relative_headers = [f"{headline_name} relative [%]" + suffix
                         for part, suffix in ((relative, ""), (relative_over_seeds, " over seeds")) if part is not None]
     headers = (*[header_of[metric] for metric in metrics], "pairs",
                *[f"{header_of.get(metric, metric)} over seeds" for metric in seed_metrics], *relative_headers)

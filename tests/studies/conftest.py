@@ -24,9 +24,11 @@ RERUN_WORLDS = ["--worlds", RERUN_WORLD]
 
 
 def world_part(document: dict[str, Any], world: str = RERUN_WORLD) -> dict[str, Any]:
-    """A results.json document without its timing fields, narrowed to ``world``: its section, and
-    its scenarios, models, training and tracker entries in the config."""
-    document = without_timing(document)
+    """A results.json document without its timing fields and its commit, narrowed to ``world``: its
+    section, and its scenarios, models, training and tracker entries in the config. (The commit is
+    provenance, not a result: the shared smoke run and a later run of the same session differ in it
+    when a commit is made while the suite runs.)"""
+    document = {key: value for key, value in without_timing(document).items() if key != "git_commit"}
     config = dict(document["config"])
     config["scenarios"] = [s for s in config["scenarios"] if s["world"] == world]
     for name in ("models", "training", "trackers"):

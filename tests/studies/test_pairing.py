@@ -74,7 +74,8 @@ def test_seed_relative_changes_are_each_seeds_change_of_the_means_in_percent():
                  _row(2, "a", True, 0.0)]
     control = [_row(0, "a", True, 100.0), _row(0, "b", True, 100.0), _row(1, "a", True, 50.0),
                _row(2, "a", True, 0.0)]
-    per_seed, summary = seed_relative_changes(keyed_rows(treatment), keyed_rows(control), "driving_score")
+    per_seed, summary = seed_relative_changes(keyed_rows(treatment), keyed_rows(control), "driving_score",
+                                              (0.0, 100.0))
     assert per_seed[:2] == pytest.approx([-15.0, -10.0]) and np.isnan(per_seed[2])  # a control mean of 0
     assert summary["n"] == 2 and summary["mean"] == pytest.approx(-12.5)
     assert summary["ci95_low"] >= -100.0  # a mean of a score >= 0 cannot fall by more than 100 %

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -254,6 +255,13 @@ def test_plain_and_without_timing():
                 "created": "now", "rows": [{"timing": 3, "keep": True}]}
     cleaned = without_timing(plain(document))
     assert cleaned == {"a": 1.5, "b": [1, 2], "c": None, "rows": [{"keep": True}]}
+
+
+def test_every_study_records_its_commit(smoke_runs):
+    """The provenance that the rerun comparisons leave out (tests/studies/conftest.py, world_part)."""
+    for name in STUDIES:
+        commit = json.loads((smoke_runs[name] / "results.json").read_text())["git_commit"]
+        assert re.fullmatch(r"[0-9a-f]{40}(\+dirty)?|unknown", commit), (name, commit)
 
 
 def test_every_study_summarises_rates_as_booleans(smoke_runs):
