@@ -7,8 +7,9 @@ goals, driving success) per seed, pooled over the episode-seed pairs with Wilson
 over the seeds with Student t (the seed as the unit, :func:`studies.results.summarise_seeds`), the
 world's score the same way, and how the episodes ended; then the paired differences, treatment
 minus control: Newcombe's interval over the pairs for the rate, Student t for the score, and
-Student t over the per-seed differences for both. The episodes of one model fail together, so
-the intervals over seeds are the ones that rank two configurations.
+Student t over the per-seed differences for both, and the relative change of each mean [%] (the
+delta method over the pairs, Student t over the seeds). The episodes of one model fail together,
+so the intervals over seeds are the ones that rank two configurations.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from typing import Any, Mapping, Sequence
 from dcil_opt.atomic import write_atomic
 
 from .collect import failure_counts
-from .pairing import paired_metrics, seed_differences
+from .pairing import arm_comparison
 from .results import Summary, plain, summarise, summarise_seeds
 from .runner import EXIT_USAGE, OneLineParser, UsageError
 from .worlds import STUDY_WORLDS, study_world
@@ -84,16 +85,15 @@ def arm_summary(rows: Sequence[Mapping[str, Any]], world: str) -> dict[str, Any]
 
 
 def paired_summary(treatment: Rows, control: Rows, world: str) -> dict[str, Any]:
-    """Treatment minus control on the shared (seed, episode) pairs: over the pairs and over the seeds."""
+    """Treatment against control on the shared (seed, episode) pairs, for the world's rate and
+    score: the difference and the relative change [%], over the pairs and over the seeds
+    (:func:`~studies.pairing.arm_comparison`, laid out by metric)."""
     suite = study_world(world)
     keys = sorted(set(treatment) & set(control))
     result: dict[str, Any] = {"pairs": len(keys), "seeds": sorted({seed for seed, _ in keys})}
-    metrics = (suite.rate, suite.score)
-    over_pairs = paired_metrics(treatment, control, metrics)
-    for name in metrics:
-        per_seed, over_seeds = seed_differences(treatment, control, name,
-                                                (0.0, 1.0) if name == suite.rate else suite.value_ranges.get(name))
-        result[name] = {"over_pairs": over_pairs[name], "per_seed": per_seed, "over_seeds": over_seeds}
+    comparison = arm_comparison(treatment, control, world)
+    for name in (suite.rate, suite.score):
+        result[name] = {part: values[name] for part, values in comparison.items()}
     return result
 
 
@@ -126,6 +126,9 @@ def difference_lines(summary: Mapping[str, Any], world: str) -> list[str]:
         lines.append(f"  {metric}: {_interval(entry['over_pairs'], scale, digits, '+')} over the pairs "
                      f"({entry['over_pairs']['interval']}); per seed {per_seed}: "
                      f"{_interval(entry['over_seeds'], scale, digits, '+')} over the seeds ({entry['over_seeds']['interval']})")
+        lines.append(f"  {metric}, relative [%]: {_interval(entry['relative_over_pairs'], 1.0, 1, '+')} over the pairs "
+                     f"({entry['relative_over_pairs']['interval']}); "
+                     f"{_interval(entry['relative_over_seeds'], 1.0, 1, '+')} over the seeds")
     return lines
 
 

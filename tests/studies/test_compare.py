@@ -10,7 +10,7 @@ import pytest
 from scipy import stats
 
 from studies import compare
-from studies.results import paired_difference, summarise
+from studies.results import paired_difference, paired_relative_change, summarise
 
 # Successes of 4 routes per seed: the treatment completes more at seeds 0 and 1, fewer at seed 2.
 TREATMENT = {0: [True, True, True, False], 1: [True, True, False, False], 2: [False, False, False, False]}
@@ -52,6 +52,11 @@ def test_the_comparison_pairs_episodes_and_seeds(tmp_path, capsys):
     assert difference["over_seeds"]["ci95_low"] == pytest.approx(max(-1.0, per_seed.mean() - half))
     assert difference["over_seeds"]["ci95_high"] == pytest.approx(min(1.0, per_seed.mean() + half))
     assert document["difference"]["pairs"] == 12 and document["difference"]["seeds"] == [0, 1, 2]
+    assert difference["relative_over_pairs"] == pytest.approx(paired_relative_change(flat(TREATMENT), flat(CONTROL)))
+    # The control's rates per seed are 0.25, 0 and 0.25: seed 1 has no relative change (null in JSON).
+    relative = difference["relative_per_seed"]
+    assert relative[0] == pytest.approx(100 * (0.75 / 0.25 - 1)) and relative[1] is None
+    assert relative[2] == pytest.approx(-100.0) and difference["relative_over_seeds"]["n"] == 2
     printed = capsys.readouterr().out
     assert "success per seed [%]: 75, 50, 0" in printed and "over the seeds" in printed
 
