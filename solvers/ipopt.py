@@ -45,6 +45,9 @@ class IpoptOptions:
     # IPOPT's default (1e-2) would let an "acceptable" hard solution violate a lane by 1 cm.
     acceptable_constr_viol_tol: float = 1e-6
     max_wall_time_s: float = 30.0
+    # IPOPT's max_cpu_time (None: IPOPT's own, no limit). A budget in CPU seconds does not depend on
+    # what else runs on the machine, so a solve it stops is stopped under any load.
+    max_cpu_time_s: float | None = None
     linear_solver: str = "mumps"
     # Adaptive barrier updates: on the driving NLP's kinks (closest-segment switches) the
     # monotone default was seen to cycle to max_iter where adaptive converged in ~20 iterations.
@@ -78,6 +81,8 @@ class IpoptOptions:
         for name in ("mu_init", "warm_start_bound_push", "warm_start_mult_bound_push"):
             if getattr(self, name) is not None:
                 ipopt[name] = getattr(self, name)
+        if self.max_cpu_time_s is not None:
+            ipopt["max_cpu_time"] = self.max_cpu_time_s
         ipopt.update(dict(self.extra))
         return {
             "ipopt": ipopt,

@@ -35,11 +35,13 @@ from .worlds import study_world
 # Which trained model each method plans with (dkm-corr and qp reuse DKM's; the hybrids DCIL's).
 MODEL_OF = {name: spec.trained_model for name, spec in METHODS.items() if spec.trained_model}
 ALL_METHODS = PLANNER_METHODS
-# A real-time budget for IPOPT in the closed loop: a warm-started feasible step needs ~10-40
-# iterations (50 at most seen, soft, from the wrong lane), while proving a wrong-lane start
-# infeasible took up to 500 (1.1 s per step). A solve stopped by the cap is reported as max_iter,
-# a failure like any other.
-STUDY_IPOPT = IpoptOptions(max_iter=60, max_wall_time_s=2.0)
+# A budget for IPOPT in the closed loop: a warm-started feasible step needs ~10-40 iterations (50
+# at most seen, soft, from the wrong lane), while proving a wrong-lane start infeasible took up to
+# 500 (1.1 s per step). A solve stopped by the cap is reported as max_iter (or time_limit), a
+# failure like any other. The time budget is CPU time: a wall-clock one (2 s until commit a6f8ceb)
+# stopped a few hybrid solves in one run and not in another when five processes shared 2 cores,
+# so the same seed gave different rows under a different load.
+STUDY_IPOPT = IpoptOptions(max_iter=60, max_cpu_time_s=2.0)
 # OSQP's default cap (20 000 iterations) made an infeasible driving QP cost 0.7 s per step. In the
 # studies it stops at 2000 iterations and 1e-4 tolerances (1e-4 m on a constraint), which about
 # halves the iterations of a solve; a capped solve is a failed status (the layer then falls back).

@@ -259,9 +259,11 @@ def document(run: StudyRun, worlds: Mapping[str, Any], config: Mapping[str, Any]
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "git_commit": git_commit(),
         "versions": software_versions(),
-        # The closed loop's tracker is part of every figure: recorded with the study's own settings.
+        # The closed loop's tracker and its solvers' settings are part of every figure: recorded as
+        # the study runs them.
         "config": plain({**config, "trackers": {world: tracker_settings(study_world(world).sim.tracker())
-                                                for world in worlds}}),
+                                                for world in worlds},
+                         "solvers": {kind.value: options for kind, options in episode_module.STUDY_OPTIONS.items()}}),
         "worlds": plain(worlds),
         "timing": plain(run.timing),
     }

@@ -127,7 +127,7 @@ def _run(run: StudyRun) -> list[str]:
                 }
         ratios = _ratios(plans_of, paths, observes["robot"], run.options.profile)
         ratios[PARALLEL_RATIO] = _parallel_speedup(run)
-    config = {"steps": steps, "methods": ALL_METHODS, "torch_threads": 1, "ipopt": STUDY_IPOPT,
+    config = {"steps": steps, "methods": ALL_METHODS, "torch_threads": 1,  # the solvers' settings: document()
               "models": {f"{w}/{m}": p for (w, m), p in paths.items()}}
     result = document(run, section, config, {"timing": {"ratios": ratios}})
     report = Report("Runtime of the backends", title_facts(result))

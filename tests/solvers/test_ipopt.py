@@ -97,6 +97,17 @@ def test_iteration_limit_is_a_status_not_an_exception(robot_instance):
     assert plan.diagnostics["return_status"] == "Maximum_Iterations_Exceeded"
 
 
+def test_cpu_time_limit_is_a_status_and_a_loose_one_changes_nothing(robot_instance):
+    stopped = IpoptPlanner(IpoptOptions(max_cpu_time_s=1e-9)).plan(robot_instance)
+    assert stopped.status is SolveStatus.TIME_LIMIT
+    assert stopped.diagnostics["return_status"] == "Maximum_CpuTime_Exceeded"
+    # The studies' budget (2 s of CPU) never binds on a normal step: the same plan as without one.
+    budgeted = IpoptPlanner(IpoptOptions(max_cpu_time_s=2.0)).plan(robot_instance)
+    unlimited = IpoptPlanner(IpoptOptions()).plan(robot_instance)
+    assert budgeted.status is SolveStatus.SOLVED and budgeted.iterations == unlimited.iterations
+    np.testing.assert_array_equal(budgeted.controls, unlimited.controls)
+
+
 def test_primal_dual_warm_start_saves_iterations(robot_instance):
     cold = make_planner("ipopt").plan(robot_instance)
     warm_planner = IpoptPlanner(IpoptOptions(warm_start_init_point=True, mu_init=1e-6,

@@ -13,7 +13,9 @@ from hypothesis import strategies as st
 from scipy import optimize, stats
 
 from sims.metrics import recovery
+from solvers import IpoptOptions
 from studies.collect import seed_table
+from studies.episodes import STUDY_IPOPT, STUDY_QP
 from studies.results import (newcombe_paired_interval, paired_difference, paired_relative_change, plain, summarise,
                              summarise_seeds, wilson_interval, without_timing)
 from studies.worlds import STUDY_WORLDS, study_world
@@ -262,6 +264,15 @@ def test_every_study_records_its_commit(smoke_runs):
     for name in STUDIES:
         commit = json.loads((smoke_runs[name] / "results.json").read_text())["git_commit"]
         assert re.fullmatch(r"[0-9a-f]{40}(\+dirty)?|unknown", commit), (name, commit)
+
+
+def test_every_study_records_the_closed_loop_solver_settings(smoke_runs):
+    """IPOPT's and the QP layer's settings are knobs of every closed-loop figure; the IPOPT budget is
+    CPU time, so a study's rows do not depend on what else shares the machine."""
+    for name in STUDIES:
+        solvers = json.loads((smoke_runs[name] / "results.json").read_text())["config"]["solvers"]
+        assert solvers == {"ipopt": plain(STUDY_IPOPT), "qp": plain(STUDY_QP)}, name
+    assert STUDY_IPOPT.max_cpu_time_s == 2.0 and STUDY_IPOPT.max_wall_time_s == IpoptOptions.max_wall_time_s
 
 
 def test_every_study_summarises_rates_as_booleans(smoke_runs):
