@@ -12,6 +12,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import time
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -29,6 +30,7 @@ from sims.datasets import Dataset, DatasetSpec, DatasetSplits, LearnerFactory, b
 
 from .executors import Executor
 from .profiles import TrainingSetup, observation_spec
+from .results import git_commit
 
 # 2: trained on uint8 images (memory-mapped); no model trained on the float32 image files is reused.
 MODEL_FORMAT = 2
@@ -218,12 +220,18 @@ def trained_model(setup: TrainingSetup, cache: Path, progress: bool = False) -> 
     torch.set_num_threads(1)
     try:
         training = dataclasses.replace(setup.training, progress=progress)
-        policy, log = train(world, training, rendered_data(splits.train, "train", cache),
-                            rendered_data(splits.validation, "validation", cache))
+        train_data = rendered_data(splits.train, "train", cache)
+        validation_data = rendered_data(splits.validation, "validation", cache)
+        wall, cpu = time.perf_counter(), time.process_time()  # this process trains one model at a time
+        policy, log = train(world, training, train_data, validation_data)
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     finally:
         torch.set_num_threads(threads)
-    save_checkpoint(path, policy, world, log, {"dataset_key": splits.key, "model_key": key},
-                    observation=observation_spec(setup))
+    # The provenance the model zoo's manifest records (studies.zoo); not part of the key.
+    provenance = {"dataset_key": splits.key, "model_key": key, "commit": git_commit(),
+                  "training_wall_s": round(wall, 2), "training_cpu_s": round(cpu, 2),
+                  "train_samples": len(splits.train), "validation_samples": len(splits.validation)}
+    save_checkpoint(path, policy, world, log, provenance, observation=observation_spec(setup))
     return TrainedModel(path, key, setup.training.method, tuple(log), False)
 
 
