@@ -44,3 +44,24 @@ def file_sha256(path: str | Path) -> str:
         for block in iter(lambda: stream.read(16 * 2**20), b""):
             digest.update(block)
     return digest.hexdigest()
+
+
+@contextlib.contextmanager
+def file_lock(path: str | Path) -> Iterator[None]:
+    """Hold an exclusive advisory lock on ``path`` (created if missing) for the block: two
+    processes that build the same cache entry take it in turn, so the entry is made once and the
+    second finds it finished. POSIX ``flock``; where ``fcntl`` is missing (Windows) the block runs
+    unlocked, and the atomic writes alone keep every reader from a partial file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    with open(path, "a") as handle:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)

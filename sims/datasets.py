@@ -25,7 +25,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from dcil_opt import NUMPY
-from dcil_opt.atomic import atomic_path, file_sha256, write_atomic
+from dcil_opt.atomic import atomic_path, file_lock, file_sha256, write_atomic
 
 from .environment import Environment, Outcome
 from .on_policy import LearnerInTheLoop, OnPolicyEpisodes
@@ -394,8 +394,14 @@ def _arrays(spec: DatasetSpec, cache_dir: Path, progress, map_episodes: EpisodeM
         base, _ = _arrays(spec.predecessor, cache_dir, progress, map_episodes, learner)
         if base["parameters"].shape[0] == 0:  # no sample before this round: nothing to extend
             base = None
-    arrays = _build_arrays(spec, progress, map_episodes, learner, base)
-    _store(cache_dir, spec.key(), arrays)
+    # Two processes on one cache (two studies at once) roll a data set out once: the second waits
+    # here and then finds it stored.
+    with file_lock(cache_dir / "locks" / f"dataset-{spec.key()}.lock"):
+        arrays = _load_verified(cache_dir, spec.key(), spec.world)
+        if arrays is not None:
+            return arrays, True
+        arrays = _build_arrays(spec, progress, map_episodes, learner, base)
+        _store(cache_dir, spec.key(), arrays)
     return arrays, False
 
 
