@@ -130,6 +130,33 @@ def load_checkpoint(path: str | Path, world: World | None = None) -> tuple[Polic
     return policy, checkpoint_world, log
 
 
+def checkpoint_provenance(path: str | Path) -> tuple[dict[str, Any], list[dict[str, float]], str]:
+    """A checkpoint's ``extra`` record (how it was trained, as its trainer stored it), its training
+    log, and the digest of its weights alone (:func:`weights_digest`). Raises ``ValueError`` for
+    anything but an intact checkpoint of this format."""
+    load_checkpoint(path)  # the format, digest and layout checks
+    payload = torch.load(Path(path), map_location="cpu", weights_only=True)
+    return dict(payload["extra"]), [dict(entry) for entry in payload["log"]], weights_digest(payload)
+
+
+def checkpoint_weights_digest(path: str | Path) -> str:
+    """:func:`weights_digest` of the checkpoint at ``path`` (read, not checked: the caller has
+    loaded it with :func:`load_checkpoint` before)."""
+    return weights_digest(torch.load(Path(path), map_location="cpu", weights_only=True))
+
+
+def weights_digest(payload: Mapping[str, Any]) -> str:
+    """SHA-256 of what a trained model computes with: the normalisation and state-dict tensors
+    (name, type, shape, bytes), without the log and the provenance, which hold wall times. Two
+    trainings of one key that give this digest trained the same model."""
+    digest = hashlib.sha256()
+    for part in ("normalisation", "state_dict"):
+        for name, tensor in sorted(payload[part].items()):
+            digest.update(f"{part}.{name} {tensor.dtype} {tuple(tensor.shape)}".encode())
+            digest.update(tensor.detach().cpu().contiguous().numpy().tobytes() if tensor.numel() else b"")
+    return digest.hexdigest()
+
+
 def content_digest(payload: Mapping[str, Any]) -> str:
     """SHA-256 of a checkpoint payload without its ``digest``: the plain parts as sorted JSON, then
     every tensor's name, type, shape and bytes."""

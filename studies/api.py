@@ -54,8 +54,8 @@ def solve(instance: ProblemInstance | Mapping[str, Any] | str | Path, method: st
 
 def train_model(world: str, method: str, profile: str = "default", seed: int = 0,
                 cache: str | Path = DEFAULT_CACHE, device: str = "cpu", progress: bool = False) -> Path:
-    """Train (or find in the cache) one model of ``method`` for ``world`` at ``profile``'s sizes and
-    return its checkpoint's path (the data set is built first when it is not cached; where the
+    """Train (or find in the cache or the model zoo) one model of ``method`` for ``world`` at
+    ``profile``'s sizes and return its checkpoint's path (the data set is built first when it is not cached; where the
     profile has a DAgger stage, the path is that stage's model)."""
     if method not in TRAINABLE:
         raise ValueError(f"method: expected one of {TRAINABLE}, got {method!r}")

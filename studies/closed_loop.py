@@ -68,7 +68,7 @@ def run(run: StudyRun) -> list[str]:
             if aggregate is not None:
                 data["aggregate"] = aggregate
     config = {"scenarios": starts, "methods": ("expert",) + methods,
-              "models": {f"{s.dataset.world}/seed{s.training.seed}/{m.method}": str(m.path) for s, m in trained}}
+              "models": {f"{s.dataset.world}/seed{s.training.seed}/{m.method}": m.record() for s, m in trained}}
     against = against_reference(section)
     comparisons = {f"{REFERENCE_METHOD}_minus_method": against} if against else None
     result = document(run, section, config, comparisons)

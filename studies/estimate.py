@@ -28,7 +28,7 @@ import torch
 
 from sims.datasets import DatasetSpec, episode_samples, split_episodes
 
-from .models import TrainedModel, world_of
+from .models import ModelSource, TrainedModel, world_of
 from .profiles import TrainingSetup, dagger_stage_name
 from .training_benchmark import benchmark_data, samples_per_s
 
@@ -136,7 +136,8 @@ def placeholder_model(setup: TrainingSetup) -> TrainedModel:
     """What a dry run returns in place of a trained model: its path lies under the null device,
     where no file can exist, so loading it by accident fails."""
     method = setup.training.method
-    return TrainedModel(Path(os.devnull) / "dry-run-not-trained" / f"{method}.pt", "dry-run", method, (), False)
+    return TrainedModel(Path(os.devnull) / "dry-run-not-trained" / f"{method}.pt", "dry-run", method, (),
+                        ModelSource.DRY_RUN)
 
 
 def estimate_lines(estimates: Sequence[ModelEstimate], device: str) -> list[str]:

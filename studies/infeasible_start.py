@@ -44,7 +44,7 @@ def run(run: StudyRun) -> list[str]:
     section = worlds_section(grouped, before=START_METRICS)
     setups = [setup for setup, _ in trained]
     config = {"scenarios": starts, "methods": methods, "trained": trained_methods,
-              "models": {f"{s.dataset.world}/seed{s.training.seed}/{m.method}": str(m.path) for s, m in trained},
+              "models": {f"{s.dataset.world}/seed{s.training.seed}/{m.method}": m.record() for s, m in trained},
               # Each world's and method's training configuration (the first seed's: only the seed differs).
               "training": {f"{s.dataset.world}/{s.training.method}": s.training for s in setups
                            if s.training.seed == options.seeds[0]},

@@ -45,7 +45,7 @@ def run(run: StudyRun) -> list[str]:
     comparisons = paired_comparisons(section)
     curves = training_curves(trained)
     config = {"scenarios": starts, "methods": METHODS, "norms": NORMS,
-              "models": {f"{s.dataset.world}/seed{s.training.seed}/{m.method}/{norm}": str(m.path)
+              "models": {f"{s.dataset.world}/seed{s.training.seed}/{m.method}/{norm}": m.record()
                          for s, m, norm in trained}}
     result = document(run, section, config, {"squared_minus_unsquared": comparisons, "training_curves": curves})
     report = Report("Soft-loss norm: unsquared vs squared", title_facts(result))

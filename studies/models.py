@@ -2,8 +2,10 @@
 
 The key covers the data set (its own content key), the training configuration (method, loss and
 its norm, correction, network, epochs, seed, device) and the checkpoint format, so a second study
-that needs the same model loads the first one's. Checkpoints are written atomically; one that no
-longer loads is retrained.
+that needs the same model loads the first one's. A model the cache lacks is looked up by its key
+in the model zoo (``models/``, :mod:`studies.zoo`) before it is trained. Checkpoints are written
+atomically; one that no longer loads is retrained. Two processes on one cache build each data set,
+image file and model once (a lock per entry; the second waits and then loads it).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import json
 import os
 import time
 from dataclasses import dataclass
+from enum import Enum
 from functools import lru_cache
 from pathlib import Path
 
@@ -22,7 +25,8 @@ import torch
 from tqdm import tqdm
 
 from dcil_opt import WORLDS, World
-from dcil_opt.atomic import atomic_path, file_sha256, write_atomic
+from dcil_opt.atomic import atomic_path, file_lock, file_sha256, write_atomic
+from dcil_opt.checkpoints import checkpoint_weights_digest
 from dcil_opt.methods import METHODS
 from dcil_opt.policy import Policy
 from dcil_opt.training import CHECKPOINT_FORMAT, TrainingConfig, TrainingData, load_checkpoint, save_checkpoint, train
@@ -31,6 +35,7 @@ from sims.datasets import Dataset, DatasetSpec, DatasetSplits, LearnerFactory, b
 from .executors import Executor
 from .profiles import TrainingSetup, observation_spec
 from .results import git_commit
+from .zoo import DEFAULT_ZOO, Zoo
 
 # 2: trained on uint8 images (memory-mapped); no model trained on the float32 image files is reused.
 MODEL_FORMAT = 2
@@ -67,23 +72,51 @@ def model_path(cache: str | Path, method: str, key: str) -> Path:
     return Path(cache) / "models" / f"{method}-{key}.pt"
 
 
+class ModelSource(str, Enum):
+    """Where a study's model came from."""
+
+    CACHE = "cache"  # this machine's cache (trained here before, or by another study)
+    ZOO = "zoo"  # the repository's model zoo (models/, studies.zoo)
+    TRAINED = "trained"  # trained now, into the cache
+    DRY_RUN = "dry-run"  # not trained: a dry run's placeholder
+
+
 @dataclass(frozen=True)
 class TrainedModel:
-    """Where a trained model lives in the cache, and how it trained."""
+    """A trained model: its file, key and training log, where it came from, its file's SHA-256 and
+    the SHA-256 of its weights alone (two trainings of one key differ in the first, whose log holds
+    wall times, and agree in the second)."""
 
     path: Path
     key: str
     method: str
     log: tuple[dict[str, float], ...]
-    cache_hit: bool
+    source: ModelSource
+    sha256: str = ""
+    weights_sha256: str = ""
+
+    @property
+    def cache_hit(self) -> bool:
+        """Loaded (from the cache or the zoo), not trained now."""
+        return self.source in (ModelSource.CACHE, ModelSource.ZOO)
+
+    def record(self) -> dict[str, str]:
+        """What results.json keeps of the model: its key, source, file and the two SHA-256s."""
+        return {"key": self.key, "source": self.source.value, "path": str(self.path), "sha256": self.sha256,
+                "weights_sha256": self.weights_sha256}
+
+    def describe(self) -> str:
+        """One line for a study's log: where the model came from."""
+        return f"{self.source.value} {self.path} (sha256 {self.sha256[:12]})"
 
 
 @dataclass(frozen=True)
 class TrainingJob:
-    """One model to train (a picklable task for the executors)."""
+    """One model to train (a picklable task for the executors); ``zoo`` None ignores the zoo."""
 
     setup: TrainingSetup
     cache: str
+    zoo: str | None = str(DEFAULT_ZOO)
 
 
 def prepare_training_data(spec: DatasetSpec, cache: Path, progress: bool = False,
@@ -115,8 +148,11 @@ def rendered_data(dataset: Dataset, split: str, cache: Path, progress: bool = Fa
     path = Path(cache) / "images" / f"{dataset.key}-{split}-images{IMAGE_FORMAT}.npy"
     images = _stored_images(path, dataset)
     if images is None:
-        _render_images(dataset, path, Path(cache), f"render {split}", progress, executor)
-        images = np.load(path, mmap_mode="r")
+        with file_lock(Path(cache) / "locks" / f"{path.name}.lock"):  # rendered once by two studies at once
+            images = _stored_images(path, dataset)
+            if images is None:
+                _render_images(dataset, path, Path(cache), f"render {split}", progress, executor)
+                images = np.load(path, mmap_mode="r")
     return TrainingData(images, dataset.measurements, dataset.parameters, dataset.targets)
 
 
@@ -193,22 +229,64 @@ def _render_images(dataset: Dataset, path: Path, cache: Path, description: str, 
 
 
 def train_job(job: TrainingJob) -> TrainedModel:
-    return trained_model(job.setup, Path(job.cache))
+    return trained_model(job.setup, Path(job.cache), zoo=job.zoo)
 
 
-def trained_model(setup: TrainingSetup, cache: Path, progress: bool = False) -> TrainedModel:
-    """The model of ``setup``: loaded from the cache, or trained (and stored) now."""
-    cache = Path(cache)
-    splits = build_dataset(setup.dataset, cache)
-    key = model_key(splits.key, setup.training)
-    path = model_path(cache, setup.training.method, key)
+def chain_stages(setup: TrainingSetup) -> list[tuple[TrainingSetup, str]]:
+    """Every stage of ``setup``'s chain with its model key: the first stage, then each DAgger
+    round, whose data set names the keys of the models before it. Nothing is built or trained: the
+    keys follow from the specs alone, so a chain's last model can be looked up before any stage."""
+    first = setup.first_stage
+    stages = [(first, model_key(first.dataset.key(), first.training))]
+    for _ in range(setup.dagger_rounds):
+        stage = setup.dagger_round([key for _, key in stages])
+        stages.append((stage, model_key(stage.dataset.key(), stage.training)))
+    return stages
+
+
+def stored_model(setup: TrainingSetup, cache: str | Path, zoo: str | Path | None = DEFAULT_ZOO) -> TrainedModel | None:
+    """The model of ``setup`` (one stage) if it is already trained: from the cache, else from the
+    zoo at ``zoo`` (None: the zoo is not looked in), else None. Builds no data. A cached checkpoint
+    that does not load counts as missing (it is retrained); a zoo file whose hash is not its
+    manifest's raises :class:`~studies.zoo.ZooIntegrityError` and is never loaded."""
+    key = model_key(setup.dataset.key(), setup.training)
     world = world_of(setup.dataset.world)
+    path = model_path(cache, setup.training.method, key)
     if path.exists():
         try:
             _, _, log = load_checkpoint(path, world)
-            return TrainedModel(path, key, setup.training.method, tuple(log), True)
+            return TrainedModel(path, key, setup.training.method, tuple(log), ModelSource.CACHE, file_sha256(path),
+                                checkpoint_weights_digest(path))
         except ValueError:
-            pass  # damaged: retrain below
+            pass  # damaged: retrained
+    entry = None if zoo is None else Zoo(zoo).entry(key)
+    if entry is None:
+        return None
+    path = Zoo(zoo).verified_path(entry)
+    _, _, log = load_checkpoint(path, world)
+    return TrainedModel(path, key, setup.training.method, tuple(log), ModelSource.ZOO, entry.sha256,
+                        entry.weights_sha256)
+
+
+def trained_model(setup: TrainingSetup, cache: Path, progress: bool = False,
+                  zoo: str | Path | None = DEFAULT_ZOO) -> TrainedModel:
+    """The model of ``setup``: from the cache, else the zoo (:func:`stored_model`), else trained
+    now and stored in the cache. Two processes on one cache train it once: the second waits for
+    the first's lock and then loads its model."""
+    cache = Path(cache)
+    found = stored_model(setup, cache, zoo)
+    if found is not None:
+        return found
+    key = model_key(setup.dataset.key(), setup.training)
+    with file_lock(cache / "locks" / f"model-{key}.lock"):
+        found = stored_model(setup, cache, zoo)
+        return found if found is not None else _train_into_cache(setup, cache, key, progress)
+
+
+def _train_into_cache(setup: TrainingSetup, cache: Path, key: str, progress: bool) -> TrainedModel:
+    splits = build_dataset(setup.dataset, cache)
+    path = model_path(cache, setup.training.method, key)
+    world = world_of(setup.dataset.world)
     if len(splits.train) < 2 or len(splits.validation) < 1:
         raise ValueError(f"profile: data set {splits.key} is too small to train on")
     # One thread whatever the executor, even with cores to spare: the same seed then gives the same
@@ -232,7 +310,8 @@ def trained_model(setup: TrainingSetup, cache: Path, progress: bool = False) -> 
                   "training_wall_s": round(wall, 2), "training_cpu_s": round(cpu, 2),
                   "train_samples": len(splits.train), "validation_samples": len(splits.validation)}
     save_checkpoint(path, policy, world, log, provenance, observation=observation_spec(setup))
-    return TrainedModel(path, key, setup.training.method, tuple(log), False)
+    return TrainedModel(path, key, setup.training.method, tuple(log), ModelSource.TRAINED, file_sha256(path),
+                        checkpoint_weights_digest(path))
 
 
 @lru_cache(maxsize=32)

@@ -2,8 +2,9 @@
 cache, the results document, the report and the one-screen summary.
 
 Every study is ``python -m studies.NAME [--profile smoke|default|paper] [--out DIR] [--seeds N]
-[--executor serial|process|dask] [--scheduler ADDRESS] [--workers N] [--device cpu|cuda] [--cache DIR] [--quiet]
-[--animate N] [--dry-run]``. User errors print one line naming the flag and exit 2.
+[--executor serial|process|dask] [--scheduler ADDRESS] [--workers N] [--device cpu|cuda] [--cache DIR]
+[--zoo DIR] [--retrain] [--quiet] [--animate N] [--dry-run]``. A model comes from the cache, else the
+model zoo, else it is trained; the study prints where each came from. User errors print one line naming the flag and exit 2.
 """
 
 from __future__ import annotations
@@ -32,10 +33,12 @@ from . import episodes as episode_module
 from .estimate import (DryRunFinished, ModelEstimate, TrainingEstimator, device_description, estimate_lines,
                        placeholder_model)
 from .executors import EXECUTORS, Executor, PersistedTask, run_persisted
-from .models import DEFAULT_CACHE, TrainedModel, TrainingJob, prepare_training_data, train_job
+from .models import (DEFAULT_CACHE, TrainedModel, TrainingJob, chain_stages, prepare_training_data, stored_model,
+                     train_job)
 from .profiles import PROFILES, TrainingSetup, training_setup, with_norm
 from .results import SCHEMA_VERSION, git_commit, plain, software_versions, validate
 from .worlds import STUDY_WORLDS, study_world
+from .zoo import DEFAULT_ZOO, ZooIntegrityError
 
 EXIT_USAGE = 2
 
@@ -73,6 +76,7 @@ class StudyOptions:
     dry_run: bool = False  # estimate the training time of every model instead of training and running
     worlds: tuple[str, ...] = DEFAULT_WORLDS  # the worlds whose scenarios the study runs
     methods: tuple[str, ...] = PLANNER_METHODS  # the methods it runs (--methods), in the catalogue's order
+    zoo: Path | None = DEFAULT_ZOO  # the model zoo looked in after the cache; None with --retrain
 
     @property
     def trained_methods(self) -> tuple[str, ...]:
@@ -121,6 +125,12 @@ def build_parser(study: str, description: str, default_seeds: Mapping[str, int],
     parser.add_argument("--cache", type=file_path, default=DEFAULT_CACHE,
                         help="cache of data sets, rendered images and trained models, shared by all studies "
                              "(default .dcil-cache, or $DCIL_OPT_CACHE)")
+    parser.add_argument("--zoo", type=file_path, default=DEFAULT_ZOO,
+                        help="model zoo looked in when the cache lacks a model (default: the repository's models/, "
+                             "or $DCIL_OPT_ZOO)")
+    parser.add_argument("--retrain", action="store_true",
+                        help="ignore the zoo: train every model the cache lacks (for the cold figure, with an "
+                             "empty --cache)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     parser.add_argument("--animate", type=int, default=0, metavar="N",
                         help="also write the first N episodes as top-down GIF animations to OUT/animations/")
@@ -157,7 +167,8 @@ def parse_options(study: str, description: str, argv: Sequence[str] | None, defa
     worlds = tuple(world for world in ALL_WORLDS if world in getattr(args, "worlds", DEFAULT_WORLDS))
     methods = tuple(method for method in PLANNER_METHODS if method in getattr(args, "methods", PLANNER_METHODS))
     return StudyOptions(study, args.profile, out, tuple(range(seeds)), args.executor, args.scheduler, args.workers,
-                        args.device, args.cache, not args.quiet, args.animate, args.dry_run, worlds, methods)
+                        args.device, args.cache, not args.quiet, args.animate, args.dry_run, worlds, methods,
+                        None if args.retrain else args.zoo)
 
 
 @dataclass
@@ -191,14 +202,26 @@ class StudyRun:
         return with_norm(base, norm)
 
     def train(self, setups: Sequence[TrainingSetup]) -> list[TrainedModel]:
-        """Trained models of ``setups`` (from the cache where they are there), one per setup: its
-        last DAgger round's model where it has a DAgger stage. Each stage first prepares its data sets and images
-        (expert and on-policy episodes and image chunks on the executor), then runs its training
-        jobs on the executor. A dry run estimates each setup instead and returns models that cannot
-        be loaded."""
+        """Trained models of ``setups``, one per setup: its last DAgger round's model where it has
+        a DAgger stage. A chain whose last model is in the cache or the zoo is taken from there and
+        none of its stages is built; the others are trained stage by stage: each stage first
+        prepares its data sets and images (expert and on-policy episodes and image chunks on the
+        executor), then runs its training jobs on the executor. Prints where each model came from.
+        A dry run estimates each setup instead and returns models that cannot be loaded."""
         if self.options.dry_run:
             self.estimates += [estimate for setup in setups for estimate in self.estimator.estimates(setup)]
             return [placeholder_model(setup) for setup in setups]
+        models = [stored_model(chain_stages(setup)[-1][0], self.options.cache, self.options.zoo) for setup in setups]
+        missing = [i for i, model in enumerate(models) if model is None]
+        for i, model in zip(missing, self._train_chains([setups[i] for i in missing])):
+            models[i] = model
+        for setup, model in zip(setups, models):
+            print(f"model {model_label(setup)}: {model.describe()}", flush=True)
+        return models
+
+    def _train_chains(self, setups: Sequence[TrainingSetup]) -> list[TrainedModel]:
+        if not setups:
+            return []
         stages = [[model] for model in self._train_stage([setup.first_stage for setup in setups])]
         for round_ in range(1, max(setup.dagger_rounds for setup in setups) + 1):
             going_on = [i for i, setup in enumerate(setups) if setup.dagger_rounds >= round_]
@@ -214,7 +237,8 @@ class StudyRun:
                 prepare_training_data(spec, cache, self.options.progress, self.executor,
                                       learner=episode_module.learner_factory(cache, spec.world))
         with self.phase("training"):
-            jobs = [TrainingJob(setup, str(cache)) for setup in setups]
+            zoo = None if self.options.zoo is None else str(self.options.zoo)
+            jobs = [TrainingJob(setup, str(cache), zoo) for setup in setups]
             return self.executor.map(train_job, jobs, "training")
 
     @property
@@ -240,6 +264,14 @@ class StudyRun:
             jobs = [PersistedTask(episode_module.run_episode_task, task,
                                   str(self.work_folder / "episodes" / f"{task_key(task)}.pkl")) for task in tasks]
             return self.executor.map(run_persisted, jobs, "episodes")
+
+
+def model_label(setup: TrainingSetup) -> str:
+    """``world/method/seedN`` (with ``/squared`` for a squared-loss model): a model's name in logs
+    and in results.json's ``config.models``."""
+    norm = setup.training.loss.norm
+    return (f"{setup.dataset.world}/seed{setup.training.seed}/{setup.training.method}"
+            + ("" if norm == "unsquared" else f"/{norm}"))
 
 
 def task_key(task: Any) -> str:
@@ -329,7 +361,7 @@ def main(study: str, description: str, default_seeds: Mapping[str, int],
     try:
         with run.executor:
             summary = run_study(run)
-    except UsageError as error:
+    except (UsageError, ZooIntegrityError) as error:
         print(f"error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE
     except DryRunFinished as finished:

@@ -103,6 +103,7 @@ def _run(run: StudyRun) -> list[str]:
     models = run.train(setups)
     run.stop_if_dry_run()  # the checkpoints are read next
     paths = {(s.dataset.world, m.method): str(m.path) for s, m in zip(setups, models)}
+    records = {f"{s.dataset.world}/{m.method}": m.record() for s, m in zip(setups, models)}
     # Every model of a world and profile observes the same raster; the checkpoints say which.
     observes = {world: load_policy(paths[(world, "dcil")]).observation_spec for world in WORLDS}
     section: dict = {}
@@ -128,7 +129,7 @@ def _run(run: StudyRun) -> list[str]:
         ratios = _ratios(plans_of, paths, observes["robot"], run.options.profile)
         ratios[PARALLEL_RATIO] = _parallel_speedup(run)
     config = {"steps": steps, "methods": ALL_METHODS, "torch_threads": 1,  # the solvers' settings: document()
-              "models": {f"{w}/{m}": p for (w, m), p in paths.items()}}
+              "models": records}
     result = document(run, section, config, {"timing": {"ratios": ratios}})
     report = Report("Runtime of the backends", title_facts(result))
     report.add_table(_latency_table(section))

@@ -136,7 +136,7 @@ def test_studies_train_writes_a_checkpoint_the_cli_uses(tmp_path, capsys):
     first = (out / "dkm.pt").read_bytes()
     capsys.readouterr()
     assert train_main(argv) == 0  # the second run finds the model in the cache
-    assert "(cached)" in capsys.readouterr().out and (out / "dkm.pt").read_bytes() == first
+    assert "(cache)" in capsys.readouterr().out and (out / "dkm.pt").read_bytes() == first
     _, instance = robot_step()
     step = tmp_path / "step.json"
     step.write_text(json.dumps(instance_to_json(instance)))

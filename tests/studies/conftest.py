@@ -24,15 +24,19 @@ RERUN_WORLDS = ["--worlds", RERUN_WORLD]
 
 
 def world_part(document: dict[str, Any], world: str = RERUN_WORLD) -> dict[str, Any]:
-    """A results.json document without its timing fields and its commit, narrowed to ``world``: its
-    section, and its scenarios, models, training and tracker entries in the config. (The commit is
-    provenance, not a result: the shared smoke run and a later run of the same session differ in it
-    when a commit is made while the suite runs.)"""
+    """A results.json document without its timing fields, its commit and its models' sources and
+    file digests, narrowed to ``world``: its section, and its scenarios, models, training and tracker
+    entries in the config. (These are provenance, not results: the shared smoke run and a later run
+    of the same session differ in the commit when a commit is made while the suite runs; a model the
+    first run trained, the second finds in the cache or trains again, and a file trained again
+    differs in its log's wall times. Its weights' digest stays.)"""
     document = {key: value for key, value in without_timing(document).items() if key != "git_commit"}
     config = dict(document["config"])
     config["scenarios"] = [s for s in config["scenarios"] if s["world"] == world]
     for name in ("models", "training", "trackers"):
         config[name] = {key: value for key, value in config[name].items() if key.split("/")[0] == world}
+    config["models"] = {key: {field: value for field, value in model.items() if field not in ("source", "sha256")}
+                        for key, model in config["models"].items()}
     return {**document, "config": config, "worlds": {world: document["worlds"][world]}}
 
 

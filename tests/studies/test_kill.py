@@ -99,9 +99,12 @@ def rerun_matches(reference: Path, reference_cache: Path, out: Path, cache: Path
 
 def test_killed_while_building_a_data_set(smoke_runs, study_cache, tmp_path):
     cache = smoke_copy(study_cache, tmp_path)
-    key = training_setup("robot", TRAINED_METHODS[0], "smoke").dataset.key()
+    setup = training_setup("robot", TRAINED_METHODS[0], "smoke")
+    key = setup.dataset.key()
     for suffix in ("npz", "json"):
         (cache / f"dataset-{key}.{suffix}").unlink()
+    # A study whose models are all stored builds no data: one of them is removed, so it must.
+    model_path(cache, setup.training.method, model_key(key, setup.training)).unlink()
     out = tmp_path / "out"
     assert run_until(out, cache, rb"robot expert episodes[^\r\n]*?\| *[1-9]\d*/\d+") == -signal.SIGKILL
     assert not (cache / f"dataset-{key}.npz").exists()  # killed mid-build: no data set under its name

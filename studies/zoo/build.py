@@ -1,0 +1,112 @@
+"""Building the zoo in pieces: train each missing model's chain and publish its last model.
+
+The chains run as tasks on an executor (one chain per worker, its stages one after another); the
+expert data sets that several chains share are rolled out first, on the whole executor. A finished
+chain's model is published into the zoo at once, with its manifest entry, by the worker that
+trained it. The budget is checked before every stage: at the budget no new stage starts, a stage
+in training finishes, and a chain stopped between stages keeps its finished stages in the cache
+(on this machine), where the next build goes on from them.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+from dcil_opt.checkpoints import checkpoint_provenance
+from dcil_opt.methods import METHODS
+
+from ..episodes import learner_factory
+from ..executors import Executor
+from ..models import TrainedModel, chain_stages, prepare_training_data, stored_model, trained_model
+from .slots import slot_setup
+from .store import Zoo, ZooEntry, ZooSlot
+
+
+@dataclass(frozen=True)
+class ChainTask:
+    """One slot's chain to train and publish (a picklable task for the executors)."""
+
+    slot: ZooSlot
+    cache: str
+    zoo: str
+    deadline: float  # time.time() after which no stage starts
+    device: str = "cpu"
+    progress: bool = False
+
+
+@dataclass(frozen=True)
+class ChainOutcome:
+    slot: ZooSlot
+    published: bool
+    stages_done: int
+    stages: int
+    wall_s: float
+    key: str = ""
+
+
+def build_chain(task: ChainTask) -> ChainOutcome:
+    """Train the chain of ``task.slot`` (each stage from the cache when it is there) and publish its
+    last model; stops before a stage that would start after the deadline."""
+    started = time.perf_counter()
+    setup = slot_setup(task.slot, task.device)
+    stages = chain_stages(setup)
+    cache = Path(task.cache)
+    learner = learner_factory(cache, task.slot.world)
+    models: list[TrainedModel] = []
+    all_trained_here = True
+    for stage, _ in stages:
+        found = stored_model(stage, cache, zoo=None)
+        if found is None:
+            if time.time() > task.deadline:
+                return ChainOutcome(task.slot, False, len(models), len(stages), time.perf_counter() - started)
+            prepare_training_data(stage.dataset, cache, task.progress, learner=learner)
+            found = trained_model(stage, cache, task.progress, zoo=None)
+        all_trained_here &= found.source.value == "trained"
+        models.append(found)
+    wall = time.perf_counter() - started
+    entry = zoo_entry(task.slot, models[-1], [key for _, key in stages], wall if all_trained_here else None)
+    Zoo(task.zoo).publish(models[-1].path, entry)
+    return ChainOutcome(task.slot, True, len(models), len(stages), wall, entry.key)
+
+
+def zoo_entry(slot: ZooSlot, model: TrainedModel, stages: Sequence[str], chain_wall_s: float | None) -> ZooEntry:
+    """The manifest entry of ``model`` (a chain's last stage, in the cache) for ``slot``, from the
+    provenance its trainer stored in the checkpoint."""
+    extra, log, weights = checkpoint_provenance(model.path)
+    best = min(log, key=lambda row: row["val_loss"])
+    setup = slot_setup(slot)
+    training = {k: v for k, v in setup.training.as_record().items() if k != "progress"}
+    return ZooEntry(
+        key=model.key, slot=slot, file=slot.file_name(model.key), sha256=model.sha256,
+        bytes=model.path.stat().st_size, method_revision=METHODS[slot.method].training_revision,
+        dataset_key=extra["dataset_key"], training=_plain(training), stages=tuple(stages),
+        commit=extra.get("commit", "unknown"), training_wall_s=float(extra.get("training_wall_s", float("nan"))),
+        training_cpu_s=float(extra.get("training_cpu_s", float("nan"))),
+        chain_wall_s=None if chain_wall_s is None else round(chain_wall_s, 1),
+        train_samples=int(extra["train_samples"]), validation_samples=int(extra["validation_samples"]),
+        epochs_run=len(log), best_epoch=int(best["epoch"]), best_val_loss=float(best["val_loss"]),
+        weights_sha256=weights)
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def build(slots: Sequence[ZooSlot], cache: Path, zoo: Path, executor: Executor, budget_min: float | None,
+          device: str = "cpu", progress: bool = False) -> list[ChainOutcome]:
+    """Train and publish ``slots``' models within ``budget_min`` minutes (None: no budget)."""
+    deadline = float("inf") if budget_min is None else time.time() + 60 * budget_min
+    # The expert data sets first, each once, on the whole executor (the methods of a world and seed share one).
+    for spec in dict.fromkeys(chain_stages(slot_setup(s, device))[0][0].dataset for s in slots):
+        if time.time() > deadline:
+            break
+        prepare_training_data(spec, cache, progress, executor, learner=learner_factory(cache, spec.world))
+    tasks = [ChainTask(slot, str(cache), str(zoo), deadline, device, progress) for slot in slots]
+    return executor.map(build_chain, tasks, "zoo chains")

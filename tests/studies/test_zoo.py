@@ -1,0 +1,173 @@
+"""The model zoo: built in pieces, looked up after the cache, refused when tampered with, stale
+after a revision bump, and one cache shared by two processes at once.
+
+A smoke zoo of one world and method (seconds to train) stands in for the repository's ``models/``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from dcil_opt.checkpoints import checkpoint_provenance
+from dcil_opt.methods import METHODS
+from studies import closed_loop
+from studies.executors import Executor
+from studies.models import ModelSource, chain_stages, model_path, stored_model, trained_model
+from studies.profiles import training_setup
+from studies.zoo import Zoo, ZooIntegrityError, ZooSlot
+from studies.zoo.__main__ import main as zoo_main
+from studies.zoo.build import build
+from studies.zoo.slots import SlotState, slot_key, slot_status, study_slots
+
+ROOT = Path(__file__).resolve().parents[2]
+SLOT = ZooSlot("robot", "il", "smoke", 0)
+SETUP = training_setup("robot", "il", "smoke", 0)
+
+
+@pytest.fixture(scope="module")
+def smoke_zoo(tmp_path_factory) -> Path:
+    """A zoo holding the smoke robot IL model, built by ``python -m studies.zoo build``."""
+    folder = tmp_path_factory.mktemp("zoo")
+    cache = tmp_path_factory.mktemp("build-cache")
+    assert zoo_main(["build", "--profile", "smoke", "--seeds", "0", "--worlds", "robot", "--methods", "il",
+                     "--zoo", str(folder), "--cache", str(cache), "--executor", "serial", "--quiet"]) == 0
+    return folder
+
+
+def test_build_publishes_the_model_with_its_manifest_entry(smoke_zoo):
+    [entry] = Zoo(smoke_zoo).entries().values()
+    assert entry.slot == SLOT and entry.key == slot_key(SLOT) == chain_stages(SETUP)[-1][1]
+    path = Zoo(smoke_zoo).verified_path(entry)
+    assert path == smoke_zoo / "robot" / "smoke" / f"il-seed0-{entry.key}.pt" and entry.bytes == path.stat().st_size
+    assert entry.training["method"] == "il" and entry.training["seed"] == 0 and "progress" not in entry.training
+    assert entry.train_samples > 0 and entry.validation_samples > 0 and entry.epochs_run >= 1
+    assert 1 <= entry.best_epoch <= entry.epochs_run and entry.best_val_loss > 0
+    assert entry.training_wall_s > 0 and entry.training_cpu_s > 0 and entry.chain_wall_s >= entry.training_wall_s
+    assert entry.commit and entry.dataset_key == SETUP.dataset.key()
+    assert len(entry.weights_sha256) == 64 and entry.stages == (entry.key,)
+    assert [s.state for s in slot_status(Zoo(smoke_zoo), [SLOT])] == [SlotState.PRESENT]
+
+
+def test_a_study_takes_the_zoo_model_with_an_empty_cache_and_records_it(smoke_zoo, tmp_path, capsys):
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    code = closed_loop.main(["--profile", "smoke", "--worlds", "robot", "--methods", "il", "--executor", "serial",
+                             "--quiet", "--out", str(out), "--cache", str(cache), "--zoo", str(smoke_zoo)])
+    assert code == 0
+    record = json.loads((out / "results.json").read_text())["config"]["models"]["robot/seed0/il"]
+    entry = Zoo(smoke_zoo).entry(record["key"])
+    assert record["source"] == "zoo" and record["sha256"] == entry.sha256
+    assert Path(record["path"]) == smoke_zoo / entry.file
+    assert "model robot/seed0/il: zoo" in capsys.readouterr().out
+    assert not (cache / "models").exists()  # nothing trained, no data set built
+    assert not any(cache.glob("dataset-*"))
+
+
+def test_the_cache_comes_before_the_zoo_and_retrain_ignores_the_zoo(smoke_zoo, tmp_path):
+    zoo_model = stored_model(SETUP, tmp_path, smoke_zoo)
+    assert zoo_model.source is ModelSource.ZOO
+    assert stored_model(SETUP, tmp_path, None) is None  # --retrain: the zoo is not looked in
+    trained = trained_model(SETUP, tmp_path, zoo=None)
+    assert trained.source is ModelSource.TRAINED and trained.path == model_path(tmp_path, "il", zoo_model.key)
+    # Training is deterministic: the cache's weights are bit for bit the zoo's (the files differ in
+    # the wall times their logs hold).
+    assert checkpoint_provenance(trained.path)[2] == Zoo(smoke_zoo).entry(trained.key).weights_sha256
+    again = trained_model(SETUP, tmp_path, zoo=smoke_zoo)
+    assert again.source is ModelSource.CACHE and again.path == trained.path
+
+
+def test_a_tampered_zoo_file_is_refused_and_never_loaded(smoke_zoo, tmp_path, monkeypatch, capsys):
+    zoo = tmp_path / "zoo"
+    (zoo / "robot").mkdir(parents=True)
+    (zoo / "manifest.json").write_text((smoke_zoo / "manifest.json").read_text())
+    [entry] = Zoo(zoo).entries().values()
+    (zoo / "robot" / "smoke").mkdir()
+    data = bytearray((smoke_zoo / entry.file).read_bytes())
+    data[len(data) // 2] ^= 0x01  # one bit of one weight
+    (zoo / entry.file).write_bytes(bytes(data))
+    loaded = []
+    monkeypatch.setattr("studies.models.load_checkpoint", lambda *a, **k: loaded.append(a))
+    with pytest.raises(ZooIntegrityError, match="refusing to load it"):
+        stored_model(SETUP, tmp_path / "cache", zoo)
+    assert loaded == []
+    code = closed_loop.main(["--profile", "smoke", "--worlds", "robot", "--methods", "il", "--executor", "serial",
+                             "--quiet", "--out", str(tmp_path / "out"), "--cache", str(tmp_path / "cache"),
+                             "--zoo", str(zoo)])
+    error = capsys.readouterr().err
+    assert code == 2 and error.count("\n") == 1 and "SHA-256" in error and entry.file.split("/")[-1] in error
+    assert [s.state for s in slot_status(Zoo(zoo), [SLOT])] == [SlotState.DAMAGED]
+    (zoo / entry.file).unlink()
+    with pytest.raises(ZooIntegrityError, match="is missing"):
+        stored_model(SETUP, tmp_path / "cache", zoo)
+
+
+def test_a_revision_bump_marks_the_methods_zoo_models_stale(smoke_zoo, monkeypatch):
+    before = slot_key(SLOT)
+    monkeypatch.setitem(METHODS, "il", dataclasses.replace(METHODS["il"], training_revision=METHODS["il"].training_revision + 1))
+    [status] = slot_status(Zoo(smoke_zoo), [SLOT])
+    assert status.state is SlotState.STALE and status.key != before and status.entry.key == before
+    assert stored_model(SETUP, smoke_zoo / "no-cache", smoke_zoo) is None  # the old key is not what the code trains
+    # Another method's entry is untouched by IL's bump.
+    assert slot_status(Zoo(smoke_zoo), [ZooSlot("robot", "sl", "smoke", 0)])[0].state is SlotState.MISSING
+
+
+def test_status_lists_the_default_studies_models(smoke_zoo, capsys):
+    assert len(study_slots()) == 2 * 4 * 3  # two worlds, four learned methods, seeds 0-2
+    assert len(study_slots(norms=("unsquared", "squared"))) == 2 * 4 * 3 + 2 * 2 * 3  # + squared SL and DCIL
+    assert zoo_main(["status", "--profile", "smoke", "--seeds", "0", "--worlds", "robot", "--zoo", str(smoke_zoo)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    states = {line.split()[0]: line.split()[1] for line in lines[1:5]}
+    assert states == {"robot/il/smoke/seed0": "present", "robot/sl/smoke/seed0": "missing",
+                      "robot/dkm/smoke/seed0": "missing", "robot/dcil/smoke/seed0": "missing"}
+    assert lines[5].startswith("1 present, 3 missing, 0 stale, 0 damaged of 4")
+    assert lines[6].startswith("left: 3 model(s)")
+
+
+def test_the_budget_stops_the_build_between_models(tmp_path):
+    with Executor("serial", progress=False) as executor:
+        [outcome] = build([ZooSlot("robot", "sl", "smoke", 0)], tmp_path / "cache", tmp_path / "zoo", executor,
+                          budget_min=1e-9)
+    assert not outcome.published and outcome.stages_done == 0 and Zoo(tmp_path / "zoo").entries() == {}
+
+
+def test_bad_flags_exit_2_with_one_line(capsys):
+    assert zoo_main(["build", "--budget-min", "0"]) == 2
+    assert zoo_main(["status", "--methods", "expert"]) == 2
+    assert zoo_main(["nonsense"]) == 2
+    assert all(line.startswith("error: ") for line in capsys.readouterr().err.splitlines())
+
+
+CONCURRENT = """
+import sys, time
+from sims.datasets import build_dataset
+from studies.models import trained_model
+from studies.profiles import training_setup
+setup = training_setup("robot", "dkm", "smoke", 0)
+start = float(sys.argv[2])
+while time.time() < start:
+    time.sleep(0.01)
+hit = build_dataset(setup.dataset, sys.argv[1]).cache_hit
+model = trained_model(setup, sys.argv[1], zoo=None)
+print(hit, model.source.value, model.sha256)
+"""
+
+
+def test_two_processes_on_one_cache_build_the_data_and_train_the_model_once(tmp_path):
+    start = str(time.time() + 4)  # both processes have imported everything before either starts
+    processes = [subprocess.Popen([sys.executable, "-c", CONCURRENT, str(tmp_path), start], cwd=ROOT,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    outputs = [process.communicate(timeout=300) for process in processes]
+    assert all(process.returncode == 0 for process in processes), [err for _, err in outputs]
+    rows = sorted(out.split() for out, _ in outputs)
+    # The second waited for the first's lock, then loaded what the first had stored.
+    assert [row[0] for row in rows] == ["False", "True"]
+    assert sorted(row[1] for row in rows) == ["cache", "trained"]
+    assert rows[0][2] == rows[1][2]
+    assert len(list(tmp_path.glob("dataset-*.npz"))) == 1 and len(list((tmp_path / "models").glob("*.pt"))) == 1
+    assert not list(tmp_path.rglob("*.tmp"))

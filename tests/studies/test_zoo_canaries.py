@@ -1,0 +1,52 @@
+"""The zoo's canaries: every learned method of every default world, trained again at smoke size,
+has the key and the weights that ``models/canaries.json`` recorded.
+
+A failure here means the code now trains other weights under a key the zoo already holds models
+of: bump the method's ``training_revision`` (dcil_opt/methods.py), which marks those models stale,
+then record the canaries again (``python -m studies.zoo canaries --write``).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from dcil_opt.methods import TRAINED_METHODS
+from studies.zoo import DEFAULT_ZOO
+from studies.zoo.canaries import platform_record, read_canaries, train_canary
+from studies.zoo.slots import DEFAULT_STUDY_WORLDS
+
+PLATFORM, CANARIES = read_canaries(DEFAULT_ZOO)
+
+
+def test_every_default_world_and_learned_method_has_a_canary():
+    assert sorted(CANARIES) == sorted(f"{w}/{m}" for w in DEFAULT_STUDY_WORLDS for m in TRAINED_METHODS)
+
+
+@pytest.fixture(scope="module")
+def canary_cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("canaries")  # one data set per world, shared by its methods
+
+
+@pytest.mark.parametrize("name", sorted(CANARIES))
+def test_the_canary_trains_the_recorded_weights(name, canary_cache):
+    world, method = name.split("/")
+    trained = train_canary(world, method, canary_cache)
+    problem = CANARIES[name].differences(trained, same_platform=PLATFORM == platform_record())
+    assert problem is None, problem
+
+
+def test_a_training_change_without_a_revision_bump_is_caught(canary_cache, monkeypatch):
+    """How the canary fails: one more epoch's worth of learning rate, the key left alone."""
+    import dcil_opt.training as training
+
+    original = training.train
+
+    def changed(world, config, *args, **kwargs):
+        return original(world, __import__("dataclasses").replace(config, learning_rate=config.learning_rate * 1.5),
+                        *args, **kwargs)
+
+    monkeypatch.setattr("studies.models.train", changed)
+    trained = train_canary("robot", "il", canary_cache / "changed")
+    problem = CANARIES["robot/il"].differences(trained, same_platform=True)
+    assert problem is not None and "robot/il" in problem and "training_revision" in problem
+    assert CANARIES["robot/il"].differences(trained, same_platform=False) is not None  # beyond the tolerance too
