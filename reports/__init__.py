@@ -3,12 +3,16 @@
 Plots plain numbers; imports no solver or simulator.
 """
 
-from .document import Report
-from .figures import Bar, Path2D, Series, TrajectoryPanel, bar_chart, line_plot, trajectory_panels
-from .style import METHOD_COLOURS, method_colour, method_label, method_sort_key, report_style
+from .document import FigureItem, Report
+from .figures import (Bar, BarChart, FamilyLines, FigureSpec, LinePlot, Path2D, RateGrid, RatePanel, Series,
+                      TrajectoryFigure, TrajectoryPanel)
+from .records import report_from_record, report_record
+from .style import METHOD_COLOURS, MethodStyle, method_colour, method_label, method_sort_key, method_style, report_style
 from .tables import Interval, MeanStd, Table, latex_escape
 
 __all__ = [
-    "Report", "Bar", "Path2D", "Series", "TrajectoryPanel", "bar_chart", "line_plot", "trajectory_panels",
-    "METHOD_COLOURS", "method_colour", "method_label", "method_sort_key", "report_style", "Interval", "MeanStd", "Table", "latex_escape",
+    "FigureItem", "Report", "Bar", "BarChart", "FamilyLines", "FigureSpec", "LinePlot", "Path2D", "RateGrid",
+    "RatePanel", "Series", "TrajectoryFigure", "TrajectoryPanel", "report_from_record", "report_record",
+    "METHOD_COLOURS", "MethodStyle", "method_colour", "method_label", "method_sort_key", "method_style",
+    "report_style", "Interval", "MeanStd", "Table", "latex_escape",
 ]

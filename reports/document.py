@@ -20,6 +20,7 @@ from matplotlib.transforms import Bbox
 
 from dcil_opt.atomic import atomic_path, write_atomic
 
+from .figures import FigureSpec
 from .style import report_style
 from .tables import Table
 
@@ -28,10 +29,13 @@ FIGURE_PAD_IN = 0.1  # white space around a loose figure file (Matplotlib's own 
 PAGE_PAD_IN = 0.3  # and around a report page
 
 
-@dataclass
-class _FigureItem:
+@dataclass(frozen=True)
+class FigureItem:
+    """A figure of the report: its file stem, its spec (drawn when the report is written) and its
+    caption."""
+
     name: str
-    figure: Figure
+    spec: FigureSpec
     caption: str
 
 
@@ -41,15 +45,22 @@ class Report:
 
     title: str
     facts: Mapping[str, str]  # e.g. study, profile, seeds, date, versions, git commit
-    items: list[Table | _FigureItem] = field(default_factory=list)
+    items: list[Table | FigureItem] = field(default_factory=list)
 
     def add_table(self, table: Table) -> None:
         self.items.append(table)
 
-    def add_figure(self, name: str, figure: Figure, caption: str) -> None:
+    def add_figure(self, name: str, spec: FigureSpec, caption: str) -> None:
+        """Add a figure, drawn from ``spec`` (:mod:`reports.figures`) when the report is written."""
         if not caption.strip():
             raise ValueError(f"figure {name!r}: every figure needs a caption")
-        self.items.append(_FigureItem(name, figure, caption))
+        if not callable(getattr(spec, "draw", None)):
+            raise TypeError(f"figure {name!r}: expected a figure spec of reports.figures, got {type(spec).__name__}")
+        self.items.append(FigureItem(name, spec, caption))
+
+    @property
+    def figures(self) -> list[FigureItem]:
+        return [item for item in self.items if isinstance(item, FigureItem)]
 
     @property
     def page_count(self) -> int:
@@ -64,6 +75,7 @@ class Report:
         out = Path(out)
         written: list[Path] = []
         with report_style():
+            drawn = {item.name: item.spec.draw() for item in self.figures}
             content_boxes: list[Bbox | None] = []
             for item in self.items:
                 if isinstance(item, Table):
@@ -71,11 +83,12 @@ class Report:
                     written.append(write_atomic(out / "tables" / f"{item.name}.csv", item.to_csv()))
                     content_boxes.append(None)  # a table's page is drawn afresh
                 else:
+                    figure = drawn[item.name]
                     # Figure.tight_layout() leaves a placeholder layout engine behind, and with any
                     # engine set, each save draws the whole figure once more before drawing it.
-                    item.figure.set_layout_engine(None)
-                    content_boxes.append(item.figure.get_tightbbox())
-                    written.append(_atomic_figure(out / "figures" / f"{item.name}.pdf", item.figure,
+                    figure.set_layout_engine(None)
+                    content_boxes.append(figure.get_tightbbox())
+                    written.append(_atomic_figure(out / "figures" / f"{item.name}.pdf", figure,
                                                   content_boxes[-1].padded(FIGURE_PAD_IN)))
             target = out / "report.pdf"
             with atomic_path(target) as temporary:
@@ -84,14 +97,13 @@ class Report:
                     pdf.savefig(title_page)
                     plt.close(title_page)
                     for item, box in zip(self.items, content_boxes):
-                        content = item.figure() if isinstance(item, Table) else item.figure
+                        content = item.figure() if isinstance(item, Table) else drawn[item.name]
                         page, page_box = _page(content, box or content.get_tightbbox(), item.caption, item.name)
                         pdf.savefig(page, bbox_inches=page_box)
                         plt.close(page)
             written.append(target)
-        for item in self.items:
-            if isinstance(item, _FigureItem):
-                plt.close(item.figure)
+        for figure in drawn.values():
+            plt.close(figure)
         return written
 
     def _title_page(self) -> Figure:

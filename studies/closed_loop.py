@@ -15,7 +15,7 @@ import sys
 from typing import Sequence
 
 from dcil_opt.methods import REFERENCE_METHOD
-from reports import Report, bar_chart, method_label
+from reports import BarChart, Report, method_label
 
 from .collect import error_lines, failure_table, group, metric_bars, seed_table, worlds_section
 from .episodes import MODEL_OF, EpisodeTask, Scenario
@@ -90,7 +90,7 @@ def run(run: StudyRun) -> list[str]:
     for world in section:
         title, metric, scale = study_world(world).headline
         panels.append((title, metric_bars(section[world], metric, scale)))
-    report.add_figure("closed_loop_scores", bar_chart(panels, "[%]", ylim=(0, 105)),
+    report.add_figure("closed_loop_scores", BarChart(panels, "[%]", ylim=(0, 105)),
                       "Closed-loop scores per method: robot goal reaching rate and driving score (mean over "
                       "episodes and seeds; error bars: 95 % CI, Wilson for the rate, Student t for the score; "
                       "none where fewer than 2 episodes leave it undefined).")

@@ -106,20 +106,21 @@ def metric_bars(section: Mapping[str, Any], metric: str, scale: float = 1.0,
         summary = entry["metrics"].get(metric) or {}
         mean = summary.get("mean")
         if mean is None:
-            bars.append(Bar(method, method_label(method), float("nan")))
+            bars.append(Bar(method, float("nan")))
             continue
         low, high, std = summary.get("ci95_low"), summary.get("ci95_high"), summary.get("std")
         if error == "ci95":
             lengths = (float("nan"),) * 2 if low is None or high is None else (mean - low, high - mean)
         else:
             lengths = (float("nan") if std is None else std,) * 2
-        bars.append(Bar(method, method_label(method), mean * scale, (lengths[0] * scale, lengths[1] * scale)))
+        bars.append(Bar(method, mean * scale, (lengths[0] * scale, lengths[1] * scale)))
     return bars
 
 
-def mean_violation_series(results_by_method: Mapping[str, Sequence[EpisodeResult]]) -> list[Series]:
-    """Per method, the violation over time averaged over its episodes (shorter ones padded with
-    their last value), with the min-max band."""
+def violation_series(results_by_method: Mapping[str, Sequence[EpisodeResult]]) -> list[Series]:
+    """Per method, the median violation over time across its episodes (shorter ones padded with
+    their last value), with the interquartile band: the quartiles say how a typical start fares,
+    where a min-max band would be set by the one worst start."""
     series = []
     for method, results in results_by_method.items():
         traces = [r.trace.violation_m for r in results if len(r.trace.violation_m)]
@@ -127,9 +128,9 @@ def mean_violation_series(results_by_method: Mapping[str, Sequence[EpisodeResult
             continue
         length = max(len(t) for t in traces)
         padded = np.array([np.pad(t, (0, length - len(t)), mode="edge") for t in traces])
-        dt = _dt(results[0])
-        x = np.arange(length) * dt
-        series.append(Series(method, method_label(method), x, padded.mean(axis=0), band=(padded.min(axis=0), padded.max(axis=0))))
+        x = np.arange(length) * _dt(results[0])
+        low, median, high = np.percentile(padded, [25.0, 50.0, 75.0], axis=0)
+        series.append(Series(method, x, median, band=(low, high)))
     return series
 
 

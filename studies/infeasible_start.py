@@ -15,11 +15,11 @@ from typing import Sequence
 
 import numpy as np
 
-from reports import (Path2D, Report, Series, Table, TrajectoryPanel, bar_chart, line_plot, method_label,
-                     trajectory_panels)
+from reports import (BarChart, FamilyLines, Path2D, RateGrid, RatePanel, Report, Table, TrajectoryFigure,
+                     TrajectoryPanel, method_label, method_sort_key)
 
 from .collect import (START_METRICS, error_lines, failure_table, group,
-                      mean_violation_series, metric_bars, metric_table, worlds_section)
+                      metric_bars, metric_table, violation_series, worlds_section)
 from .closed_loop import episode_tasks
 from .episodes import EpisodeResult, Scenario, environment, scenario_label
 from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
@@ -60,23 +60,22 @@ def run(run: StudyRun) -> list[str]:
     for world in section:
         report.add_figure(f"robustness_{world}", _robustness_figure(world, grouped[world], starts),
                           _robustness_caption(world))
-    report.add_figure("recovery_rate", bar_chart(
+    report.add_figure("recovery_rate", BarChart(
         [(world, metric_bars(section[world], "recovered", 100.0)) for world in section], "recovery rate [%]",
         ylim=(0, 105)),
         "Recovery rate per method (mean over starts and seeds; error bars: 95 % Wilson interval, none "
         "where fewer than 2 starts leave it undefined). A start has recovered "
         "when every footprint circle is back inside the corridor (driving) or outside every safety margin "
         "(robot) and stays there for at least 1 s, or until the goal.")
-    report.add_figure("violation_over_time", line_plot(
-        [(world, mean_violation_series(grouped[world])) for world in section], "time [s]",
-        "constraint violation [m]"),
-        "Violation of the feasible set over time, mean over starts (bands: min-max). Driving: how far the "
-        "worst footprint circle reaches over the lane boundaries; robot: depth inside the safety margin.")
-    report.add_figure("success_vs_offset", line_plot(
-        [(world, _success_vs_offset(world, grouped[world])) for world in section],
-        [study_world(world).start_offset_label for world in section],
-        "recovery rate [%]", ylim=(-5, 105)),
-        "Recovery rate against how far outside the feasible set the start is.")
+    report.add_figure("violation_over_time", FamilyLines(
+        [(world, violation_series(grouped[world])) for world in section], "time [s]", "violation [m]"),
+        "Violation of the feasible set over time: the median over starts (and seeds), with the band between "
+        "the first and third quartiles; one row per world, one column per method family. Driving: how far "
+        "the worst footprint circle reaches over the lane boundaries; robot: depth inside the safety margin.")
+    report.add_figure("success_vs_offset", RateGrid(
+        [(world, _success_by_offset(world, grouped[world])) for world in section], "recovered [%]"),
+        "Recovery against how far outside the feasible set the start is: per method and offset bin, the "
+        "starts that recovered of those driven (cell colour: the rate).")
     write_outputs(run, result, report)
     return error_lines(section) + _summary(section)
 
@@ -112,7 +111,7 @@ def _robustness_figure(world: str, by_method, starts: Sequence[Scenario]):
     for method in shown:
         result = next(r for r in by_method[method] if r.row["episode_id"] == scenario_label(scenario))
         panels += _panels(world, env, method, result)
-    return trajectory_panels(panels, rows=max(1, len(panels) // 2))
+    return TrajectoryFigure(panels, rows=max(1, len(panels) // 2))
 
 
 def _panels(world: str, env, method: str, result: EpisodeResult) -> list[TrajectoryPanel]:
@@ -143,17 +142,30 @@ def _window(executed: np.ndarray, plan, state: np.ndarray, margin: float = 6.0):
     return float(low[0]), float(high[0]), float(low[1]), float(high[1])
 
 
-def _success_vs_offset(world: str, by_method) -> list[Series]:
+OFFSET_BINS = 5  # columns of the success-vs-offset grid when the starts have more distinct offsets
+
+
+def _success_by_offset(world: str, by_method) -> RatePanel:
+    """Starts recovered / driven per method and offset bin: equal-width bins over the offsets
+    driven, or one column per offset where there are at most :data:`OFFSET_BINS` of them."""
     suite = study_world(world)
-    offset = lambda row: suite.start_offset(suite.scenario_of_record(row["scenario"]))  # noqa: E731
-    series = []
-    for method, results in by_method.items():
-        values: dict[float, list[float]] = {}
-        for result in results:
-            values.setdefault(round(offset(result.row), 3), []).append(float(result.row["recovered"]))
-        x = np.array(sorted(values))
-        series.append(Series(method, method_label(method), x, np.array([100.0 * np.mean(values[v]) for v in x]), marker="o"))
-    return series
+    offset = lambda row: round(suite.start_offset(suite.scenario_of_record(row["scenario"])), 3)  # noqa: E731
+    methods = sorted(by_method, key=method_sort_key)
+    offsets = sorted({offset(r.row) for results in by_method.values() for r in results})
+    if len(offsets) <= OFFSET_BINS:
+        edges, labels = None, [f"{o:g}" for o in offsets]
+    else:
+        edges = np.linspace(offsets[0], offsets[-1], OFFSET_BINS + 1)
+        labels = [f"{low:.2g}-{high:.2g}" for low, high in zip(edges[:-1], edges[1:])]
+    successes, counts = np.zeros((len(methods), len(labels)), int), np.zeros((len(methods), len(labels)), int)
+    for i, method in enumerate(methods):
+        for result in by_method[method]:
+            value = offset(result.row)
+            j = offsets.index(value) if edges is None else min(int(np.searchsorted(edges, value, side="right")) - 1,
+                                                                 OFFSET_BINS - 1)
+            counts[i, j] += 1
+            successes[i, j] += int(bool(result.row["recovered"]))
+    return RatePanel(methods, labels, successes.tolist(), counts.tolist(), suite.start_offset_label)
 
 
 def _summary(section) -> list[str]:

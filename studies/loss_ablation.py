@@ -18,7 +18,7 @@ from typing import Sequence
 
 import numpy as np
 
-from reports import Report, Series, line_plot, method_label
+from reports import LinePlot, Report, Series
 
 from .closed_loop import closed_loop_scenarios, episode_tasks
 from .collect import error_lines, group, metric_table, worlds_section
@@ -62,7 +62,8 @@ def run(run: StudyRun) -> list[str]:
     for world in section:
         report.add_figure(f"training_curves_{world}", _curve_figure(curves[world]),
                           f"Training curves, {world} world: validation loss and mean inequality violation per "
-                          "epoch, mean over seeds (bands: min-max). Solid: unsquared norm; dashed: squared.")
+                          "epoch, mean over seeds (bands: min-max). Dashed (the learned methods' line): unsquared norm; "
+                          "dotted: squared.")
     write_outputs(run, result, report)
     over_pairs = {world: {method: c["over_pairs"] for method, c in methods.items()}
                   for world, methods in comparisons.items()}
@@ -103,10 +104,9 @@ def _curve_figure(curves):
         for label, seeds in curves.items():
             values = np.array([seed[quantity] for seed in seeds.values()])
             epochs = np.array(next(iter(seeds.values()))["epoch"])
-            series.append(Series(label, method_label(label), epochs, values.mean(axis=0), band=(values.min(axis=0),
-                                                                                  values.max(axis=0))))
+            series.append(Series(label, epochs, values.mean(axis=0), band=(values.min(axis=0), values.max(axis=0))))
         panels.append((title, series))
-    return line_plot(panels, "epoch", ["validation loss [-]", "mean violation [m, rad, m/s]"], logy=True)
+    return LinePlot(panels, "epoch", ["validation loss [-]", "mean violation [m, rad, m/s]"], logy=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -40,7 +40,8 @@ from scipy import stats
 from dcil_opt import WORLDS
 
 SCHEMA_PATH = Path(__file__).with_name("results.schema.json")
-SCHEMA_VERSION = 4  # 3: the student-t-in-range interval; 4: the between-seed summaries (seed_metrics)
+# 3: the student-t-in-range interval; 4: the between-seed summaries (seed_metrics); 5: the report's record
+SCHEMA_VERSION = 5
 PACKAGES = ("casadi", "torch", "cvxpy", "osqp", "numpy", "scipy", "matplotlib", "gymnasium")
 Kind = Literal["auto", "rate", "continuous"]
 Summary = dict[str, float | int | str | None]

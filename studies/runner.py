@@ -26,7 +26,7 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 from dcil_opt.atomic import write_atomic
 from dcil_opt.methods import METHODS, PLANNER_METHODS, TRAINED_METHODS
 from dcil_opt.validation import file_path, one_line
-from reports import Report
+from reports import Report, report_from_record, report_record
 from sims.trackers import tracker_settings
 
 from . import episodes as episode_module
@@ -77,6 +77,7 @@ class StudyOptions:
     worlds: tuple[str, ...] = DEFAULT_WORLDS  # the worlds whose scenarios the study runs
     methods: tuple[str, ...] = PLANNER_METHODS  # the methods it runs (--methods), in the catalogue's order
     zoo: Path | None = DEFAULT_ZOO  # the model zoo looked in after the cache; None with --retrain
+    replot: bool = False  # draw the report of out/ again from its results.json, and nothing else
 
     @property
     def trained_methods(self) -> tuple[str, ...]:
@@ -132,6 +133,9 @@ def build_parser(study: str, description: str, default_seeds: Mapping[str, int],
                         help="ignore the zoo: train every model the cache lacks (for the cold figure, with an "
                              "empty --cache)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument("--replot", action="store_true",
+                        help="draw the report in --out again from its results.json (figures, tables, PDF) with this "
+                             "version's figure code; trains and runs nothing")
     parser.add_argument("--animate", type=int, default=0, metavar="N",
                         help="also write the first N episodes as top-down GIF animations to OUT/animations/")
     parser.add_argument("--dry-run", action="store_true",
@@ -168,7 +172,7 @@ def parse_options(study: str, description: str, argv: Sequence[str] | None, defa
     methods = tuple(method for method in PLANNER_METHODS if method in getattr(args, "methods", PLANNER_METHODS))
     return StudyOptions(study, args.profile, out, tuple(range(seeds)), args.executor, args.scheduler, args.workers,
                         args.device, args.cache, not args.quiet, args.animate, args.dry_run, worlds, methods,
-                        None if args.retrain else args.zoo)
+                        None if args.retrain else args.zoo, args.replot)
 
 
 @dataclass
@@ -328,10 +332,14 @@ def _planner_errors(worlds: Mapping[str, Any]) -> str:
 
 
 def write_outputs(run: StudyRun, result: dict[str, Any], report: Report) -> list[Path]:
+    """Write the report and results.json (with the report's record, for ``--replot``) and
+    config.json; the finished episodes of an interrupted run are removed."""
     out = run.options.out
     with run.phase("report"):
         files = report.write(out)
     result["timing"] = plain(run.timing)
+    result["report"] = report_record(report)
+    validate(result)
     files.append(_write_json(out / "results.json", result))
     shutil.rmtree(run.work_folder, ignore_errors=True)  # complete: nothing left to resume
     files.append(_write_json(out / "config.json", {"study": run.options.study, "profile": run.options.profile,
@@ -339,6 +347,30 @@ def write_outputs(run: StudyRun, result: dict[str, Any], report: Report) -> list
                                                                      in dataclasses.asdict(run.options).items()}),
                                                    "config": result["config"]}))
     return files
+
+
+def replot(options: StudyOptions) -> list[Path]:
+    """Draw the report of ``options.out`` again from its results.json (figures, tables and the
+    PDF), with this version's figure code: no model is loaded and no episode run. A folder with
+    no results.json of this study, or one written before results.json kept its report, raises
+    :class:`UsageError`."""
+    path = options.out / "results.json"
+    try:
+        result = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as error:
+        raise UsageError(f"--replot: cannot read {str(path)!r} ({error})") from error
+    if result.get("study") != options.study:
+        raise UsageError(f"--replot: {str(path)!r} holds the results of {result.get('study')!r}, not {options.study!r}")
+    if "report" not in result:
+        raise UsageError(f"--replot: {str(path)!r} predates the report record (schema "
+                         f"{result.get('schema_version')}); run the study again")
+    try:
+        report = report_from_record(result["report"])
+    except (ValueError, TypeError, KeyError) as error:
+        raise UsageError(f"--replot: the report record of {str(path)!r} does not decode ({error})") from error
+    report.facts = {**report.facts, "drawn again": f"{datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')}"
+                                                   f", commit {git_commit()}"}
+    return report.write(options.out)
 
 
 def _write_json(path: Path, data: Any) -> Path:
@@ -356,8 +388,17 @@ def main(study: str, description: str, default_seeds: Mapping[str, int],
     except UsageError as error:
         print(f"error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE
-    run = StudyRun(options)
     started = time.perf_counter()
+    if options.replot:
+        try:
+            files = replot(options)
+        except UsageError as error:
+            print(f"error: {one_line(str(error))}", file=sys.stderr)
+            return EXIT_USAGE
+        print(f"{study}: report drawn again from {options.out / 'results.json'} in "
+              f"{time.perf_counter() - started:.0f} s ({len(files)} files)")
+        return 0
+    run = StudyRun(options)
     try:
         with run.executor:
             summary = run_study(run)

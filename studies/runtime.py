@@ -23,7 +23,7 @@ import torch
 
 from dcil_opt import Plan, ProblemInstance
 from dcil_opt.methods import TRAINED_METHODS
-from reports import Bar, Report, Table, bar_chart, method_label
+from reports import Bar, BarChart, Report, Table, method_label
 from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, run_episode
 from solvers import make_planner
 
@@ -134,8 +134,8 @@ def _run(run: StudyRun) -> list[str]:
     report = Report("Runtime of the backends", title_facts(result))
     report.add_table(_latency_table(section))
     report.add_table(_ratio_table(ratios))
-    report.add_figure("latency", bar_chart(
-        [(world, [Bar(m, method_label(m), e["timing"]["p50_ms"], e["timing"]["p95_ms"] - e["timing"]["p50_ms"])
+    report.add_figure("latency", BarChart(
+        [(world, [Bar(m, e["timing"]["p50_ms"], (0.0, e["timing"]["p95_ms"] - e["timing"]["p50_ms"]))
                   for m, e in section[world]["methods"].items()]) for world in section], "wall time per step [ms]"),
         "Wall time of one plan() call per backend: bar p50, whisker up to p95 (one core, first steps of unseen "
         "episodes). Learned methods include the network on the image; the hybrids include DCIL.")

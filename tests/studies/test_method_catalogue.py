@@ -38,7 +38,8 @@ def test_reports_take_colour_label_and_order_from_the_catalogue():
     assert [method_colour(m) for m in METHODS] == [spec.colour for spec in METHODS.values()]
     assert len({spec.colour for spec in METHODS.values()}) == len(METHODS)
     assert method_label("dkm-corr") == "DKM≤" and method_label("dcil/squared") == "DCIL/squared"
-    assert method_label("my-planner") == "my-planner"
+    with pytest.raises(ValueError, match="unknown method 'my-planner'"):  # a method is added by its row
+        method_label("my-planner")
     assert sorted(reversed(list(METHODS)), key=method_sort_key) == list(METHODS)
 
 
