@@ -103,7 +103,7 @@ def load_checkpoint(path: str | Path, world: World | None = None) -> tuple[Polic
     stored_format = payload.get("format") if isinstance(payload, dict) else None
     if type(stored_format) is not int or stored_format != CHECKPOINT_FORMAT:
         raise ValueError(f"{str(path)!r} is not a dcil-opt checkpoint (format {CHECKPOINT_FORMAT}); "
-                         "retrain it with python -m studies.train")
+                         "retrain it with python -m studies.tools.train")
     try:
         if payload.get("digest") != content_digest(payload):
             raise ValueError("its content does not match its digest (changed after it was written)")

@@ -2,8 +2,8 @@
 
 Building a structure (the NLP's CasADi graph and IPOPT's ``nlpsol``) grows linearly with the
 horizon, the obstacle count and the boundary segments, and IPOPT's solve with them; the limits are
-where one build and solve stays within seconds on a 2-core machine. ``python -m studies.size_limits``
-prints the build and solve times they were chosen from (the README's "Reliability" section lists
+where one build and solve stays within seconds on a 2-core machine. ``python -m studies.tools.size_limits``
+prints the build and solve times they were chosen from (``docs/guide.md``, "Reliability", lists
 the figures). A breach is an :class:`~dcil_opt.validation.InstanceError` naming the field, raised
 while the instance is parsed, before anything is built.
 """

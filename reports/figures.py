@@ -202,7 +202,8 @@ class RateGrid:
             axis.tick_params(length=0)
         figure.tight_layout()
         if mesh is not None:
-            figure.colorbar(mesh, ax=list(axes[0]), label=self.colorbar_label, fraction=0.04, pad=0.02)
+            bar = figure.colorbar(mesh, ax=list(axes[0]), label=self.colorbar_label, fraction=0.04, pad=0.02)
+            bar.solids.set_rasterized(False)  # Matplotlib rasterises a long colour ramp; figures stay vector
         return figure
 
 

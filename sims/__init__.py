@@ -1,8 +1,8 @@
 """Worlds, closed-loop simulator, experts, rasters, metrics, data sets and gymnasium wrappers.
 
 ``sims`` depends on ``dcil_opt`` only; the simulator drives any object with the ``Planner``
-interface. Importing it registers the gymnasium ids ``dcil/RobotNavigation-v0`` and
-``dcil/Driving-v0``.
+interface. Importing it registers one gymnasium id per world of ``sims.worlds.SIM_WORLDS``:
+``dcil/RobotNavigation-v0``, ``dcil/Driving-v0`` and ``dcil/Parking-v0``.
 """
 
 from .driving import DrivingEnvironment, DrivingEnvironmentConfig, DrivingEpisode

@@ -1,7 +1,7 @@
 """``python -m solvers METHOD --instance FILE.json [--model M] [--out PLAN.json]``.
 
-Every method plans from the same instance file (formats: README "Solving one instance", and
-``docs/design.md`` "Instance and plan formats"); a learned method renders its observation from the
+Every method plans from the same instance file (formats: ``docs/guide.md`` "Instances and plans",
+and ``docs/design.md`` "Instance and plan formats"; ``examples/`` holds one per world); a learned method renders its observation from the
 instance when the file carries none. User errors (unknown method, malformed or invalid instance, an
 observation that does not match the model, an instance beyond the size limits of docs/design.md §9)
 print one line naming the field and exit 2; a solve that fails is a plan with its status (exit 0).
@@ -47,13 +47,13 @@ class _ArgumentParser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     parser = _ArgumentParser(
         prog="python -m solvers",
-        description="Solve one planning step and print the plan as JSON (formats: README, 'Solving one "
-                    "instance'; docs/design.md, 'Instance and plan formats').",
+        description="Solve one planning step and print the plan as JSON (formats: docs/guide.md, 'Instances "
+                    "and plans'; docs/design.md, 'Instance and plan formats').",
     )
     parser.add_argument("method", help=f"backend: {', '.join(available_planners())}")
-    parser.add_argument("--instance", required=True, type=file_path, help="instance JSON file (README, 'Solving one instance')")
+    parser.add_argument("--instance", required=True, type=file_path, help="instance JSON file (docs/guide.md, 'Instances and plans'; examples/ has one per world)")
     parser.add_argument("--out", type=file_path, help="write the plan JSON here instead of stdout")
-    parser.add_argument("--model", type=file_path, help=f"checkpoint of python -m studies.train: required by "
+    parser.add_argument("--model", type=file_path, help=f"checkpoint of python -m studies.tools.train: required by "
                         f"{', '.join(MODEL_METHODS)}; optional for {', '.join(OPTIONAL_MODEL_METHODS)} (the safety "
                         "layer on that model's plan)")
     parser.add_argument(
@@ -100,7 +100,8 @@ def run(argv: Sequence[str]) -> int:
     if args.method not in available_planners():
         raise UsageError(f"method: unknown method {args.method!r}; available: {', '.join(available_planners())}")
     if args.method in MODEL_METHODS and args.model is None:
-        raise UsageError(f"--model: method {args.method!r} needs a checkpoint (python -m studies.train ... --out DIR)")
+        raise UsageError(f"--model: method {args.method!r} needs a checkpoint "
+                         "(python -m studies.tools.train ... --out DIR)")
     if not (math.isfinite(args.time_limit) and args.time_limit > 0):
         raise UsageError(f"--time-limit: must be a finite number of seconds > 0, got {args.time_limit!r}")
     instance = load_instance(args.instance)

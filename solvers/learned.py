@@ -177,7 +177,8 @@ def _learned_factory(method: str):
     def factory(model: str | Path | None = None, policy: Policy | None = None) -> LearnedPlanner:
         if policy is None:
             if model is None:
-                raise ValueError(f"method {method!r} needs --model PATH (a checkpoint of python -m studies.train)")
+                raise ValueError(f"method {method!r} needs --model PATH "
+                                 "(a checkpoint of python -m studies.tools.train)")
             policy, _, _ = load_checkpoint(model)
         return LearnedPlanner(policy, method)
 

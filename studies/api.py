@@ -1,7 +1,7 @@
 """The Python API: solve one instance, train one model, simulate one scenario, run a study.
 
 Each function is what the matching command line does (``python -m solvers``, ``python -m
-studies.train``, one closed-loop episode, ``python -m studies.NAME``), for notebooks and scripts::
+studies.tools.train``, one closed-loop episode, ``python -m studies.NAME``), for notebooks and scripts::
 
     from studies.api import solve, train_model, scenario, simulate, run_study
 
@@ -25,11 +25,11 @@ from sims.render import write_animation
 from sims.simulator import SimulatorConfig, run_episode
 from solvers import MODEL_METHODS, make_planner
 
-from .episodes import MODEL_OF, EpisodeTask, Scenario, controller, environment, measure
-from .models import DEFAULT_CACHE
-from .profiles import PROFILES, training_setup
-from .runner import EXIT_USAGE
-from .train import trained_stages
+from .framework.episodes import MODEL_OF, EpisodeTask, Scenario, controller, environment, measure
+from .framework.models import DEFAULT_CACHE
+from .framework.profiles import PROFILES, training_setup
+from .framework.runner import EXIT_USAGE
+from .tools.train import trained_stages
 from .worlds import study_world
 
 STUDIES = ("infeasible_start", "loss_ablation", "closed_loop", "runtime")

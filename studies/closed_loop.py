@@ -17,10 +17,10 @@ from typing import Sequence
 from dcil_opt.methods import REFERENCE_METHOD
 from reports import BarChart, Report, method_label
 
-from .collect import error_lines, failure_table, group, metric_bars, seed_table, worlds_section
-from .episodes import MODEL_OF, EpisodeTask, Scenario
-from .pairing import arm_comparison, difference_lines, difference_table, keyed_rows
-from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
+from .framework.collect import error_lines, failure_table, group, metric_bars, seed_table, worlds_section
+from .framework.episodes import MODEL_OF, EpisodeTask, Scenario
+from .framework.pairing import arm_comparison, difference_lines, difference_table, keyed_rows
+from .framework.runner import StudyRun, document, main as run_main, title_facts, write_outputs
 from .worlds import STUDY_WORLDS, study_world
 
 STUDY = "closed_loop"
@@ -105,7 +105,7 @@ def against_reference(section) -> dict:
     """Per world that ran the reference method (DCIL) and another method with trained models:
     reference - method for each such method and key metric, paired by (seed, episode): over the
     pairs, each seed's difference of the means, over the seeds, and as relative changes
-    (:func:`~studies.pairing.arm_comparison`)."""
+    (:func:`~studies.framework.pairing.arm_comparison`)."""
     comparisons: dict = {}
     for world, entry in section.items():
         methods = entry["methods"]

@@ -18,11 +18,11 @@ import numpy as np
 from reports import (BarChart, FamilyLines, Path2D, RateGrid, RatePanel, Report, Table, TrajectoryFigure,
                      TrajectoryPanel, method_label, method_sort_key)
 
-from .collect import (START_METRICS, error_lines, failure_table, group,
-                      metric_bars, metric_table, violation_series, worlds_section)
 from .closed_loop import episode_tasks
-from .episodes import EpisodeResult, Scenario, environment, scenario_label
-from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
+from .framework.collect import (START_METRICS, error_lines, failure_table, group, metric_bars, metric_table,
+                                violation_series, worlds_section)
+from .framework.episodes import EpisodeResult, Scenario, environment, scenario_label
+from .framework.runner import StudyRun, document, main as run_main, title_facts, write_outputs
 from .worlds import STUDY_WORLDS, study_world
 
 STUDY = "infeasible_start"

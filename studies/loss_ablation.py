@@ -21,9 +21,9 @@ import numpy as np
 from reports import LinePlot, Report, Series
 
 from .closed_loop import closed_loop_scenarios, episode_tasks
-from .collect import error_lines, group, metric_table, worlds_section
-from .pairing import arm_comparison, difference_lines, difference_table, keyed_rows, metric_scale
-from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
+from .framework.collect import error_lines, group, metric_table, worlds_section
+from .framework.pairing import arm_comparison, difference_lines, difference_table, keyed_rows, metric_scale
+from .framework.runner import StudyRun, document, main as run_main, title_facts, write_outputs
 from .worlds import study_world
 
 STUDY = "loss_ablation"
@@ -74,7 +74,7 @@ def run(run: StudyRun) -> list[str]:
 
 
 def paired_comparisons(section) -> dict:
-    """squared against unsquared per world and method (:func:`~studies.pairing.arm_comparison`):
+    """squared against unsquared per world and method (:func:`~studies.framework.pairing.arm_comparison`):
     every key metric's difference and relative change, paired by (seed, episode) and over the seeds."""
     comparisons: dict = {}
     for world, entry in section.items():

@@ -28,11 +28,11 @@ from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, ru
 from solvers import make_planner
 
 from .closed_loop import closed_loop_scenarios, episode_tasks
-from .episodes import ALL_METHODS, MODEL_OF, STUDY_IPOPT, environment, run_episode_task, study_planner
-from .executors import Executor
-from .models import load_policy
-from .results import summarise
-from .runner import StudyRun, document, main as run_main, title_facts, write_outputs
+from .framework.episodes import ALL_METHODS, MODEL_OF, STUDY_IPOPT, environment, run_episode_task, study_planner
+from .framework.executors import Executor
+from .framework.models import load_policy
+from .framework.results import summarise
+from .framework.runner import StudyRun, document, main as run_main, title_facts, write_outputs
 from .worlds import study_world
 
 STUDY = "runtime"

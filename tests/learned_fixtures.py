@@ -9,8 +9,8 @@ import tempfile
 from dcil_opt import WORLDS
 from dcil_opt.training import TrainingConfig, train
 from sims.datasets import build_dataset
-from studies.profiles import observation_spec, training_setup
-from studies.models import rendered_data
+from studies.framework.models import rendered_data
+from studies.framework.profiles import observation_spec, training_setup
 
 CACHE = Path(tempfile.mkdtemp(prefix="dcil-test-cache-"))
 

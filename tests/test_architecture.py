@@ -1,6 +1,7 @@
 """The import graph of the packages (docs/design.md §2): layers import downward only, and no two
 modules import each other, directly or around a loop; imports inside functions and under
-``TYPE_CHECKING`` count."""
+``TYPE_CHECKING`` count. Inside ``studies`` the same holds for its roles: the framework, worlds and
+zoo below the studies, tools and benchmarks, the Python API above them."""
 
 from __future__ import annotations
 
@@ -104,10 +105,40 @@ def test_layers_import_downward_only():
     assert wrong == []
 
 
+# Inside studies, layers by role: the framework, the worlds' suites and the model zoo are the base;
+# the four studies, the tools and the benchmarks stand on it; the Python API is on top of them all.
+STUDIES_LAYERS = (
+    ("studies.framework", "studies.worlds", "studies.zoo"),
+    ("studies.infeasible_start", "studies.loss_ablation", "studies.closed_loop", "studies.runtime", "studies.tools",
+     "studies.benchmarks"),
+    ("studies.api",),
+)
+
+
+def _studies_layer(module: str) -> int | None:
+    for layer, prefixes in enumerate(STUDIES_LAYERS):
+        if any(module == prefix or module.startswith(prefix + ".") for prefix in prefixes):
+            return layer
+    return None
+
+
+def test_every_studies_module_has_a_layer():
+    assert sorted(name for name in _modules() if name.split(".")[0] == "studies" and name != "studies"
+                  and _studies_layer(name) is None) == []
+
+
+def test_studies_layers_import_downward_only():
+    graph = import_graph()
+    wrong = sorted(f"{module} imports {target}" for module, targets in graph.items() if module.split(".")[0] == "studies"
+                   for target in targets if target.split(".")[0] == "studies"
+                   and (_studies_layer(target) or 0) > (_studies_layer(module) or 0))
+    assert wrong == []
+
+
 # The parking world was added as the plug-in proof: outside its own modules only the registries
 # (and the size benchmark, which sweeps every world's sizes) may name it.
 PARKING_MODULES = {"dcil_opt.worlds.parking", "sims.parking", "sims.parking_suite", "studies.worlds.parking"}
-REGISTRIES = {"dcil_opt.worlds", "dcil_opt.limits", "sims.worlds", "studies.worlds", "studies.size_limits"}
+REGISTRIES = {"dcil_opt.worlds", "dcil_opt.limits", "sims.worlds", "studies.worlds", "studies.tools.size_limits"}
 
 
 def _names_in_code(path: Path) -> set[str]:

@@ -1,5 +1,5 @@
 """The bird's-eye-view painter before the fast renderer (matplotlib point-in-path tests over every
-pixel, ~13 ms a frame at 96 px): the slow reference of the tests and of ``studies.sims_benchmark``,
+pixel, ~13 ms a frame at 96 px): the slow reference of the tests and of ``studies.benchmarks.simulator``,
 used by nothing else."""
 
 from __future__ import annotations

@@ -21,7 +21,7 @@ from sims.raster import RasterSpec
 from sims.world_suite import SimWorld
 from sims.worlds import sim_world
 
-from ..scenario import Scenario
+from ..framework.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -32,7 +32,7 @@ class ProfileSizes:
     sample_every: int  # simulator steps between samples
     image_px: int  # side of the raster
     epochs: int
-    # DAgger (studies.profiles.DaggerStage): this many on-policy episodes per round; 0: none.
+    # DAgger (studies.framework.profiles.DaggerStage): this many on-policy episodes per round; 0: none.
     dagger_episodes: int = 0
     dagger_rounds: int = 1
 
@@ -82,7 +82,7 @@ class StudyWorld(ABC):
     # robot's Time: its duration).
     expert_relative: ClassVar[dict[str, str]] = {}
     # The values a continuous metric can take, (lowest, highest) in its units: its Student-t
-    # interval is intersected with them (studies.results.summarise), e.g. a score of at most 100.
+    # interval is intersected with them (studies.framework.results.summarise), e.g. a score of at most 100.
     value_ranges: ClassVar[dict[str, tuple[float, float]]] = {}
     # Whether a study runs this world when --worlds does not name the worlds.
     default_study: ClassVar[bool] = True

@@ -17,7 +17,7 @@ from sims.environment import Environment
 from sims.raster import RasterSpec
 from sims.town import offset_polyline
 
-from ..scenario import Scenario
+from ..framework.scenario import Scenario
 from .base import ProfileSizes, StudyWorld
 
 
@@ -101,7 +101,7 @@ class DrivingStudy(StudyWorld):
         return DrivingEnvironment(episode)
 
     def closed_loop_scenarios(self, profile: str) -> list[Scenario]:
-        # The test routes of studies.diagnose (where the profile's sizes were measured), each with the
+        # The test routes of studies.tools.diagnose (where the profile's sizes were measured), each with the
         # world's own time limit: the route at half the speed limit plus 60 s.
         if profile == "smoke":
             return [self.scenario(0, time_limit_s=1.5, route_length_m=30.0)]

@@ -21,10 +21,10 @@ from typing import Sequence
 from dcil_opt.methods import TRAINED_METHODS
 from dcil_opt.validation import file_path, one_line
 
-from ..executors import EXECUTORS, Executor
-from ..models import DEFAULT_CACHE
-from ..profiles import PROFILES
-from ..runner import EXIT_USAGE, OneLineParser, UsageError
+from ..framework.executors import EXECUTORS, Executor
+from ..framework.models import DEFAULT_CACHE
+from ..framework.profiles import PROFILES
+from ..framework.runner import EXIT_USAGE, OneLineParser, UsageError
 from ..worlds import STUDY_WORLDS
 from .build import build
 from .canaries import platform_record, read_canaries, train_canary, write_canaries

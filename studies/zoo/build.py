@@ -18,9 +18,9 @@ from typing import Sequence
 from dcil_opt.checkpoints import checkpoint_provenance
 from dcil_opt.methods import METHODS
 
-from ..episodes import learner_factory
-from ..executors import Executor
-from ..models import TrainedModel, chain_stages, prepare_training_data, stored_model, trained_model
+from ..framework.episodes import learner_factory
+from ..framework.executors import Executor
+from ..framework.models import TrainedModel, chain_stages, prepare_training_data, stored_model, trained_model
 from .slots import slot_setup
 from .store import Zoo, ZooEntry, ZooSlot
 

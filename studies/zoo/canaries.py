@@ -26,8 +26,8 @@ import torch
 from dcil_opt.atomic import write_atomic
 from dcil_opt.checkpoints import weights_digest
 
-from ..models import trained_model
-from ..profiles import training_setup
+from ..framework.models import trained_model
+from ..framework.profiles import training_setup
 
 CANARY_PROFILE = "smoke"
 CANARY_SEED = 0

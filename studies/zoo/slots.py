@@ -10,8 +10,8 @@ from typing import Iterable, Sequence
 
 from dcil_opt.methods import TRAINED_METHODS
 
-from ..models import chain_stages
-from ..profiles import TrainingSetup, training_setup, with_norm
+from ..framework.models import chain_stages
+from ..framework.profiles import TrainingSetup, training_setup, with_norm
 from ..worlds import STUDY_WORLDS
 from .store import Zoo, ZooEntry, ZooIntegrityError, ZooSlot
 

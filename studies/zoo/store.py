@@ -1,6 +1,6 @@
 """The model zoo: trained checkpoints committed to the repository, with a manifest.
 
-``models/manifest.json`` has one entry per model, named by its cache key (``studies.models.model_key``):
+``models/manifest.json`` has one entry per model, named by its cache key (``studies.framework.models.model_key``):
 which slot it fills (world, method, profile, seed, loss norm), how it was trained (data-set key,
 training configuration, commit, wall and CPU time, samples, best validation epoch and loss) and the
 SHA-256 of its file. A study finds a model here by key when its cache lacks it; a file whose hash

@@ -15,7 +15,7 @@ from dcil_opt.correction import (CorrectionConfig, FastCorrection, complete, cor
                                  generated_correction)
 from dcil_opt.policy import Policy, normalisation_from
 
-from studies.profiles import training_setup
+from studies.framework.profiles import training_setup
 from studies.worlds import study_world
 
 from ..learned_fixtures import smoke_data

@@ -13,7 +13,7 @@ from dcil_opt.ops import NUMPY, TORCH
 from dcil_opt.training import TrainingConfig, load_checkpoint, save_checkpoint, train
 from dcil_opt.worlds.driving import FEATURE_LENGTH_SCALE_M, STOP_LINE_REACH_M
 
-from studies.profiles import observation_spec, training_setup
+from studies.framework.profiles import observation_spec, training_setup
 
 from ..conftest import straight_lane
 from ..learned_fixtures import smoke_data

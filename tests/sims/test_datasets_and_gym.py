@@ -14,7 +14,7 @@ from dcil_opt import WORLDS
 from sims.datasets import DatasetSpec, build_dataset, split_episodes
 from sims.driving_suite import DrivingDataEpisodes
 from sims.town import TOWN_FAMILIES
-from studies.profiles import training_setup
+from studies.framework.profiles import training_setup
 
 SMOKE = {"robot": DatasetSpec("robot", n_episodes=4, seed=1, sample_every=3),
          "driving": DatasetSpec("driving", n_episodes=3, seed=1, sample_every=3,

@@ -9,7 +9,7 @@ import pytest
 from dcil_opt import NUMPY
 from dcil_opt.worlds.parking import BOX_DISTANCE_SMOOTHING_M, ParkingWorld, box_signed_distance
 from solvers import make_planner
-from studies.episodes import environment
+from studies.framework.episodes import environment
 from studies.worlds import study_world
 
 

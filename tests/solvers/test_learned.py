@@ -13,7 +13,7 @@ from dcil_opt.training import save_checkpoint
 from sims import RobotEnvironment, generate_robot_episode
 from solvers import LearnedPlanner, make_planner
 from solvers.cli import main
-from studies.train import main as train_main
+from studies.tools.train import main as train_main
 
 from ..learned_fixtures import trained
 

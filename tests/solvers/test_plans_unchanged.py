@@ -15,7 +15,7 @@ import pytest
 
 from solvers import make_planner
 from solvers.base import plan_vector
-from studies.episodes import environment
+from studies.framework.episodes import environment
 from studies.worlds import study_world
 
 REFERENCE = json.loads((Path(__file__).parent / "data" / "driving_plans_6e91479.json").read_text())

@@ -17,7 +17,7 @@ from solvers import deadline
 from solvers.cli import main
 from solvers.ipopt import IpoptOptions, IpoptPlanner
 from solvers.qp import QpSafetyLayer
-from studies import size_limits as sizes
+from studies.tools import size_limits as sizes
 
 REFUSAL_BOUND_S = 1.0  # the bound; a refusal measured here takes milliseconds
 H, N, P = ROBOT_LIMITS.horizon, ROBOT_LIMITS.obstacles, DRIVING_LIMITS.boundary_points

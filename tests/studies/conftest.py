@@ -9,8 +9,8 @@ import pytest
 from typing import Any
 
 from studies import closed_loop, infeasible_start, loss_ablation, runtime
-from studies.results import without_timing
-from studies.runner import ALL_WORLDS
+from studies.framework.results import without_timing
+from studies.framework.runner import ALL_WORLDS
 
 STUDIES = {"infeasible_start": infeasible_start, "loss_ablation": loss_ablation, "closed_loop": closed_loop,
            "runtime": runtime}

@@ -22,8 +22,8 @@ from dcil_opt.networks import NetworkShape
 from dcil_opt.training import TrainingConfig
 from sims.datasets import DatasetSpec, build_dataset
 from sims.raster import RasterSpec
-from studies import models
-from studies.profiles import TrainingSetup
+from studies.framework import models
+from studies.framework.profiles import TrainingSetup
 
 from ..hostile import ANY_JSON
 

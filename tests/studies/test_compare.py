@@ -1,4 +1,4 @@
-"""studies.compare: two arms of diagnose documents, paired over episodes and over training seeds."""
+"""studies.tools.compare: two arms of diagnose documents, paired over episodes and over training seeds."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from studies import compare
-from studies.results import paired_difference, paired_relative_change, summarise
+from studies.framework.results import paired_difference, paired_relative_change, summarise
+from studies.tools import compare
 
 # Successes of 4 routes per seed: the treatment completes more at seeds 0 and 1, fewer at seed 2.
 TREATMENT = {0: [True, True, True, False], 1: [True, True, False, False], 2: [False, False, False, False]}

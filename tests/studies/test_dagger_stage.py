@@ -1,4 +1,4 @@
-"""A profile's DAgger stage: the studies, studies.train and the dry run train it after the first
+"""A profile's DAgger stage: the studies, studies.tools.train and the dry run train it after the first
 model, on the first model's own on-policy episodes."""
 
 from __future__ import annotations
@@ -9,11 +9,11 @@ import json
 import pytest
 
 from sims.datasets import build_dataset
-from studies.estimate import TrainingEstimator
-from studies.models import trained_model
-from studies.profiles import DaggerStage, training_setup
-from studies.runner import StudyRun, StudyOptions
-from studies.train import main as train_main
+from studies.framework.estimate import TrainingEstimator
+from studies.framework.models import trained_model
+from studies.framework.profiles import DaggerStage, training_setup
+from studies.framework.runner import StudyRun, StudyOptions
+from studies.tools.train import main as train_main
 from studies.worlds.robot import RobotStudy
 
 
@@ -112,7 +112,7 @@ def test_studies_train_trains_every_round_each_on_the_model_before(smoke_with_tw
     first = trained_model(setup.first_stage, study_cache)
     one = trained_model(setup.dagger_round([first.key]), study_cache)
     two = trained_model(setup.dagger_round([first.key, one.key]), study_cache)
-    assert first.cache_hit and one.cache_hit and two.cache_hit  # studies.train trained all three
+    assert first.cache_hit and one.cache_hit and two.cache_hit  # studies.tools.train trained all three
     assert log["stages"] == [first.key, one.key, two.key] and log["model_key"] == two.key
     options = StudyOptions("closed_loop", "smoke", tmp_path, (0,), "serial", None, None, "cpu", study_cache, False)
     [model] = StudyRun(options).train([setup])  # a study trains (here: finds) the same chain

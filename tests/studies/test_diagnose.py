@@ -1,5 +1,5 @@
-"""studies.diagnose: its flags change exactly one thing against the default profile; it and
-studies.train refuse bad flags with one line and exit 2."""
+"""studies.tools.diagnose: its flags change exactly one thing against the default profile; it and
+studies.tools.train refuse bad flags with one line and exit 2."""
 
 from __future__ import annotations
 
@@ -12,13 +12,13 @@ import pytest
 from sims.datasets import build_dataset
 from sims.on_policy import OnPolicyEpisodes
 from sims.perturbation import LabelSource
-import studies.diagnose as diagnose
-from studies.diagnose import build_parser, main, setup_of
-from studies.episodes import learner_factory
-from studies.judging import scenarios
-from studies.models import trained_model
-from studies.profiles import DaggerStage, training_setup
-from studies.train import main as train_main
+import studies.tools.diagnose as diagnose
+from studies.framework.episodes import learner_factory
+from studies.framework.judging import scenarios
+from studies.framework.models import trained_model
+from studies.framework.profiles import DaggerStage, training_setup
+from studies.tools.diagnose import build_parser, main, setup_of
+from studies.tools.train import main as train_main
 
 
 def _setup(*argv: str, method: str = "sl"):

@@ -9,8 +9,9 @@ import pytest
 from dcil_opt.methods import TRAINED_METHODS
 from dcil_opt.training import load_checkpoint
 from sims.datasets import build_dataset
-from studies import estimate, infeasible_start, loss_ablation, runner
-from studies.profiles import training_setup
+from studies import infeasible_start, loss_ablation
+from studies.framework import estimate, runner
+from studies.framework.profiles import training_setup
 
 ROW = re.compile(r"^(robot|driving)\s+(il|sl|dkm|dcil)\s+expert\s+(\d+)\s+(unsquared|squared)\s+[\d,]+\s+\d+\s+"
                  r"[\d.]+\s+[\d.]+$")  # smoke: no DAgger stage

@@ -6,8 +6,8 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 from studies.closed_loop import episode_tasks
-from studies.episodes import MODEL_OF
-from studies.runner import task_key
+from studies.framework.episodes import MODEL_OF
+from studies.framework.runner import task_key
 from studies.worlds import study_world
 
 

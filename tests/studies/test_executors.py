@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
-import studies.episodes
+import studies.framework.episodes
 from studies import infeasible_start
-from studies.collect import error_lines, group, worlds_section
-from studies.executors import Executor, PersistedTask, run_persisted
+from studies.framework.collect import error_lines, group, worlds_section
+from studies.framework.executors import Executor, PersistedTask, run_persisted
 from studies.worlds import study_world
 
 from .conftest import RERUN_WORLDS, world_part
@@ -89,7 +89,7 @@ def test_workers_exit_when_the_process_that_started_them_is_killed():
     # A study killed from outside cannot shut its pool down; its workers must not go on as orphans.
     script = textwrap.dedent("""
         import time
-        from studies.executors import Executor
+        from studies.framework.executors import Executor
         pool = Executor("process", 2, progress=False)._worker_pool()
         futures = [pool.submit(time.sleep, 300) for _ in range(2)]  # tasks that outlive the parent
         print(*pool._processes, flush=True)
@@ -131,7 +131,7 @@ class Interrupted(Exception):
 def test_an_interrupted_study_resumes_with_the_same_results(smoke_runs, study_cache, tmp_path, monkeypatch):
     cache, arguments = study_cache, ["--profile", "smoke", "--quiet", "--executor", "serial", *RERUN_WORLDS]
     reference = smoke_runs["infeasible_start"]
-    original, calls = studies.episodes.run_episode_task, []
+    original, calls = studies.framework.episodes.run_episode_task, []
 
     def interrupted_after_five(task):
         if len(calls) == 5:
@@ -140,7 +140,7 @@ def test_an_interrupted_study_resumes_with_the_same_results(smoke_runs, study_ca
         return original(task)
 
     out = tmp_path / "resumed"
-    monkeypatch.setattr(studies.episodes, "run_episode_task", interrupted_after_five)
+    monkeypatch.setattr(studies.framework.episodes, "run_episode_task", interrupted_after_five)
     with pytest.raises(Interrupted):
         infeasible_start.main(arguments + ["--out", str(out), "--cache", str(cache)])
     assert not (out / "results.json").exists()
@@ -150,7 +150,7 @@ def test_an_interrupted_study_resumes_with_the_same_results(smoke_runs, study_ca
         calls.append(task)
         return original(task)
 
-    monkeypatch.setattr(studies.episodes, "run_episode_task", counting)
+    monkeypatch.setattr(studies.framework.episodes, "run_episode_task", counting)
     assert infeasible_start.main(arguments + ["--out", str(out), "--cache", str(cache)]) == 0
     # One smoke start in the one world.
     total = len(json.loads((reference / "config.json").read_text())["config"]["methods"])
@@ -176,9 +176,9 @@ def test_a_planner_that_raises_is_a_counted_failure_not_a_crash(monkeypatch):
         def plan(self, instance, warm_start=None):
             raise RuntimeError("solver blew up")
 
-    monkeypatch.setattr(studies.episodes, "make_planner", lambda *args, **kwargs: Exploding())
+    monkeypatch.setattr(studies.framework.episodes, "make_planner", lambda *args, **kwargs: Exploding())
     scenario = study_world("robot").scenario(0, time_limit_s=1.0)
-    result = studies.episodes.run_episode_task(studies.episodes.EpisodeTask(scenario, "ipopt"))
+    result = studies.framework.episodes.run_episode_task(studies.framework.episodes.EpisodeTask(scenario, "ipopt"))
     assert result.row["outcome"] == "planner_error" and result.row["planner_error"]
     assert "solver blew up" in result.row["error"] and result.row["goal_reached"] is False
     section = worlds_section(group([result]))
@@ -195,16 +195,16 @@ def test_scenarios_validate_their_fields(world, fields, name):
     with pytest.raises(ValueError, match=name):
         study_world(world).scenario(0, **fields)
     with pytest.raises(ValueError, match="method"):
-        studies.episodes.EpisodeTask(study_world("robot").scenario(0), "magic")
+        studies.framework.episodes.EpisodeTask(study_world("robot").scenario(0), "magic")
 
 
 def test_a_scenario_takes_its_own_worlds_start_only():
     driving = study_world("driving").scenario(3, route_length_m=50.0)
     with pytest.raises(ValueError, match="Scenario.start must be"):
-        studies.episodes.Scenario("robot", 3, {"margin_depth_m": 0.1})
+        studies.framework.episodes.Scenario("robot", 3, {"margin_depth_m": 0.1})
     # Its world's suite checks the start's type wherever it reads it.
     with pytest.raises(ValueError, match="Scenario.start of a robot scenario must be a MarginStart"):
-        studies.episodes.environment(dataclasses.replace(driving, world="robot"))
+        studies.framework.episodes.environment(dataclasses.replace(driving, world="robot"))
     with pytest.raises(TypeError, match="town_seed"):
         study_world("robot").scenario(0, town_seed=1)  # a field of another world's start
     # Its record is flat, every field of both original worlds in it, and gives the scenario back.

@@ -8,6 +8,7 @@ import json
 import shutil
 from collections import defaultdict
 
+import matplotlib.pyplot as plt
 import pytest
 from matplotlib.collections import PatchCollection, PolyCollection
 from matplotlib.colors import to_hex
@@ -15,7 +16,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 from matplotlib.text import Text
 
-import studies.gallery
+import studies.tools.gallery
 from dcil_opt.methods import METHODS
 from reports import TrajectoryFigure, method_style, report_from_record, report_style
 from studies import closed_loop, infeasible_start, loss_ablation, runtime
@@ -33,7 +34,9 @@ def _figures(smoke_runs):
         report = report_from_record(json.loads((out / "results.json").read_text())["report"])
         for item in report.figures:
             with report_style():
-                yield f"{study}/{item.name}", item.spec, item.spec.draw()
+                figure = item.spec.draw()
+            yield f"{study}/{item.name}", item.spec, figure
+            plt.close(figure)
 
 
 def _colour(artist) -> str:
@@ -107,7 +110,7 @@ def test_replot_draws_a_finished_report_again_from_results_json(study, smoke_run
     def no_study(*_, **__):
         raise AssertionError("--replot ran the study")
 
-    monkeypatch.setattr("studies.runner.StudyRun", no_study)
+    monkeypatch.setattr("studies.framework.runner.StudyRun", no_study)
     assert STUDY_MODULES[study].main(["--profile", "smoke", "--out", str(out), "--replot"]) == 0
     names = {p.stem for p in (smoke_runs[study] / "figures").glob("*.pdf")}
     assert names and {p.stem for p in (out / "figures").glob("*.pdf")} == names
@@ -119,12 +122,12 @@ def test_replot_and_the_gallery_refuse_a_folder_without_a_record(smoke_runs, tmp
     assert "--replot" in capsys.readouterr().err
     assert closed_loop.main(["--profile", "smoke", "--out", str(smoke_runs["infeasible_start"]), "--replot"]) == 2
     assert "not 'closed_loop'" in capsys.readouterr().err
-    assert studies.gallery.main([str(tmp_path), "--out", str(tmp_path / "png")]) == 2
+    assert studies.tools.gallery.main([str(tmp_path), "--out", str(tmp_path / "png")]) == 2
     assert "RUN" in capsys.readouterr().err
 
 
 def test_the_gallery_writes_a_png_per_figure(smoke_runs, tmp_path):
-    assert studies.gallery.main([str(smoke_runs["infeasible_start"]), "--out", str(tmp_path)]) == 0
+    assert studies.tools.gallery.main([str(smoke_runs["infeasible_start"]), "--out", str(tmp_path)]) == 0
     names = {p.stem for p in (smoke_runs["infeasible_start"] / "figures").glob("*.pdf")}
     assert {p.name for p in tmp_path.glob("*.png")} == {f"infeasible_start-{n}.png" for n in names}
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in tmp_path.glob("*.png"))

@@ -1,4 +1,4 @@
-"""Hostile command lines for the studies' common flags (studies.runner).
+"""Hostile command lines for the studies' common flags (studies.framework.runner).
 
 Generated argument lists mix every flag (spelled right, abbreviated, misspelled) with values of
 every kind: numbers as text (huge, negative, non-finite, of 5000 digits), any text, paths to files,
@@ -13,9 +13,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from studies import closed_loop, infeasible_start, loss_ablation, runtime
-from studies.executors import EXECUTORS
-from studies.profiles import PROFILES
-from studies.runner import UsageError, parse_options
+from studies.framework.executors import EXECUTORS
+from studies.framework.profiles import PROFILES
+from studies.framework.runner import UsageError, parse_options
 
 STUDIES = {"infeasible_start": infeasible_start, "loss_ablation": loss_ablation, "closed_loop": closed_loop,
            "runtime": runtime}

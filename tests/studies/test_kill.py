@@ -27,8 +27,8 @@ from dcil_opt.methods import TRAINED_METHODS
 from dcil_opt.training import load_checkpoint
 from sims.datasets import build_dataset
 from studies import infeasible_start
-from studies.models import _stored_images, model_key, model_path
-from studies.profiles import training_setup
+from studies.framework.models import _stored_images, model_key, model_path
+from studies.framework.profiles import training_setup
 from .conftest import RERUN_WORLDS, world_part
 
 ROOT = Path(__file__).resolve().parents[2]

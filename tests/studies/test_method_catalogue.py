@@ -8,8 +8,8 @@ import pytest
 from dcil_opt.methods import METHODS, PLANNER_METHODS, TRAINED_METHODS, Family, method_spec, methods_of
 from reports import method_colour, method_label, method_sort_key
 from solvers import MODEL_METHODS, OPTIONAL_MODEL_METHODS, available_planners, make_planner
-from studies import diagnose, train
-from studies.episodes import ALL_METHODS, MODEL_OF, EpisodeTask
+from studies.framework.episodes import ALL_METHODS, MODEL_OF, EpisodeTask
+from studies.tools import diagnose, train
 from studies.worlds import study_world
 
 

@@ -12,8 +12,8 @@ from dcil_opt.training import TrainingData, _tensors
 from sims.datasets import Dataset, DatasetSpec, build_dataset
 from sims.driving_suite import DrivingDataEpisodes
 from sims.raster import RasterSpec, occupancy_raster
-from studies import models
-from studies.executors import Executor
+from studies.framework import models
+from studies.framework.executors import Executor
 
 SPECS = {
     "robot": DatasetSpec("robot", n_episodes=3, sample_every=4, raster=RasterSpec(size_px=24, px_per_m=24 / 12.8)),
@@ -95,8 +95,8 @@ def test_a_methods_training_revision_keys_its_models_and_only_its_own(monkeypatc
     import dataclasses
 
     from dcil_opt import methods
-    from studies.models import model_key
-    from studies.profiles import training_setup
+    from studies.framework.models import model_key
+    from studies.framework.profiles import training_setup
 
     setups = {m: training_setup("driving", m, "smoke") for m in ("il", "sl", "dcil")}
     before = {m: model_key(s.dataset.key(), s.training) for m, s in setups.items()}
@@ -109,7 +109,7 @@ def test_a_methods_training_revision_keys_its_models_and_only_its_own(monkeypatc
 def test_the_control_weights_key_a_model_only_when_set():
     import dataclasses
 
-    from studies.profiles import training_setup
+    from studies.framework.profiles import training_setup
 
     setup = training_setup("driving", "dcil", "default", 0)
     assert setup.training.loss.control_weights == (1.0, 250.0)  # the driving world's
@@ -129,7 +129,7 @@ def test_the_worlds_own_episode_configurations_kept_every_cached_key():
 
     from sims.datasets import DatasetSpec
     from sims.parking import ParkingEpisodeConfig
-    from studies.profiles import training_setup
+    from studies.framework.profiles import training_setup
 
     pinned = {("robot", "default", "dcil", 0): ("34d3b097bd23a99b9b2b", "8e3f7573b1a95137760e"),
               ("driving", "default", "dcil", 0): ("8a0e1dd87cf128dde3ed", "4f5242acd4877c91f581"),

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from studies.pairing import (arm_comparison, difference_lines, key_metrics, keyed_rows, paired_metrics,
-                             seed_differences, seed_relative_changes)
-from studies.results import newcombe_paired_interval, paired_relative_change
+from studies.framework.pairing import (arm_comparison, difference_lines, key_metrics, keyed_rows, paired_metrics,
+                                       seed_differences, seed_relative_changes)
+from studies.framework.results import newcombe_paired_interval, paired_relative_change
 
 
 def _row(seed: int, episode: str, success: bool, score: float) -> dict:

@@ -2,7 +2,8 @@
 
 import pytest
 
-from studies import closed_loop, train
+from studies import closed_loop
+from studies.tools import train
 
 
 @pytest.mark.parametrize("main, argv, flag", [

@@ -14,10 +14,10 @@ from scipy import optimize, stats
 
 from sims.metrics import recovery
 from solvers import IpoptOptions
-from studies.collect import seed_table
-from studies.episodes import STUDY_IPOPT, STUDY_QP
-from studies.results import (newcombe_paired_interval, paired_difference, paired_relative_change, plain, summarise,
-                             summarise_seeds, wilson_interval, without_timing)
+from studies.framework.collect import seed_table
+from studies.framework.episodes import STUDY_IPOPT, STUDY_QP
+from studies.framework.results import (newcombe_paired_interval, paired_difference, paired_relative_change, plain,
+                                       summarise, summarise_seeds, wilson_interval, without_timing)
 from studies.worlds import STUDY_WORLDS, study_world
 
 from .conftest import STUDIES

@@ -12,10 +12,10 @@ import pytest
 
 from dcil_opt.methods import PLANNER_METHODS, TRAINED_METHODS
 from studies import closed_loop, infeasible_start, loss_ablation, runtime
-from studies.episodes import MODEL_OF
-from studies.pairing import key_metrics
-from studies.results import validate
-from studies.runner import ALL_WORLDS
+from studies.framework.episodes import MODEL_OF
+from studies.framework.pairing import key_metrics
+from studies.framework.results import validate
+from studies.framework.runner import ALL_WORLDS
 
 from .conftest import STUDIES
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from studies import training_benchmark
+from studies.benchmarks import training as training_benchmark
 
 
 def test_the_training_benchmark_reports_every_method(tmp_path, capsys):

@@ -7,8 +7,8 @@ from dataclasses import replace
 import torch
 
 from dcil_opt.training import load_checkpoint
-from studies.models import trained_model
-from studies.profiles import training_setup
+from studies.framework.models import trained_model
+from studies.framework.profiles import training_setup
 
 
 def test_trained_model_weights_do_not_depend_on_the_callers_threads(tmp_path):

@@ -9,10 +9,10 @@ import pytest
 
 from dcil_opt import WORLDS
 from sims.worlds import SIM_WORLDS, sim_world
-from studies.episodes import EpisodeTask, _error_result, environment, run_episode_task, scenario_label
-from studies.profiles import PROFILES, training_setup
-from studies.results import load_schema
-from studies.scenario import Scenario
+from studies.framework.episodes import EpisodeTask, _error_result, environment, run_episode_task, scenario_label
+from studies.framework.profiles import PROFILES, training_setup
+from studies.framework.results import load_schema
+from studies.framework.scenario import Scenario
 from studies.worlds import STUDY_WORLDS, study_world
 
 
@@ -81,7 +81,7 @@ def test_a_failed_episode_has_the_same_typed_row_as_a_finished_one(world):
 
 
 def _row_of(task):
-    from studies.records import EpisodeRow, EpisodeTiming
+    from studies.framework.records import EpisodeRow, EpisodeTiming
 
     return EpisodeRow("id", 0, "expert", "expert", task.scenario.world, task.scenario, "goal", 0, 0.0, "expert",
                       False, False, 0, 0, False, 0.0, 0.0, 0.0, True, 0.0, EpisodeTiming(0.0, None, None),

@@ -18,9 +18,9 @@ import pytest
 from dcil_opt.checkpoints import checkpoint_provenance
 from dcil_opt.methods import METHODS
 from studies import closed_loop
-from studies.executors import Executor
-from studies.models import ModelSource, chain_stages, model_path, stored_model, trained_model
-from studies.profiles import training_setup
+from studies.framework.executors import Executor
+from studies.framework.models import ModelSource, chain_stages, model_path, stored_model, trained_model
+from studies.framework.profiles import training_setup
 from studies.zoo import Zoo, ZooIntegrityError, ZooSlot
 from studies.zoo.__main__ import main as zoo_main
 from studies.zoo.build import build
@@ -92,7 +92,7 @@ def test_a_tampered_zoo_file_is_refused_and_never_loaded(smoke_zoo, tmp_path, mo
     data[len(data) // 2] ^= 0x01  # one bit of one weight
     (zoo / entry.file).write_bytes(bytes(data))
     loaded = []
-    monkeypatch.setattr("studies.models.load_checkpoint", lambda *a, **k: loaded.append(a))
+    monkeypatch.setattr("studies.framework.models.load_checkpoint", lambda *a, **k: loaded.append(a))
     with pytest.raises(ZooIntegrityError, match="refusing to load it"):
         stored_model(SETUP, tmp_path / "cache", zoo)
     assert loaded == []
@@ -146,8 +146,8 @@ def test_bad_flags_exit_2_with_one_line(capsys):
 CONCURRENT = """
 import sys, time
 from sims.datasets import build_dataset
-from studies.models import trained_model
-from studies.profiles import training_setup
+from studies.framework.models import trained_model
+from studies.framework.profiles import training_setup
 setup = training_setup("robot", "dkm", "smoke", 0)
 start = float(sys.argv[2])
 while time.time() < start:

@@ -45,7 +45,7 @@ def test_a_training_change_without_a_revision_bump_is_caught(canary_cache, monke
         return original(world, __import__("dataclasses").replace(config, learning_rate=config.learning_rate * 1.5),
                         *args, **kwargs)
 
-    monkeypatch.setattr("studies.models.train", changed)
+    monkeypatch.setattr("studies.framework.models.train", changed)
     trained = train_canary("robot", "il", canary_cache / "changed")
     problem = CANARIES["robot/il"].differences(trained, same_platform=True)
     assert problem is not None and "robot/il" in problem and "training_revision" in problem

@@ -1,5 +1,5 @@
 """Build and solve time of one ``python -m solvers ipopt`` step against the instance's sizes:
-``python -m studies.size_limits``.
+``python -m studies.tools.size_limits``.
 
 The instance limits of :mod:`dcil_opt.limits` were chosen from what this prints. For each size
 it times, in this process and from a cold structure cache, building the structure (the NLP's
@@ -153,7 +153,7 @@ def sweep_cases(sweeps: dict[str, tuple[int, ...]]) -> list[tuple[str, int, Call
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m studies.size_limits", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m studies.tools.size_limits", description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="the three smallest sizes of each sweep only")
     parser.add_argument("--sweep", action="append", choices=sorted(SWEEPS), help="only this sweep (repeatable)")
     args = parser.parse_args(argv)

@@ -1,4 +1,4 @@
-"""Benchmark of the simulator parts: ``python -m studies.sims_benchmark``.
+"""Benchmark of the simulator parts: ``python -m studies.benchmarks.simulator``.
 
 Prints measured p50/p95 per call, never asserts them: the simulator's own cost per step
 (integration, judging, bookkeeping; the controller excluded), a DWA expert step, a driving
@@ -23,7 +23,7 @@ from sims.raster import DRIVING_RASTER, bev_raster, occupancy_raster
 from sims.raster._reference import reference_bev_raster
 from sims.simulator import Decision
 
-from .profiles import training_setup
+from ..framework.profiles import training_setup
 
 BEV_TARGET_S = 1e-3  # per frame at 96 px (docs/design.md §8)
 
@@ -97,7 +97,8 @@ def _bev_benchmark(frames: int) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m studies.sims_benchmark", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m studies.benchmarks.simulator",
+                                     description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=5, help="episodes per world (default 5)")
     parser.add_argument("--bev-frames", type=int, default=200, help="BEV frames along a route (default 200)")
     args = parser.parse_args(argv)

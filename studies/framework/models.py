@@ -32,10 +32,10 @@ from dcil_opt.policy import Policy
 from dcil_opt.training import CHECKPOINT_FORMAT, TrainingConfig, TrainingData, load_checkpoint, save_checkpoint, train
 from sims.datasets import Dataset, DatasetSpec, DatasetSplits, LearnerFactory, build_dataset, cached_split
 
+from ..zoo import DEFAULT_ZOO, Zoo
 from .executors import Executor
 from .profiles import TrainingSetup, observation_spec
 from .results import git_commit
-from .zoo import DEFAULT_ZOO, Zoo
 
 # 2: trained on uint8 images (memory-mapped); no model trained on the float32 image files is reused.
 MODEL_FORMAT = 2
@@ -44,7 +44,7 @@ RENDER_CHUNK_BYTES = 32 * 2**20  # images rendered per chunk: at most this many 
 # Smaller splits render here even with an executor: starting a worker pool takes seconds, about
 # what rendering this many images (~0.5 ms each) takes.
 PARALLEL_RENDER_MIN = 5000
-DEFAULT_CACHE = Path(os.environ.get("DCIL_OPT_CACHE", ".dcil-cache"))  # shared by every study and studies.train
+DEFAULT_CACHE = Path(os.environ.get("DCIL_OPT_CACHE", ".dcil-cache"))  # shared by every study and studies.tools.train
 
 
 def world_of(name: str) -> World:
@@ -124,7 +124,7 @@ def prepare_training_data(spec: DatasetSpec, cache: Path, progress: bool = False
     """Build (or load) the data set and render (or load) its training and validation images, so
     that training jobs running in parallel find everything in the cache. With ``executor``, the
     expert episodes and the image chunks run on it; the data are the same as without. ``learner``
-    builds the driver of the spec's on-policy episodes (``studies.episodes.learner_factory``)."""
+    builds the driver of the spec's on-policy episodes (``studies.framework.episodes.learner_factory``)."""
     description = f"{spec.world} expert episodes"
     if executor is None:
         bar = tqdm(total=spec.total_episodes, desc=description, disable=not progress, leave=False)

@@ -1,10 +1,10 @@
-"""Two arms of ``studies.diagnose`` runs compared episode by episode and seed by seed:
-``python -m studies.compare --treatment A0.json A1.json A2.json --control B0.json B1.json B2.json``.
+"""Two arms of ``studies.tools.diagnose`` runs compared episode by episode and seed by seed:
+``python -m studies.tools.compare --treatment A0.json A1.json A2.json --control B0.json B1.json B2.json``.
 
 Each file is one ``diagnose --out`` document, that is one training seed of one configuration. The
 rows of the two arms pair on (training seed, episode). Printed per arm: the world's rate (robot
 goals, driving success) per seed, pooled over the episode-seed pairs with Wilson's interval and
-over the seeds with Student t (the seed as the unit, :func:`studies.results.summarise_seeds`), the
+over the seeds with Student t (the seed as the unit, :func:`studies.framework.results.summarise_seeds`), the
 world's score the same way, and how the episodes ended; then the paired differences, treatment
 minus control: Newcombe's interval over the pairs for the rate, Student t for the score, and
 Student t over the per-seed differences for both, and the relative change of each mean [%] (the
@@ -22,17 +22,17 @@ from typing import Any, Mapping, Sequence
 
 from dcil_opt.atomic import write_atomic
 
-from .collect import failure_counts
-from .pairing import arm_comparison
-from .results import Summary, plain, summarise, summarise_seeds
-from .runner import EXIT_USAGE, OneLineParser, UsageError
-from .worlds import STUDY_WORLDS, study_world
+from ..framework.collect import failure_counts
+from ..framework.pairing import arm_comparison
+from ..framework.results import Summary, plain, summarise, summarise_seeds
+from ..framework.runner import EXIT_USAGE, OneLineParser, UsageError
+from ..worlds import STUDY_WORLDS, study_world
 
 Rows = dict[tuple[int, str], dict[str, Any]]  # (training seed, episode id) -> row
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = OneLineParser(prog="python -m studies.compare", description=__doc__.split("\n\n")[0])
+    parser = OneLineParser(prog="python -m studies.tools.compare", description=__doc__.split("\n\n")[0])
     parser.add_argument("--treatment", nargs="+", type=Path, required=True, metavar="JSON",
                         help="diagnose --out documents of the changed configuration, one per training seed")
     parser.add_argument("--control", nargs="+", type=Path, required=True, metavar="JSON",
@@ -87,7 +87,7 @@ def arm_summary(rows: Sequence[Mapping[str, Any]], world: str) -> dict[str, Any]
 def paired_summary(treatment: Rows, control: Rows, world: str) -> dict[str, Any]:
     """Treatment against control on the shared (seed, episode) pairs, for the world's rate and
     score: the difference and the relative change [%], over the pairs and over the seeds
-    (:func:`~studies.pairing.arm_comparison`, laid out by metric)."""
+    (:func:`~studies.framework.pairing.arm_comparison`, laid out by metric)."""
     suite = study_world(world)
     keys = sorted(set(treatment) & set(control))
     result: dict[str, Any] = {"pairs": len(keys), "seeds": sorted({seed for seed, _ in keys})}

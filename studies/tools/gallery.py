@@ -1,4 +1,4 @@
-"""PNG previews of study reports' figures: ``python -m studies.gallery RUN [RUN ...] --out docs/figures``.
+"""PNG previews of study reports' figures: ``python -m studies.tools.gallery RUN [RUN ...] --out docs/figures``.
 
 Each RUN is a study's output folder; its figures are drawn from its results.json (the report's
 record, :mod:`reports.records`) with this version's figure code, as ``--replot`` draws them, and
@@ -19,7 +19,7 @@ from dcil_opt.atomic import atomic_path
 from dcil_opt.validation import file_path, one_line
 from reports import report_from_record, report_style
 
-from .runner import EXIT_USAGE, OneLineParser, UsageError
+from ..framework.runner import EXIT_USAGE, OneLineParser, UsageError
 
 DPI = 150  # sharp on a screen at the report's 6.3 in, and a few hundred kB per figure
 
@@ -49,7 +49,7 @@ def gallery(runs: Sequence[Path], out: Path, dpi: int = DPI, only: Sequence[str]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = OneLineParser(prog="python -m studies.gallery", description=__doc__.split("\n\n")[0])
+    parser = OneLineParser(prog="python -m studies.tools.gallery", description=__doc__.split("\n\n")[0])
     parser.add_argument("runs", nargs="+", type=file_path, metavar="RUN", help="a study's output folder")
     parser.add_argument("--out", type=file_path, default=Path("docs/figures"), help="default: docs/figures")
     parser.add_argument("--dpi", type=int, default=DPI)

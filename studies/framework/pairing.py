@@ -1,11 +1,11 @@
 """Paired differences between two arms of a study, episode by episode: the loss ablation's
 squared - unsquared norm, the closed loop's reference method - every other trained planner, and
-``studies.compare``'s treatment - control.
+``studies.tools.compare``'s treatment - control.
 
 Two arms are paired by (training seed, episode): both ran the same start with models of the same
 seed, so the pair's difference removes what the episode and the seed's data contribute to both.
 Over the pairs, rates get Newcombe's paired interval and other metrics the Student-t interval on
-the differences (:func:`studies.results.paired_difference`). Over the seeds, each seed's
+the differences (:func:`studies.framework.results.paired_difference`). Over the seeds, each seed's
 difference of the two arms' means gets the Student-t interval: the episodes of one model succeed
 or fail together, so this is the honest width of one configuration against another. A relative
 change (the treatment's mean in percent of the control's, less 100) is summarised both ways too
@@ -21,8 +21,8 @@ import numpy as np
 
 from reports import Interval, Table, method_label
 
+from ..worlds import study_world
 from .results import Summary, ValueRange, paired_difference, paired_relative_change, summarise
-from .worlds import study_world
 
 RATE_METRICS = ("goal_reached", "collision", "success")  # booleans: reported in percentage points
 Keyed = Mapping[tuple[int, str], Mapping[str, Any]]  # (training seed, episode id) -> result row

@@ -9,9 +9,9 @@ A model's estimate is its training samples times its epochs over a training rate
   episodes :func:`sims.datasets.split_episodes` puts in the training split;
 - rate: a warm-up epoch and a timed one on :data:`RATE_SAMPLES` samples at the setup's own network,
   correction, batch size, image size and device, on one torch thread as the studies train
-  (:mod:`studies.training_benchmark`: the smoke data set's labels, built in the cache if missing,
-  with random images), measured once per distinct configuration: seeds and the loss norm do not
-  change the cost of a step.
+  (:func:`benchmark_data`: the smoke data set's labels, built in the cache if missing, with random
+  images; :func:`samples_per_s`, which :mod:`studies.benchmarks.training` measures with too),
+  measured once per distinct configuration: seeds and the loss norm do not change the cost of a step.
 """
 
 from __future__ import annotations
@@ -26,11 +26,12 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from sims.datasets import DatasetSpec, episode_samples, split_episodes
+from dcil_opt import World
+from dcil_opt.training import TrainingConfig, TrainingData, train
+from sims.datasets import DatasetSpec, build_dataset, episode_samples, split_episodes
 
 from .models import ModelSource, TrainedModel, world_of
-from .profiles import TrainingSetup, dagger_stage_name
-from .training_benchmark import benchmark_data, samples_per_s
+from .profiles import TrainingSetup, dagger_stage_name, training_setup
 
 ROLLOUTS = 2  # expert episodes rolled out per data set: 0.3-2 s each at paper size, on this 2-core machine
 RATE_SAMPLES = 128  # training samples of the timed epoch
@@ -63,6 +64,29 @@ class ModelEstimate:
     def total_s(self) -> float:
         """All epochs, if early stopping ends none sooner."""
         return self.epochs * self.epoch_s
+
+
+def benchmark_data(world: str, samples: int, cache: Path, seed: int = 0, image_px: int | None = None) -> TrainingData:
+    """``samples`` training samples of ``world``: smoke labels, random images of ``image_px`` pixels
+    a side (None: the default profile's size), uniform over the world's image values."""
+    splits = build_dataset(training_setup(world, "dcil", "smoke", seed).dataset, cache)
+    source = splits.train
+    index = np.arange(samples) % len(source)
+    size = image_px if image_px is not None else training_setup(world, "dcil", "default").dataset.raster_spec.size_px
+    rng = np.random.default_rng(seed)
+    structure = world_of(world)  # uniform over the world's image values (occupancy 0/1, RGB 0-255)
+    low, high = structure.image_value_range
+    images = rng.integers(int(low), int(high) + 1, (samples, structure.image_channels, size, size), dtype=np.uint8)
+    return TrainingData(images, source.measurements[index], source.parameters[index], source.targets[index])
+
+
+def samples_per_s(world: World, config: TrainingConfig, data: TrainingData, validation: TrainingData,
+                  epochs: int) -> float:
+    """The best epoch's training samples/s after a first, warm-up epoch (one-time set-up: CasADi
+    maps, allocator), of ``epochs`` timed ones."""
+    config = dataclasses.replace(config, epochs=epochs + 1, early_stopping_patience=None, progress=False)
+    _, log = train(world, config, data, validation)
+    return max(entry["timing_samples_per_s"] for entry in log[1:])
 
 
 def estimated_train_samples(spec: DatasetSpec, rollouts: int = ROLLOUTS) -> int:
@@ -124,7 +148,7 @@ class TrainingEstimator:
             data = benchmark_data(world, RATE_SAMPLES, self.cache, image_px=size)
             validation = benchmark_data(world, VALIDATION_SAMPLES, self.cache, image_px=size)
             threads = torch.get_num_threads()
-            torch.set_num_threads(1)  # as studies.models trains every model
+            torch.set_num_threads(1)  # as studies.framework.models trains every model
             try:
                 self._rates[key] = samples_per_s(world_of(world), training, data, validation, epochs=1)
             finally:

@@ -1,4 +1,4 @@
-"""Where a direct solver's step goes, and the QP layer's backends: ``python -m studies.solver_benchmark``.
+"""Where a direct solver's step goes, and the QP layer's backends: ``python -m studies.benchmarks.solver``.
 
 Needs no trained model. On the first steps of unseen robot episodes and test-town routes it prints,
 measured, never asserted:
@@ -27,8 +27,8 @@ import numpy as np
 from dcil_opt import NUMPY, Plan, ProblemInstance, SolveStatus
 from solvers import QpOptions, QpSafetyLayer, make_planner
 
-from .episodes import STUDY_IPOPT, STUDY_QP, environment
-from .worlds import study_world
+from ..framework.episodes import STUDY_IPOPT, STUDY_QP, environment
+from ..worlds import study_world
 
 QP_TARGET_S = 1e-3  # the layer's own time per step, p50 (docs/design.md §8)
 # CasADi's timers of the functions nlpsol evaluates for IPOPT, by what they compute.
@@ -114,7 +114,7 @@ def qp_backends(batch: Sequence[ProblemInstance], optima: Sequence[Plan], noise:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m studies.solver_benchmark", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m studies.benchmarks.solver", description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=40, help="first steps per world (default 40)")
     parser.add_argument("--noise", type=float, default=0.05, help="std of the noise on the plans the QP corrects")
     parser.add_argument("--seed", type=int, default=0)

@@ -1,5 +1,5 @@
 """Train one learned configuration and judge it in the closed loop: the experiment behind the
-profiles' data and training sizes. ``python -m studies.diagnose --world driving --episodes 120``.
+profiles' data and training sizes. ``python -m studies.tools.diagnose --world driving --episodes 120``.
 
 It changes one thing against a world's ``default`` profile (data size, sampling, labels, the
 measurement the network sees, epochs; ``--profile smoke`` puts the same changes on the smoke
@@ -25,13 +25,13 @@ from dcil_opt.validation import file_path, one_line
 from sims.perturbation import ControlPerturbation, LabelSource
 from sims.town import TOWN_FAMILIES
 
-from .episodes import learner_factory
-from .executors import Executor
-from .judging import judge, judge_again, write_document
-from .models import DEFAULT_CACHE, TrainedModel, TrainingJob, prepare_training_data, train_job
-from .profiles import DaggerStage, TrainingSetup, dagger_stage_name, training_setup
-from .runner import EXIT_USAGE, OneLineParser, UsageError
-from .worlds import STUDY_WORLDS
+from ..framework.episodes import learner_factory
+from ..framework.executors import Executor
+from ..framework.judging import judge, judge_again, write_document
+from ..framework.models import DEFAULT_CACHE, TrainedModel, TrainingJob, prepare_training_data, train_job
+from ..framework.profiles import DaggerStage, TrainingSetup, dagger_stage_name, training_setup
+from ..framework.runner import EXIT_USAGE, OneLineParser, UsageError
+from ..worlds import STUDY_WORLDS
 
 METHODS = TRAINED_METHODS
 # What --judge takes from the command line; the rest of a judged model's setup is its document's.
@@ -44,7 +44,7 @@ def _indices(text: str) -> tuple[int, ...] | None | str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = OneLineParser(prog="python -m studies.diagnose", description=__doc__.split("\n\n")[0])
+    parser = OneLineParser(prog="python -m studies.tools.diagnose", description=__doc__.split("\n\n")[0])
     parser.add_argument("--world", choices=tuple(STUDY_WORLDS), required=True)
     parser.add_argument("--methods", nargs="+", choices=METHODS, default=["sl", "dcil"])
     parser.add_argument("--profile", choices=("smoke", "default"), default="default",

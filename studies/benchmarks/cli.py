@@ -1,4 +1,4 @@
-"""Start-up of ``python -m solvers`` for a direct method: ``python -m studies.cli_benchmark``.
+"""Start-up of ``python -m solvers`` for a direct method: ``python -m studies.benchmarks.cli``.
 
 Runs the CLI on an instance with a bad field (it exits 2 after parsing, so the time is imports and
 start-up, not solving) and ``python -c pass`` alternately in the same run, and prints the medians,
@@ -43,7 +43,7 @@ def measure(repeats: int, method: str = "ipopt") -> dict[str, float]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m studies.cli_benchmark", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m studies.benchmarks.cli", description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=5, help="runs of each command (median reported)")
     args = parser.parse_args(argv)
     if args.repeats < 1:

@@ -29,6 +29,8 @@ from dcil_opt.validation import file_path, one_line
 from reports import Report, report_from_record, report_record
 from sims.trackers import tracker_settings
 
+from ..worlds import STUDY_WORLDS, study_world
+from ..zoo import DEFAULT_ZOO, ZooIntegrityError
 from . import episodes as episode_module
 from .estimate import (DryRunFinished, ModelEstimate, TrainingEstimator, device_description, estimate_lines,
                        placeholder_model)
@@ -37,8 +39,6 @@ from .models import (DEFAULT_CACHE, TrainedModel, TrainingJob, chain_stages, pre
                      train_job)
 from .profiles import PROFILES, TrainingSetup, training_setup, with_norm
 from .results import SCHEMA_VERSION, git_commit, plain, software_versions, validate
-from .worlds import STUDY_WORLDS, study_world
-from .zoo import DEFAULT_ZOO, ZooIntegrityError
 
 EXIT_USAGE = 2
 

@@ -1,4 +1,4 @@
-"""Train one learned planner: ``python -m studies.train --world robot --method dcil --out DIR``.
+"""Train one learned planner: ``python -m studies.tools.train --world robot --method dcil --out DIR``.
 
 Builds (or reuses from the cache) the expert data set of the profile, renders its images, trains
 the method (paper Algorithm 1), then its DAgger stage where the profile has one, and writes the
@@ -20,18 +20,19 @@ from typing import Sequence
 from dcil_opt.methods import TRAINED_METHODS
 from dcil_opt.validation import file_path, one_line
 
-from .episodes import learner_factory
-from .models import DEFAULT_CACHE, TrainedModel, chain_stages, prepare_training_data, stored_model, trained_model
-from .profiles import PROFILES, TrainingSetup, training_setup
-from .runner import EXIT_USAGE, OneLineParser, UsageError
-from .worlds import STUDY_WORLDS
-from .zoo import DEFAULT_ZOO
+from ..framework.episodes import learner_factory
+from ..framework.models import (DEFAULT_CACHE, TrainedModel, chain_stages, prepare_training_data, stored_model,
+                                trained_model)
+from ..framework.profiles import PROFILES, TrainingSetup, training_setup
+from ..framework.runner import EXIT_USAGE, OneLineParser, UsageError
+from ..worlds import STUDY_WORLDS
+from ..zoo import DEFAULT_ZOO
 
 TRAINABLE = TRAINED_METHODS  # dkm-corr and qp plan with the dkm model, the hybrids with dcil's
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = OneLineParser(prog="python -m studies.train", description=__doc__.split("\n\n")[0])
+    parser = OneLineParser(prog="python -m studies.tools.train", description=__doc__.split("\n\n")[0])
     parser.add_argument("--world", choices=tuple(STUDY_WORLDS), required=True)
     parser.add_argument("--method", choices=TRAINABLE, required=True)
     parser.add_argument("--profile", choices=PROFILES, default="default",

@@ -2,7 +2,7 @@
 
 A :class:`EpisodeTask` is self-contained and picklable (a scenario, a method and the cache paths
 of the models it needs), so any executor can run it; :func:`run_episode_task` returns an
-:class:`EpisodeResult`: the JSON-ready row of its :class:`~studies.records.EpisodeRow` and a small
+:class:`EpisodeResult`: the JSON-ready row of its :class:`~studies.framework.records.EpisodeRow` and a small
 trace for the figures.
 """
 
@@ -27,10 +27,10 @@ from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, ru
 from sims.worlds import sim_world
 from solvers import IpoptOptions, QpOptions, make_planner
 
+from ..worlds import study_world
 from .models import load_policy, model_path
 from .records import EpisodeRow, EpisodeTiming
 from .scenario import Scenario
-from .worlds import study_world
 
 # Which trained model each method plans with (dkm-corr and qp reuse DKM's; the hybrids DCIL's).
 MODEL_OF = {name: spec.trained_model for name, spec in METHODS.items() if spec.trained_model}

@@ -11,7 +11,7 @@ from dcil_opt.training import TrainingConfig
 from sims.datasets import DatasetSpec
 from sims.on_policy import OnPolicyEpisodes
 
-from .worlds import study_world
+from ..worlds import study_world
 
 PROFILES = ("smoke", "default", "paper")
 
@@ -67,7 +67,7 @@ class TrainingSetup:
     def dagger_round(self, driver_keys: Sequence[str], driver: str | None = None) -> TrainingSetup:
         """The setup of DAgger round ``len(driver_keys)``: the model of cache key
         ``driver_keys[j]`` (the first stage's, then each round's) drives round j + 1's episodes;
-        with ``driver``, that method's models of those keys drive them instead (``studies.diagnose
+        with ``driver``, that method's models of those keys drive them instead (``studies.tools.diagnose
         --dagger-driver``: whose states, not whose model)."""
         if self.dagger is None:
             raise ValueError("TrainingSetup.dagger: this setup has no DAgger stage")

@@ -2,7 +2,7 @@
 metrics (its suite's ``metrics_type``), serialised once into the row that results.json holds.
 
 A finished episode and one that ended in a planner error before it began have the same fields;
-the second also carries the error's message. ``studies/results.schema.json`` checks the rows.
+the second also carries the error's message. ``studies/framework/results.schema.json`` checks the rows.
 """
 
 from __future__ import annotations

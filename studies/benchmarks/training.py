@@ -1,4 +1,4 @@
-"""Training throughput per method: ``python -m studies.training_benchmark``.
+"""Training throughput per method: ``python -m studies.benchmarks.training``.
 
 Prints the samples per second one core trains (forward, loss, backward and Adam step, as
 :func:`dcil_opt.training.train` runs them) for il, sl, dkm and dcil in both worlds, with the
@@ -21,47 +21,21 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
 import torch
 
-from dcil_opt import World
 from dcil_opt.correction import generated_correction
-from dcil_opt.training import TrainingConfig, TrainingData, train
 from dcil_opt.validation import file_path
-from sims.datasets import build_dataset
 
-from .models import DEFAULT_CACHE, world_of
-from .profiles import training_setup
+from ..framework.estimate import benchmark_data, samples_per_s
+from ..framework.models import DEFAULT_CACHE, world_of
+from ..framework.profiles import training_setup
 
 METHODS = ("il", "sl", "dkm", "dcil")
 TARGET = 0.8  # DCIL samples/s over IL's, one core
 
 
-def benchmark_data(world: str, samples: int, cache: Path, seed: int = 0, image_px: int | None = None) -> TrainingData:
-    """``samples`` training samples of ``world``: smoke labels, random images of ``image_px`` pixels
-    a side (None: the default profile's size), uniform over the world's image values."""
-    splits = build_dataset(training_setup(world, "dcil", "smoke", seed).dataset, cache)
-    source = splits.train
-    index = np.arange(samples) % len(source)
-    size = image_px if image_px is not None else training_setup(world, "dcil", "default").dataset.raster_spec.size_px
-    rng = np.random.default_rng(seed)
-    structure = world_of(world)  # uniform over the world's image values (occupancy 0/1, RGB 0-255)
-    low, high = structure.image_value_range
-    images = rng.integers(int(low), int(high) + 1, (samples, structure.image_channels, size, size), dtype=np.uint8)
-    return TrainingData(images, source.measurements[index], source.parameters[index], source.targets[index])
-
-
-def samples_per_s(world: World, config: TrainingConfig, data: TrainingData, validation: TrainingData,
-                  epochs: int) -> float:
-    """The best epoch's training samples/s after a first, warm-up epoch (one-time set-up: CasADi
-    maps, allocator), of ``epochs`` timed ones."""
-    config = replace(config, epochs=epochs + 1, early_stopping_patience=None, progress=False)
-    _, log = train(world, config, data, validation)
-    return max(entry["timing_samples_per_s"] for entry in log[1:])
-
-
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m studies.training_benchmark", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m studies.benchmarks.training", description=__doc__.split("\n\n")[0])
     parser.add_argument("--samples", type=int, default=512, help="training samples per epoch (default 512)")
     parser.add_argument("--epochs", type=int, default=2, help="timed epochs per method, after a warm-up one (default 2)")
     parser.add_argument("--worlds", nargs="+", choices=("robot", "driving"), default=["robot", "driving"])

@@ -9,9 +9,9 @@ import numpy as np
 
 from reports import Bar, Interval, MeanStd, Series, Table, method_label, method_sort_key
 
+from ..worlds import STUDY_WORLDS, study_world
 from .episodes import EpisodeResult
 from .results import summarise_rows, summarise_seeds
-from .worlds import STUDY_WORLDS, study_world
 
 START_METRICS = ("first_step_failed", "first_step_infeasible", "recovered", "time_to_recover_s", "max_violation_m",
                  "integrated_violation_m_s", "failed_steps")
@@ -31,7 +31,7 @@ def worlds_section(grouped: Mapping[str, Mapping[str, Sequence[EpisodeResult]]],
     """``{world: {"methods": {method: {"metrics": summaries, "seed_metrics": ..., "episodes": rows}}}}``:
     the summaries of ``before``, the world's own metrics (its suite's) and the study's ``extra`` ones
     of that world, over the episodes (``metrics``) and with the training seed as the unit
-    (``seed_metrics``, :func:`~studies.results.summarise_seeds`)."""
+    (``seed_metrics``, :func:`~studies.framework.results.summarise_seeds`)."""
     section: dict[str, Any] = {}
     for world, methods in grouped.items():
         metrics = (*before, *study_world(world).metrics, *(extra or {}).get(world, ()))

@@ -1,4 +1,4 @@
-"""Judging trained models in the closed loop for ``studies.diagnose``: the scenarios, each
+"""Judging trained models in the closed loop for ``studies.tools.diagnose``: the scenarios, each
 label's printed summary, the ``--out`` document, and ``--judge`` (an earlier document's models
 judged again under the current code)."""
 
@@ -13,13 +13,13 @@ from typing import Any, Mapping, Sequence
 from dcil_opt.atomic import write_atomic
 from dcil_opt.validation import one_line
 
+from ..worlds import study_world
 from .collect import failure_counts
 from .episodes import EpisodeTask, Scenario, run_episode_task
 from .executors import Executor
 from .models import model_path
 from .results import summarise_rows
 from .runner import UsageError
-from .worlds import study_world
 
 
 def scenarios(args: argparse.Namespace) -> list[Scenario]:
@@ -74,7 +74,7 @@ def judge_again(args: argparse.Namespace) -> int:
         earlier = json.loads(Path(args.judge).read_text())
         models, seed, world = dict(earlier["models"]), int(earlier["flags"]["seed"]), earlier["flags"]["world"]
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
-        raise UsageError(f"--judge: {args.judge} is not a studies.diagnose --out document with 'models' "
+        raise UsageError(f"--judge: {args.judge} is not a studies.tools.diagnose --out document with 'models' "
                          f"({one_line(str(error))})") from error
     if world != args.world:
         raise UsageError(f"--judge: {args.judge} judged {world!r} models, not --world {args.world!r}")
