@@ -1,4 +1,4 @@
-"""The model zoo's command: ``python -m studies.zoo status|build|canaries``.
+"""The model zoo's command: ``python -m studies.zoo status|build|canaries|path``.
 
 - ``status``: every model the default studies need (both default worlds, every learned method,
   seeds 0-2; ``--norms unsquared squared`` adds the loss ablation's), present, missing, stale or
@@ -8,6 +8,8 @@
   ``studies.zoo.build``), then prints what is left.
 - ``canaries``: train the smoke-size canaries and compare them with ``models/canaries.json``
   (``--write`` records them instead).
+- ``path WORLD METHOD``: print the verified file of the zoo model a planner method plans with (DKM's
+  for ``dkm-corr`` and ``qp``, DCIL's for the hybrids), for ``python -m solvers METHOD --model``.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import tempfile
 import time
 from typing import Sequence
 
-from dcil_opt.methods import TRAINED_METHODS
+from dcil_opt.methods import METHODS, TRAINED_METHODS
 from dcil_opt.validation import file_path, one_line
 
 from ..framework.executors import EXECUTORS, Executor
@@ -28,8 +30,8 @@ from ..framework.runner import EXIT_USAGE, OneLineParser, UsageError
 from ..worlds import STUDY_WORLDS
 from .build import build
 from .canaries import platform_record, read_canaries, train_canary, write_canaries
-from .slots import DEFAULT_STUDY_WORLDS, ZOO_SEEDS, SlotState, slot_status, status_lines, study_slots
-from .store import DEFAULT_ZOO, Zoo, ZooIntegrityError
+from .slots import DEFAULT_STUDY_WORLDS, ZOO_SEEDS, SlotState, slot_key, slot_status, status_lines, study_slots
+from .store import DEFAULT_ZOO, Zoo, ZooIntegrityError, ZooSlot
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -59,6 +61,13 @@ def build_parser() -> argparse.ArgumentParser:
     canaries = commands.add_parser("canaries", help="train the smoke canaries and compare them with the zoo's")
     canaries.add_argument("--zoo", type=file_path, default=DEFAULT_ZOO)
     canaries.add_argument("--write", action="store_true", help="record the canaries instead of comparing")
+    path = commands.add_parser("path", help="print the zoo file a planner method plans with")
+    path.add_argument("world", choices=tuple(STUDY_WORLDS))
+    path.add_argument("method", choices=tuple(name for name, spec in METHODS.items() if spec.trained_model))
+    path.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
+    path.add_argument("--profile", choices=PROFILES, default="default")
+    path.add_argument("--norm", choices=("unsquared", "squared"), default="unsquared")
+    path.add_argument("--zoo", type=file_path, default=DEFAULT_ZOO)
     return parser
 
 
@@ -71,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise UsageError(f"--workers: must be >= 1, got {args.workers}")
         if any(seed < 0 for seed in getattr(args, "seeds", ())):
             raise UsageError(f"--seeds: must be >= 0, got {args.seeds}")
-        return {"status": _status, "build": _build, "canaries": _canaries}[args.command](args)
+        return {"status": _status, "build": _build, "canaries": _canaries, "path": _path}[args.command](args)
     except (UsageError, ZooIntegrityError) as error:
         print(f"error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE
@@ -121,6 +130,18 @@ def _canaries(args: argparse.Namespace) -> int:
     for failure in failures:
         print(failure)
     return 1 if failures else 0
+
+
+def _path(args: argparse.Namespace) -> int:
+    slot = ZooSlot(args.world, METHODS[args.method].trained_model, args.profile, args.seed, args.norm)
+    zoo = Zoo(args.zoo)
+    entry = zoo.entry(slot_key(slot))
+    if entry is None:
+        raise UsageError(f"method: the zoo {str(args.zoo)!r} holds no {slot.name} model at this code "
+                         f"(python -m studies.zoo build --profile {args.profile} --seeds {args.seed} "
+                         f"--worlds {args.world} --methods {slot.method})")
+    print(zoo.verified_path(entry))
+    return 0
 
 
 if __name__ == "__main__":

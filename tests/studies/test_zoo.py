@@ -171,3 +171,13 @@ def test_two_processes_on_one_cache_build_the_data_and_train_the_model_once(tmp_
     assert rows[0][2] == rows[1][2]
     assert len(list(tmp_path.glob("dataset-*.npz"))) == 1 and len(list((tmp_path / "models").glob("*.pt"))) == 1
     assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_path_prints_the_verified_file_a_method_plans_with(smoke_zoo, capsys):
+    assert zoo_main(["path", "robot", "il", "--profile", "smoke", "--zoo", str(smoke_zoo)]) == 0
+    printed = Path(capsys.readouterr().out.strip())
+    assert printed == Zoo(smoke_zoo).verified_path(Zoo(smoke_zoo).entry(slot_key(SLOT)))
+    # DKM<= plans with DKM's model, which this zoo lacks: one line naming the build that makes it.
+    assert zoo_main(["path", "robot", "dkm-corr", "--profile", "smoke", "--zoo", str(smoke_zoo)]) == 2
+    assert "robot/dkm/smoke/seed0" in capsys.readouterr().err
+    assert zoo_main(["path", "robot", "ipopt", "--zoo", str(smoke_zoo)]) == 2  # plans without a model
