@@ -193,7 +193,9 @@ class RateGrid:
                     light = rates[i, j] < 55.0  # white text on viridis' dark end
                     axis.text(j + 0.5, i + 0.5, f"{int(successes[i, j])}/{int(count)}", ha="center", va="center",
                               fontsize=6, color="white" if light else "black")
-            axis.set_xticks(np.arange(len(panel.bins)) + 0.5, list(panel.bins), rotation=30, ha="right")
+            long_labels = any(len(label) > 5 for label in panel.bins)  # ranges ("0.5-1.0") slant to fit
+            axis.set_xticks(np.arange(len(panel.bins)) + 0.5, list(panel.bins), rotation=30 if long_labels else 0,
+                            ha="right" if long_labels else "center")
             axis.set_yticks(np.arange(len(panel.methods)) + 0.5, [method_label(m) for m in panel.methods])
             for tick, method in zip(axis.get_yticklabels(), panel.methods):
                 tick.set_gid(method)
