@@ -21,6 +21,7 @@ from .figures import (Bar, BarChart, FamilyLines, LinePlot, Path2D, RateGrid, Ra
 from .tables import Interval, MeanStd, Table
 
 RECORD_FORMAT = 1  # raise when a stored record would decode into something else
+ARRAY_DTYPES = ("float64", "float32", "int64", "int32", "uint8", "bool")  # what figures draw; nothing else decodes
 _TYPES = {cls.__name__: cls for cls in (Bar, BarChart, FamilyLines, LinePlot, Path2D, RateGrid, RatePanel, Series,
                                         TrajectoryFigure, TrajectoryPanel, Interval, MeanStd, Table)}
 _TYPE, _ARRAY, _TUPLE, _FLOAT = "__type__", "__array__", "__tuple__", "__float__"
@@ -34,7 +35,9 @@ def encode(value: Any) -> Any:
         return {_TYPE: type(value).__name__,
                 **{f.name: encode(getattr(value, f.name)) for f in dataclasses.fields(value)}}
     if isinstance(value, np.ndarray):
-        return {_ARRAY: encode(value.tolist()), "dtype": str(value.dtype)}
+        if str(value.dtype) not in ARRAY_DTYPES:
+            raise TypeError(f"a report record cannot hold an array of {value.dtype}")
+        return {_ARRAY: encode(value.ravel().tolist()), "dtype": str(value.dtype), "shape": list(value.shape)}
     if isinstance(value, tuple):
         return {_TUPLE: [encode(v) for v in value]}
     if isinstance(value, list):
@@ -62,7 +65,9 @@ def decode(data: Any) -> Any:
             raise ValueError(f"report record: unknown type {name!r}")
         return _TYPES[name](**{k: decode(v) for k, v in data.items() if k != _TYPE})
     if _ARRAY in data:
-        return np.asarray(decode(data[_ARRAY]), dtype=data["dtype"])
+        if data.get("dtype") not in ARRAY_DTYPES:
+            raise ValueError(f"report record: an array of dtype {data.get('dtype')!r}")
+        return np.asarray(decode(data[_ARRAY]), dtype=data["dtype"]).reshape(data["shape"])
     if _TUPLE in data:
         return tuple(decode(v) for v in data[_TUPLE])
     if _FLOAT in data:

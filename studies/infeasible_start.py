@@ -156,7 +156,7 @@ def _success_by_offset(world: str, by_method) -> RatePanel:
         edges, labels = None, [f"{o:g}" for o in offsets]
     else:
         edges = np.linspace(offsets[0], offsets[-1], OFFSET_BINS + 1)
-        labels = [f"{low:.2g}-{high:.2g}" for low, high in zip(edges[:-1], edges[1:])]
+        labels = [f"{low:.2f}-{high:.2f}" for low, high in zip(edges[:-1], edges[1:])]
     successes, counts = np.zeros((len(methods), len(labels)), int), np.zeros((len(methods), len(labels)), int)
     for i, method in enumerate(methods):
         for result in by_method[method]:

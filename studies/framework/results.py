@@ -301,9 +301,10 @@ def plain(value: Any) -> Any:
 
 
 def without_timing(document: Any) -> Any:
-    """``document`` with every ``timing`` and ``created`` field removed (for comparing runs)."""
+    """``document`` with every ``timing`` and ``created`` field removed, and the report's record
+    (drawn from the rest, its title page holding the date and commit), for comparing runs."""
     if isinstance(document, Mapping):
-        return {k: without_timing(v) for k, v in document.items() if k not in ("timing", "created")}
+        return {k: without_timing(v) for k, v in document.items() if k not in ("timing", "created", "report")}
     if isinstance(document, list):
         return [without_timing(v) for v in document]
     return document

@@ -69,7 +69,9 @@ class ZooEntry:
     commit: str  # the commit whose code trained the final stage
     training_wall_s: float  # the final stage's training (one core); the chain's is chain_wall_s
     training_cpu_s: float
-    chain_wall_s: float | None  # the whole chain on one core, data and roll-outs included (None: not timed)
+    # The chain on one core once its expert data set exists (the build rolls those out first, shared):
+    # every stage's training and DAgger roll-outs included; None: not timed.
+    chain_wall_s: float | None
     train_samples: int
     validation_samples: int
     epochs_run: int
@@ -84,10 +86,21 @@ class ZooEntry:
 
     @classmethod
     def from_record(cls, record: Mapping[str, Any]) -> ZooEntry:
-        fields = dict(record)
-        fields["slot"] = ZooSlot(**fields["slot"])
-        fields["stages"] = tuple(fields["stages"])
-        return cls(**fields)
+        """The entry a manifest record describes; a record of other fields, or one whose file is not
+        where its slot and key put it (inside the zoo), raises :class:`ZooIntegrityError`."""
+        try:
+            fields = dict(record)
+            fields["slot"] = ZooSlot(**fields["slot"])
+            fields["stages"] = tuple(fields["stages"])
+            entry = cls(**fields)
+        except (TypeError, KeyError, ValueError) as error:
+            raise ZooIntegrityError(f"zoo manifest: a malformed entry ({error})") from None
+        # The file name follows from slot and key, so a manifest can never name a path outside
+        # the zoo (a file that publish() would replace or a lookup would read).
+        if entry.file != entry.slot.file_name(entry.key):
+            raise ZooIntegrityError(f"zoo manifest: {entry.key} names the file {entry.file!r}, not "
+                                    f"{entry.slot.file_name(entry.key)!r}")
+        return entry
 
 
 class Zoo:
@@ -98,6 +111,7 @@ class Zoo:
 
     @property
     def manifest_path(self) -> Path:
+        """``models/manifest.json``: one entry per model, by key."""
         return self.folder / "manifest.json"
 
     def entries(self) -> dict[str, ZooEntry]:
@@ -108,11 +122,13 @@ class Zoo:
             return {}
         except (OSError, ValueError) as error:
             raise ZooIntegrityError(f"zoo manifest {str(self.manifest_path)!r} cannot be read: {error}") from None
-        if document.get("format") != MANIFEST_FORMAT:
+        if not isinstance(document, dict) or document.get("format") != MANIFEST_FORMAT \
+                or not isinstance(document.get("models"), dict):
             raise ZooIntegrityError(f"zoo manifest {str(self.manifest_path)!r} is not of format {MANIFEST_FORMAT}")
         return {key: ZooEntry.from_record(record) for key, record in document["models"].items()}
 
     def entry(self, key: str) -> ZooEntry | None:
+        """The manifest entry of ``key``, or None."""
         return self.entries().get(key)
 
     def verified_path(self, entry: ZooEntry) -> Path:
@@ -143,19 +159,11 @@ class Zoo:
             replaced = [e for e in entries.values() if e.slot == entry.slot and e.key != entry.key]
             for old in replaced:  # a stale model of the same slot: its file goes with its entry
                 del entries[old.key]
-                (self.folder / old.file).unlink(missing_ok=True)
             entries[entry.key] = entry
-            self._write(entries)
-        return target
-
-    def remove(self, key: str) -> None:
-        """Drop ``key``'s entry and file (e.g. a stale model before its slot is rebuilt)."""
-        with self.lock():
-            entries = self.entries()
-            old = entries.pop(key, None)
-            if old is not None:
+            self._write(entries)  # first the manifest: a crash here leaves no entry without its file
+            for old in replaced:
                 (self.folder / old.file).unlink(missing_ok=True)
-                self._write(entries)
+        return target
 
     def lock(self):
         """The zoo's write lock (a file beside the manifest, ignored by git)."""

@@ -27,11 +27,10 @@ def world_part(document: dict[str, Any], world: str = RERUN_WORLD) -> dict[str, 
     """A results.json document without its timing fields, its commit and its models' sources and
     file digests, narrowed to ``world``: its section, and its scenarios, models, training and tracker
     entries in the config. (These are provenance, not results: the shared smoke run and a later run
-    of the same session differ in the commit when a commit is made while the suite runs (and so in
-    the report's title page, whose figures the report tests check); a model the
+    of the same session differ in the commit when a commit is made while the suite runs; a model the
     first run trained, the second finds in the cache or trains again, and a file trained again
     differs in its log's wall times. Its weights' digest stays.)"""
-    document = {key: value for key, value in without_timing(document).items() if key not in ("git_commit", "report")}
+    document = {key: value for key, value in without_timing(document).items() if key != "git_commit"}
     config = dict(document["config"])
     config["scenarios"] = [s for s in config["scenarios"] if s["world"] == world]
     for name in ("models", "training", "trackers"):

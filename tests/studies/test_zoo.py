@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 import subprocess
 import sys
 import time
@@ -181,3 +182,17 @@ def test_path_prints_the_verified_file_a_method_plans_with(smoke_zoo, capsys):
     assert zoo_main(["path", "robot", "dkm-corr", "--profile", "smoke", "--zoo", str(smoke_zoo)]) == 2
     assert "robot/dkm/smoke/seed0" in capsys.readouterr().err
     assert zoo_main(["path", "robot", "ipopt", "--zoo", str(smoke_zoo)]) == 2  # plans without a model
+
+
+def test_a_manifest_entry_naming_a_file_outside_its_slot_is_refused(smoke_zoo, tmp_path):
+    zoo = tmp_path / "zoo"
+    shutil.copytree(smoke_zoo, zoo)
+    document = json.loads((zoo / "manifest.json").read_text())
+    [record] = document["models"].values()
+    record["file"] = "../../outside.pt"  # would make publish() replace, and a lookup read, a file elsewhere
+    (zoo / "manifest.json").write_text(json.dumps(document))
+    with pytest.raises(ZooIntegrityError, match="names the file"):
+        Zoo(zoo).entries()
+    (zoo / "manifest.json").write_text(json.dumps({"format": 1, "models": {"k": {"key": "k"}}}))
+    with pytest.raises(ZooIntegrityError, match="malformed"):
+        Zoo(zoo).entries()
