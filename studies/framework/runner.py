@@ -271,8 +271,8 @@ class StudyRun:
 
 
 def model_label(setup: TrainingSetup) -> str:
-    """``world/method/seedN`` (with ``/squared`` for a squared-loss model): a model's name in logs
-    and in results.json's ``config.models``."""
+    """``world/seedN/method`` (with ``/squared`` for a squared-loss model): a model's name in the
+    study's log lines."""
     norm = setup.training.loss.norm
     return (f"{setup.dataset.world}/seed{setup.training.seed}/{setup.training.method}"
             + ("" if norm == "unsquared" else f"/{norm}"))

@@ -20,7 +20,9 @@ from dcil_opt.methods import METHODS
 
 from ..framework.episodes import learner_factory
 from ..framework.executors import Executor
-from ..framework.models import TrainedModel, chain_stages, prepare_training_data, stored_model, trained_model
+from ..framework.models import (ModelSource, TrainedModel, chain_stages, prepare_training_data, stored_model,
+                                trained_model)
+from ..framework.results import plain
 from .slots import slot_setup
 from .store import Zoo, ZooEntry, ZooSlot
 
@@ -64,7 +66,7 @@ def build_chain(task: ChainTask) -> ChainOutcome:
                 return ChainOutcome(task.slot, False, len(models), len(stages), time.perf_counter() - started)
             prepare_training_data(stage.dataset, cache, task.progress, learner=learner)
             found = trained_model(stage, cache, task.progress, zoo=None)
-        all_trained_here &= found.source.value == "trained"
+        all_trained_here &= found.source is ModelSource.TRAINED
         models.append(found)
     wall = time.perf_counter() - started
     entry = zoo_entry(task.slot, models[-1], [key for _, key in stages], wall if all_trained_here else None)
@@ -82,21 +84,13 @@ def zoo_entry(slot: ZooSlot, model: TrainedModel, stages: Sequence[str], chain_w
     return ZooEntry(
         key=model.key, slot=slot, file=slot.file_name(model.key), sha256=model.sha256,
         bytes=model.path.stat().st_size, method_revision=METHODS[slot.method].training_revision,
-        dataset_key=extra["dataset_key"], training=_plain(training), stages=tuple(stages),
+        dataset_key=extra["dataset_key"], training=plain(training), stages=tuple(stages),
         commit=extra.get("commit", "unknown"), training_wall_s=float(extra.get("training_wall_s", float("nan"))),
         training_cpu_s=float(extra.get("training_cpu_s", float("nan"))),
         chain_wall_s=None if chain_wall_s is None else round(chain_wall_s, 1),
         train_samples=int(extra["train_samples"]), validation_samples=int(extra["validation_samples"]),
         epochs_run=len(log), best_epoch=int(best["epoch"]), best_val_loss=float(best["val_loss"]),
         weights_sha256=weights)
-
-
-def _plain(value):
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
 
 
 def build(slots: Sequence[ZooSlot], cache: Path, zoo: Path, executor: Executor, budget_min: float | None,
