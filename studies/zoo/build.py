@@ -87,7 +87,7 @@ def zoo_entry(slot: ZooSlot, model: TrainedModel, stages: Sequence[str], chain_w
         dataset_key=extra["dataset_key"], training=plain(training), stages=tuple(stages),
         commit=extra.get("commit", "unknown"), training_wall_s=float(extra.get("training_wall_s", float("nan"))),
         training_cpu_s=float(extra.get("training_cpu_s", float("nan"))),
-        chain_wall_s=None if chain_wall_s is None else round(chain_wall_s, 1),
+        chain_wall_s=None if chain_wall_s is None else round(chain_wall_s, 2),  # as training_wall_s, so never below it
         train_samples=int(extra["train_samples"]), validation_samples=int(extra["validation_samples"]),
         epochs_run=len(log), best_epoch=int(best["epoch"]), best_val_loss=float(best["val_loss"]),
         weights_sha256=weights)
