@@ -27,6 +27,7 @@ class SolverOptions(str, Enum):
 
     NONE = "none"
     IPOPT = "ipopt"  # solvers.IpoptOptions
+    FATROP = "fatrop"  # solvers.FatropOptions
     QP = "qp"  # solvers.QpOptions
 
 
@@ -44,7 +45,7 @@ class MethodSpec:
     name: str
     family: Family
     label: str  # in reports and tables
-    colour: str  # hex; Paul Tol's colour-blind-safe "muted" scheme, black for the expert
+    colour: str  # hex; Paul Tol's colour-blind-safe schemes ("muted" first), black for the expert
     backend_module: str | None = None  # the module that registers its planner factory (imported on first use)
     trained_model: str | None = None  # the trained method whose checkpoint it plans with
     model_optional: bool = False  # plans without a model too (qp: it then corrects the warm start)
@@ -69,11 +70,14 @@ class MethodSpec:
         return self.backend_module is not None
 
 
-_IPOPT, _LEARNED = "solvers.ipopt", "solvers.learned"
+_IPOPT, _FATROP, _LEARNED = "solvers.ipopt", "solvers.fatrop", "solvers.learned"
 METHODS: dict[str, MethodSpec] = {spec.name: spec for spec in (
     MethodSpec("expert", Family.EXPERT, "expert", "#000000"),
     MethodSpec("ipopt", Family.DIRECT, "IPOPT", "#332288", _IPOPT, options=SolverOptions.IPOPT),
     MethodSpec("ipopt-soft", Family.DIRECT, "IPOPT (soft)", "#88CCEE", _IPOPT, options=SolverOptions.IPOPT),
+    # Two more direct rows than the muted scheme has room for: orange and red of Tol's "vibrant".
+    MethodSpec("fatrop", Family.DIRECT, "FATROP", "#EE7733", _FATROP, options=SolverOptions.FATROP),
+    MethodSpec("fatrop-soft", Family.DIRECT, "FATROP (soft)", "#CC3311", _FATROP, options=SolverOptions.FATROP),
     MethodSpec("qp", Family.SAFETY_LAYER, "QP on DKM", "#DDCC77", "solvers.qp", trained_model="dkm",
                model_optional=True, options=SolverOptions.QP),
     MethodSpec("il", Family.LEARNED, "IL", "#CC6677", _LEARNED, trained_model="il", output=PolicyOutput.TRAJECTORY,

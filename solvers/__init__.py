@@ -12,7 +12,8 @@ from typing import Any
 from .base import MODEL_METHODS, OPTIONAL_MODEL_METHODS, PlannerBase, available_planners, make_planner, register
 
 _LAZY = {
-    "IpoptOptions": "solvers.ipopt", "IpoptPlanner": "solvers.ipopt", "SoftConstraints": "solvers.ipopt",
+    "IpoptOptions": "solvers.ipopt", "IpoptPlanner": "solvers.ipopt", "SoftConstraints": "solvers.soft",
+    "FatropOptions": "solvers.fatrop", "FatropPlanner": "solvers.fatrop",
     "QpOptions": "solvers.qp", "QpSafetyLayer": "solvers.qp",
     "HybridPlanner": "solvers.learned", "LearnedPlanner": "solvers.learned", "SafetyLayeredPlanner": "solvers.qp",
 }

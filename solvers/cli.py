@@ -12,6 +12,7 @@ status ``time_limit`` (see :mod:`solvers.deadline`). Only the chosen backend's m
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import math
 import sys
@@ -32,7 +33,9 @@ from .base import MODEL_METHODS, OPTIONAL_MODEL_METHODS, available_planners, hel
 
 EXIT_USAGE = 2
 DEFAULT_TIME_LIMIT_S = 60.0
-IPOPT_METHODS = tuple(name for name, spec in METHODS.items() if spec.options is SolverOptions.IPOPT)
+# The methods whose solver the CLI stops from within at its deadline, and its options class.
+DEADLINE_OPTIONS = {SolverOptions.IPOPT: ("solvers.ipopt", "IpoptOptions"),
+                    SolverOptions.FATROP: ("solvers.fatrop", "FatropOptions")}
 
 
 class UsageError(Exception):
@@ -127,10 +130,10 @@ def run(argv: Sequence[str]) -> int:
 
 def _plan(args: argparse.Namespace, instance, warm_start: Plan | None) -> Plan:
     options = {}
-    if args.method in IPOPT_METHODS:
-        from .ipopt import IpoptOptions
-
-        options["options"] = IpoptOptions(stop_at_deadline=True)
+    spec = METHODS.get(args.method)
+    if spec is not None and spec.options in DEADLINE_OPTIONS:
+        module, name = DEADLINE_OPTIONS[spec.options]
+        options["options"] = getattr(importlib.import_module(module), name)(stop_at_deadline=True)
     try:
         takes_model = args.method in MODEL_METHODS or (args.method in OPTIONAL_MODEL_METHODS and args.model)
         if takes_model:

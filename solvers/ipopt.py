@@ -1,23 +1,24 @@
 """IPOPT through CasADi ``nlpsol``: the hard-constraint MPC reference and its L1-soft variant.
 
 The solver is built once per world structure (the NLP's parameters p change per call). With
-:class:`SoftConstraints`, every inequality of a softened group gets a slack s >= 0, the
-constraint becomes g - s <= 0 and the objective gains ``weight * sum(s)`` (an exact L1 penalty:
-with weights above the optimal multipliers, feasible problems keep their hard solution).
+:class:`~solvers.soft.SoftConstraints`, every inequality of a softened group gets an L1-priced
+slack (:mod:`solvers.soft`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 import casadi as ca
 import numpy as np
 
 from dcil_opt import DualSolution, Plan, ProblemInstance, SolveStatus, TrajectoryNLP, World
+from dcil_opt.stages import slack_selection
 
 from . import deadline
 from .base import PlannerBase, default_guess, plan_vector, register
+from .soft import SlackLayout, SoftConstraints
 
 # IPOPT's return_status (as CasADi reports it) onto the common vocabulary.
 IPOPT_STATUS: dict[str, SolveStatus] = {
@@ -97,25 +98,6 @@ class IpoptOptions:
 
 
 @dataclass(frozen=True)
-class SoftConstraints:
-    """L1 slack weights per inequality group (cost per unit of violation); groups not listed use
-    ``default_weight``; groups in ``hard`` keep no slack. Actuator limits stay hard by default:
-    they involve the controls only, so they can always be met."""
-
-    weights: Mapping[str, float] = field(default_factory=dict)
-    default_weight: float = 1.0e3
-    hard: frozenset[str] = frozenset({"control_bounds"})
-
-    def weight(self, group: str) -> float | None:
-        if group in self.hard:
-            return None
-        weight = float(self.weights.get(group, self.default_weight))
-        if not (np.isfinite(weight) and weight > 0):
-            raise ValueError(f"SoftConstraints weight of {group!r} must be > 0, got {weight}")
-        return weight
-
-
-@dataclass(frozen=True)
 class _Program:
     """One compiled IPOPT problem and what is needed to call it and read it back."""
 
@@ -124,48 +106,32 @@ class _Program:
     ubx: np.ndarray
     lbg: np.ndarray
     ubg: np.ndarray
-    slack_groups: dict[str, slice]  # positions of each softened group's slacks after y
-    slack_rows: np.ndarray  # inequality index of every slack
-    slack_weights: np.ndarray
+    slacks: SlackLayout  # after y in x
     callback: Any = None  # the deadline callback the solver calls (kept alive with it)
 
 
 def _compile(nlp: TrajectoryNLP, options: IpoptOptions, soft: SoftConstraints | None) -> _Program:
     y, p, objective, h, g = nlp.symbolic(ca.SX)
-    slack_groups: dict[str, slice] = {}
-    rows, weights = [], []
-    if soft is not None:
-        for name, part in nlp.group_slices.items():
-            weight = soft.weight(name)
-            if weight is None or part.stop == part.start:
-                continue
-            slack_groups[name] = slice(len(rows), len(rows) + part.stop - part.start)
-            rows.extend(range(part.start, part.stop))
-            weights.extend([weight] * (part.stop - part.start))
-    slack = ca.SX.sym("s", len(rows))
-    if rows:
-        selection = ca.DM.zeros(nlp.n_g, len(rows))
-        for j, row in enumerate(rows):
-            selection[row, j] = 1.0
-        g = g - ca.mtimes(selection, slack)
-        objective = objective + ca.dot(ca.DM(weights), slack)
+    slacks = SlackLayout.of(nlp, soft)
+    slack = ca.SX.sym("s", slacks.size)
+    if slacks.size:
+        g = g - ca.mtimes(slack_selection(nlp.n_g, slacks.rows), slack)
+        objective = objective + ca.dot(ca.DM(slacks.weights), slack)
     problem = {"x": ca.vertcat(y, slack), "p": p, "f": objective, "g": ca.vertcat(h, g)}
-    n_x = nlp.n_y + len(rows)
+    n_x = nlp.n_y + slacks.size
     casadi_options = options.casadi_options()
     callback = None
     if options.stop_at_deadline:
         callback = deadline.DeadlineCallback(n_x, nlp.n_h + nlp.n_g, nlp.n_p)
         casadi_options["iteration_callback"] = callback
-    solver = ca.nlpsol("ipopt_" + ("soft" if rows else "hard"), "ipopt", problem, casadi_options)
+    solver = ca.nlpsol("ipopt_" + ("soft" if slacks.size else "hard"), "ipopt", problem, casadi_options)
     return _Program(
         solver=solver,
-        lbx=np.concatenate([np.full(nlp.n_y, -np.inf), np.zeros(len(rows))]),
+        lbx=np.concatenate([np.full(nlp.n_y, -np.inf), np.zeros(slacks.size)]),
         ubx=np.full(n_x, np.inf),
         lbg=np.concatenate([np.zeros(nlp.n_h), np.full(nlp.n_g, -np.inf)]),
         ubg=np.zeros(nlp.n_h + nlp.n_g),
-        slack_groups=slack_groups,
-        slack_rows=np.asarray(rows, dtype=int),
-        slack_weights=np.asarray(weights, dtype=float),
+        slacks=slacks,
         callback=callback,
     )
 
@@ -176,15 +142,9 @@ _PROGRAMS: dict[tuple, _Program] = {}
 MAX_SHARED_PROGRAMS = 16
 
 
-def _soft_key(soft: SoftConstraints | None) -> tuple | None:
-    if soft is None:
-        return None
-    return tuple(sorted(soft.weights.items())), soft.default_weight, tuple(sorted(soft.hard))
-
-
 def shared_program(world: World, options: IpoptOptions, soft: SoftConstraints | None) -> _Program:
     """The compiled program of a structure, options and slacks: built once per process."""
-    key = (world, options, _soft_key(soft))
+    key = (world, options, None if soft is None else soft.key())
     if key not in _PROGRAMS:
         if len(_PROGRAMS) >= MAX_SHARED_PROGRAMS:
             del _PROGRAMS[next(iter(_PROGRAMS))]  # the oldest
@@ -212,7 +172,7 @@ class IpoptPlanner(PlannerBase):
         program = self.program(instance.world)
         p = instance.parameter_vector
         y0 = plan_vector(nlp, warm_start) if warm_start is not None else default_guess(nlp, instance)
-        slack0 = self._initial_slack(nlp, program, y0, p)
+        slack0 = program.slacks.initial(nlp, y0, p)
         arguments = dict(
             x0=np.concatenate([y0, slack0]), p=p,
             lbx=program.lbx, ubx=program.ubx, lbg=program.lbg, ubg=program.ubg,
@@ -232,8 +192,8 @@ class IpoptPlanner(PlannerBase):
         # The solver's own constraint values: h, then g - s (add the slacks back to get g).
         constraints = np.asarray(solution["g"]).ravel()
         h, g = constraints[: nlp.n_h], constraints[nlp.n_h :].copy()
-        g[program.slack_rows] += slack
-        penalty = float(program.slack_weights @ slack)
+        g[program.slacks.rows] += slack
+        penalty = program.slacks.penalty(slack)
         violations = nlp.violations_of(g, h)
         iterations = stats.get("iterations", {})
         diagnostics: dict[str, Any] = {
@@ -242,11 +202,7 @@ class IpoptPlanner(PlannerBase):
             "primal_infeasibility": float(iterations["inf_pr"][-1]) if iterations.get("inf_pr") else np.nan,
             "dual_infeasibility": float(iterations["inf_du"][-1]) if iterations.get("inf_du") else np.nan,
         }
-        if program.slack_groups:
-            slack = np.maximum(slack, 0.0)  # IPOPT relaxes bounds by ~1e-8; report s >= 0
-            diagnostics["slack_max"] = {n: float(slack[s].max()) for n, s in program.slack_groups.items()}
-            diagnostics["slack_sum"] = {n: float(slack[s].sum()) for n, s in program.slack_groups.items()}
-            diagnostics["penalty"] = penalty
+        diagnostics.update(program.slacks.diagnostics(slack))
         states, controls = nlp.variables.split(y)
         return Plan(
             states=states,
@@ -258,14 +214,6 @@ class IpoptPlanner(PlannerBase):
             diagnostics=diagnostics,
             dual=DualSolution(np.asarray(solution["lam_g"]).ravel(), np.asarray(solution["lam_x"]).ravel()),
         )
-
-    @staticmethod
-    def _initial_slack(nlp: TrajectoryNLP, program: _Program, y0: np.ndarray, p: np.ndarray) -> np.ndarray:
-        # Start the slacks where g - s <= 0 holds: the guess is then feasible for softened rows.
-        if not program.slack_rows.size:
-            return np.zeros(0)
-        g0 = np.asarray(nlp.casadi.inequalities(y0, p)).ravel()
-        return np.maximum(g0[program.slack_rows], 0.0)
 
     def _status(self, return_status: str, violations: Mapping[str, float]) -> SolveStatus:
         if return_status in IPOPT_STATUS:

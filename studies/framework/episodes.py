@@ -25,7 +25,7 @@ from sims.on_policy import OnPolicyEpisodes
 from sims.render import write_animation
 from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, run_episode
 from sims.worlds import sim_world
-from solvers import IpoptOptions, QpOptions, make_planner
+from solvers import FatropOptions, IpoptOptions, QpOptions, make_planner
 
 from ..worlds import study_world
 from .models import load_policy, model_path
@@ -46,7 +46,9 @@ STUDY_IPOPT = IpoptOptions(max_iter=60, max_cpu_time_s=2.0)
 # studies it stops at 2000 iterations and 1e-4 tolerances (1e-4 m on a constraint), which about
 # halves the iterations of a solve; a capped solve is a failed status (the layer then falls back).
 STUDY_QP = QpOptions(max_iter=2000, eps_abs=1e-4, eps_rel=1e-4)
-STUDY_OPTIONS = {SolverOptions.IPOPT: STUDY_IPOPT, SolverOptions.QP: STUDY_QP}
+# FATROP has no time limit of its own: the same iteration cap as IPOPT's bounds it.
+STUDY_FATROP = FatropOptions(max_iter=STUDY_IPOPT.max_iter)
+STUDY_OPTIONS = {SolverOptions.IPOPT: STUDY_IPOPT, SolverOptions.FATROP: STUDY_FATROP, SolverOptions.QP: STUDY_QP}
 
 
 @dataclass(frozen=True)
