@@ -75,7 +75,7 @@ METHODS: dict[str, MethodSpec] = {spec.name: spec for spec in (
     MethodSpec("expert", Family.EXPERT, "expert", "#000000"),
     MethodSpec("ipopt", Family.DIRECT, "IPOPT", "#332288", _IPOPT, options=SolverOptions.IPOPT),
     MethodSpec("ipopt-soft", Family.DIRECT, "IPOPT (soft)", "#88CCEE", _IPOPT, options=SolverOptions.IPOPT),
-    # Two more direct rows than the muted scheme has room for: orange and red of Tol's "vibrant".
+    # The FATROP rows take orange, red and blue from Tol's "vibrant" scheme (the muted one is used up).
     MethodSpec("fatrop", Family.DIRECT, "FATROP", "#EE7733", _FATROP, options=SolverOptions.FATROP),
     MethodSpec("fatrop-soft", Family.DIRECT, "FATROP (soft)", "#CC3311", _FATROP, options=SolverOptions.FATROP),
     MethodSpec("qp", Family.SAFETY_LAYER, "QP on DKM", "#DDCC77", "solvers.qp", trained_model="dkm",
@@ -93,6 +93,8 @@ METHODS: dict[str, MethodSpec] = {spec.name: spec for spec in (
                options=SolverOptions.IPOPT),
     MethodSpec("hybrid-soft", Family.HYBRID, "hybrid (soft)", "#BBBBBB", _LEARNED, trained_model="dcil",
                options=SolverOptions.IPOPT),
+    MethodSpec("hybrid-fatrop", Family.HYBRID, "hybrid (FATROP)", "#0077BB", _LEARNED, trained_model="dcil",
+               options=SolverOptions.FATROP),
 )}
 
 # The paper's method: the closed-loop study pairs every other planner with trained models against it.

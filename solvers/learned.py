@@ -8,9 +8,9 @@ mismatch is an :class:`~dcil_opt.observation.ObservationError` naming the field.
 
 At test time the correction runs on the generated CasADi gradient (:class:`FastCorrection`), not on
 autograd; a test proves both give the same steps. A learned planner always returns its plan
-(status ``solved``) with the violations measured on it. The hybrid hands DCIL's plan to IPOPT as
-primal warm start and as the reference of the imitation objective; when IPOPT fails it returns
-DCIL's plan with status ``fallback`` and ``fallback_used``.
+(status ``solved``) with the violations measured on it. The hybrid hands DCIL's plan to an NLP
+solver (IPOPT or FATROP) as primal warm start and as the reference of the imitation objective; when
+the solver fails it returns DCIL's plan with status ``fallback`` and ``fallback_used``.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from dcil_opt.policy import Policy
 from dcil_opt.training import load_checkpoint
 
 from .base import PlannerBase, register
+from .fatrop import FatropOptions, FatropPlanner
 from .ipopt import IpoptOptions, IpoptPlanner, SoftConstraints
 from .multipliers import sqp_multipliers
 
@@ -128,41 +129,43 @@ class LearnedPlanner(PlannerBase):
 
 
 class HybridPlanner(PlannerBase):
-    """DCIL's plan warm-starts IPOPT (hard, or soft for ``hybrid-soft``) on min d(y_DCIL, y).
+    """DCIL's plan warm-starts an NLP solver (IPOPT, hard or soft, or FATROP) on min d(y_DCIL, y).
 
     DCIL gives a primal point only. When the caller's warm start carries multipliers (the previous
-    step's IPOPT solution), ``ipopt_with_duals`` (IPOPT's warm-start options) takes them. Without
-    them (an episode's first step) the hard hybrid with ``estimate_multipliers`` estimates them at
-    DCIL's plan (:func:`solvers.multipliers.sqp_multipliers`); otherwise ``ipopt`` starts from the
-    primal point with its own multiplier initialisation. ``diagnostics["multipliers"]`` says which.
+    step's solution) and there is a ``solver_with_duals`` (IPOPT with its warm-start options), that
+    solver takes them. Without them (an episode's first step) the hard IPOPT hybrid with
+    ``estimate_multipliers`` estimates them at DCIL's plan (:func:`solvers.multipliers.sqp_multipliers`);
+    otherwise ``solver`` starts from the primal point with its own multiplier initialisation
+    (FATROP always: it takes no multipliers). ``diagnostics["multipliers"]`` says which.
     """
 
-    def __init__(self, learned: LearnedPlanner, ipopt: IpoptPlanner, ipopt_with_duals: IpoptPlanner | None = None,
-                 task_weight: float = 0.0, estimate_multipliers: bool = True):
+    def __init__(self, learned: LearnedPlanner, solver: IpoptPlanner | FatropPlanner,
+                 solver_with_duals: IpoptPlanner | None = None, task_weight: float = 0.0,
+                 estimate_multipliers: bool = True, name: str | None = None):
         if learned.name != "dcil":
             raise ValueError(f"the hybrid needs a DCIL planner, got {learned.name!r}")
-        self.learned, self.ipopt, self.task_weight = learned, ipopt, float(task_weight)
-        # The soft hybrid's IPOPT also has the slacks' bound multipliers, which the estimate lacks.
-        self.estimate_multipliers = estimate_multipliers and ipopt.soft is None
-        self.ipopt_with_duals = ipopt_with_duals or ipopt
-        self.name = "hybrid-soft" if ipopt.soft is not None else "hybrid"
+        self.learned, self.solver, self.task_weight = learned, solver, float(task_weight)
+        self.solver_with_duals = solver_with_duals
+        # The soft hybrid's solver also has the slacks' bound multipliers, which the estimate lacks.
+        self.estimate_multipliers = estimate_multipliers and solver.soft is None and solver_with_duals is not None
+        self.name = name or ("hybrid-soft" if solver.soft is not None else "hybrid")
         self.observation_spec = learned.observation_spec
 
     def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
         proposal = self.learned.plan(instance)
         if not proposal.status.is_success:
-            return proposal  # nothing to warm-start IPOPT with
+            return proposal  # nothing to warm-start the solver with
         parameters = dict(instance.parameters)
         parameters["reference_states"] = proposal.states
         parameters["objective_weights"] = np.array([1.0, self.task_weight])
-        reference_instance = ProblemInstance(instance.world, parameters)  # IPOPT reads p only
-        dual = warm_start.dual if warm_start is not None else None
+        reference_instance = ProblemInstance(instance.world, parameters)  # the solver reads p only
+        dual = warm_start.dual if warm_start is not None and self.solver_with_duals is not None else None
         source = "none" if dual is None else "previous step"
         if dual is None and self.estimate_multipliers:
             dual = sqp_multipliers(reference_instance, proposal)
             source = "none" if dual is None else "estimated"
         start = Plan(proposal.states, proposal.controls, proposal.status, dual=dual)
-        solver = self.ipopt if dual is None else self.ipopt_with_duals
+        solver = self.solver if dual is None else self.solver_with_duals
         refined = solver.plan(reference_instance, start)
         diagnostics = {**refined.diagnostics, "dcil_violations": dict(proposal.violations),
                        "dcil_time_s": proposal.solve_time_s, "multipliers": source}
@@ -170,7 +173,7 @@ class HybridPlanner(PlannerBase):
             return replace(refined, diagnostics=diagnostics)
         return replace(proposal, status=SolveStatus.FALLBACK, fallback_used=True,
                        iterations=refined.iterations,
-                       diagnostics={**diagnostics, "ipopt_status": refined.status.value})
+                       diagnostics={**diagnostics, "solver_status": refined.status.value})
 
 
 def _learned_factory(method: str):
@@ -206,6 +209,13 @@ def _make_hybrid_soft(model: str | Path | None = None, policy: Policy | None = N
     soft = soft or SoftConstraints()
     return HybridPlanner(_learned_factory("dcil")(model, policy), IpoptPlanner(options, soft),
                          IpoptPlanner(_with_warm_start(options), soft))
+
+
+@register("hybrid-fatrop")
+def _make_hybrid_fatrop(model: str | Path | None = None, policy: Policy | None = None,
+                        options: FatropOptions | None = None) -> HybridPlanner:
+    """DCIL + FATROP with hard constraints (from DCIL's primal point: FATROP takes no multipliers)."""
+    return HybridPlanner(_learned_factory("dcil")(model, policy), FatropPlanner(options), name="hybrid-fatrop")
 
 
 def _with_warm_start(options: IpoptOptions | None) -> IpoptOptions:

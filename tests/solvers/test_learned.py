@@ -11,7 +11,7 @@ import torch
 from dcil_opt import RobotWorld, SolveStatus, instance_to_json
 from dcil_opt.training import save_checkpoint
 from sims import RobotEnvironment, generate_robot_episode
-from solvers import LearnedPlanner, make_planner
+from solvers import FatropOptions, IpoptOptions, LearnedPlanner, make_planner
 from solvers.cli import main
 from studies.tools.train import main as train_main
 
@@ -88,6 +88,22 @@ def test_hybrid_is_feasible_when_ipopt_succeeds():
         assert "dcil_violations" in plan.diagnostics
 
 
+def test_the_fatrop_hybrid_reaches_the_ipopt_hybrids_optimum():
+    """Both refine the same DCIL plan on the same NLP (min d(y_DCIL, y)); FATROP from the primal
+    point alone, IPOPT with multipliers estimated at it."""
+    policy, _ = trained("robot", "dcil")
+    tight = 1e-12
+    ipopt = make_planner("hybrid", policy=policy, options=IpoptOptions(tol=tight, constr_viol_tol=tight))
+    fatrop = make_planner("hybrid-fatrop", policy=policy, options=FatropOptions(tol=tight, constr_viol_tol=tight))
+    assert fatrop.name == "hybrid-fatrop"
+    for seed in range(3):
+        instance = robot_step(seed)[1]
+        reference, plan = ipopt.plan(instance), fatrop.plan(instance)
+        assert plan.status is SolveStatus.SOLVED and not plan.fallback_used
+        assert plan.diagnostics["multipliers"] == "none"
+        assert np.abs(plan.states - reference.states).max() <= 1e-6
+
+
 def test_hybrid_falls_back_to_dcil_on_an_infeasible_start():
     policy, _ = trained("robot", "dcil")
 
@@ -100,7 +116,10 @@ def test_hybrid_falls_back_to_dcil_on_an_infeasible_start():
     assert make_planner("ipopt").plan(instance).status is SolveStatus.INFEASIBLE
     plan = make_planner("hybrid", policy=policy).plan(instance)
     assert plan.status is SolveStatus.FALLBACK and plan.fallback_used
-    assert plan.diagnostics["ipopt_status"] == "infeasible"
+    assert plan.diagnostics["solver_status"] == "infeasible"
+    fatrop = make_planner("hybrid-fatrop", policy=policy).plan(instance)
+    assert fatrop.status is SolveStatus.FALLBACK and fatrop.fallback_used
+    assert fatrop.diagnostics["solver_status"] in ("infeasible", "max_iter")
     soft = make_planner("hybrid-soft", policy=policy).plan(instance)
     assert soft.status.is_success and soft.diagnostics["slack_max"]["obstacles"] > 0
 

@@ -22,7 +22,7 @@ from ..learned_fixtures import trained
 
 # Method -> the checkpoint it is meant to take (dkm-corr runs a DKM model, the hybrids DCIL's).
 CHECKPOINT_OF = {"il": "il", "sl": "sl", "dkm": "dkm", "dkm-corr": "dkm", "dcil": "dcil", "hybrid": "dcil",
-                 "hybrid-soft": "dcil", "qp": "dkm"}
+                 "hybrid-soft": "dcil", "hybrid-fatrop": "dcil", "qp": "dkm"}
 FUZZ = settings(max_examples=160, deadline=timedelta(seconds=60), derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 OBSERVATION_FIELDS = ("measurement", "image", "image_px_per_m", "image_ego_row")
@@ -55,5 +55,5 @@ def test_cli_learned_methods_on_mutated_instances(checkpoints, method, own_check
                                                   capsys):
     model = checkpoints[CHECKPOINT_OF[method] if own_checkpoint else other]  # 1 in 5: maybe another's
     plan = check_cli([method, "--model", model, "--time-limit", "10"], data, tmp_path, capsys, out)
-    if plan is not None and method in ("hybrid", "hybrid-soft", "qp"):
+    if plan is not None and method in ("hybrid", "hybrid-soft", "hybrid-fatrop", "qp"):
         assert plan["fallback_used"] == (plan["status"] == "fallback")

@@ -26,6 +26,7 @@ def test_what_a_method_needs_comes_from_its_row():
     assert set(MODEL_OF.values()) == set(TRAINED_METHODS)
     assert MODEL_OF["dkm-corr"] == MODEL_OF["qp"] == "dkm" and MODEL_OF["hybrid"] == "dcil"
     assert methods_of(Family.DIRECT) == ("ipopt", "ipopt-soft", "fatrop", "fatrop-soft")
+    assert methods_of(Family.HYBRID) == ("hybrid", "hybrid-soft", "hybrid-fatrop")
 
 
 def test_the_studies_and_command_lines_list_the_catalogue():
