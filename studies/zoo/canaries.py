@@ -9,8 +9,10 @@ again. The same key with other weights fails the test and names the method; the 
 bump of the method (``dcil_opt.methods``: its keys change, its zoo models turn stale) or a rebuild.
 
 Weights are bit-identical on one platform (torch build and CPU capability); on another, the kernels
-may sum in another order, so there the test compares each tensor's L1 norm to a relative 1e-3
-instead of the digest.
+sum in another order, and a few epochs carry that apart by more than rounding (AVX2 against AVX-512:
+beyond 1e-3 in the L1 norms of 9 of robot IL's tensors). So the file keeps one record per platform it
+was written on, compared digest by digest; on a platform it has no record of, the test compares
+each tensor's L1 norm with the first record's to a relative 1e-3.
 """
 
 from __future__ import annotations
@@ -86,12 +88,23 @@ def canaries_path(zoo: str | Path) -> Path:
 
 
 def read_canaries(zoo: str | Path) -> tuple[dict[str, str], dict[str, Canary]]:
-    """The recorded platform and canaries (by ``world/method``)."""
-    document = json.loads(canaries_path(zoo).read_text())
-    return document["platform"], {name: Canary(**record) for name, record in document["canaries"].items()}
+    """The platform and canaries (by ``world/method``) of this platform's record, else of the first."""
+    records = _records(canaries_path(zoo))
+    here = platform_record()
+    record = next((r for r in records if r["platform"] == here), records[0])
+    return record["platform"], {name: Canary(**canary) for name, canary in record["canaries"].items()}
 
 
 def write_canaries(zoo: str | Path, canaries: Mapping[str, Canary]) -> Path:
-    document: dict[str, Any] = {"platform": platform_record(),
-                                "canaries": {name: asdict(canary) for name, canary in sorted(canaries.items())}}
-    return write_atomic(canaries_path(zoo), json.dumps(document, indent=1) + "\n")
+    """Record ``canaries`` as this platform's, keeping the other platforms' records."""
+    path = canaries_path(zoo)
+    here = platform_record()
+    others = [r for r in _records(path) if r["platform"] != here] if path.exists() else []
+    record = {"platform": here, "canaries": {name: asdict(canary) for name, canary in sorted(canaries.items())}}
+    document: dict[str, Any] = {"platforms": [*others, record]}
+    return write_atomic(path, json.dumps(document, indent=1) + "\n")
+
+
+def _records(path: Path) -> list[dict[str, Any]]:
+    document = json.loads(path.read_text())
+    return document["platforms"] if "platforms" in document else [document]  # one record, as first written

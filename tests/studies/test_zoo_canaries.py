@@ -50,3 +50,23 @@ def test_a_training_change_without_a_revision_bump_is_caught(canary_cache, monke
     problem = CANARIES["robot/il"].differences(trained, same_platform=True)
     assert problem is not None and "robot/il" in problem and "training_revision" in problem
     assert CANARIES["robot/il"].differences(trained, same_platform=False) is not None  # beyond the tolerance too
+
+
+def test_each_platform_keeps_its_own_record(tmp_path, monkeypatch):
+    """A platform without a record reads the first one's (compared by fingerprint); writing adds its
+    own beside the others, which it then reads (compared digest by digest)."""
+    import shutil
+
+    import studies.zoo.canaries as canaries
+
+    shutil.copy(canaries.canaries_path(DEFAULT_ZOO), tmp_path / "canaries.json")
+    recorded = [record["platform"] for record in canaries._records(tmp_path / "canaries.json")]
+    other = {"torch": "0.0", "cpu_capability": "NEON", "machine": "aarch64"}
+    monkeypatch.setattr(canaries, "platform_record", lambda: other)
+    platform, first = canaries.read_canaries(tmp_path)
+    assert platform == recorded[0] and platform != other
+    changed = {name: __import__("dataclasses").replace(canary, weights_sha256="0" * 64) for name, canary in first.items()}
+    canaries.write_canaries(tmp_path, changed)
+    assert [r["platform"] for r in canaries._records(tmp_path / "canaries.json")] == [*recorded, other]
+    platform, mine = canaries.read_canaries(tmp_path)
+    assert platform == other and mine == changed
