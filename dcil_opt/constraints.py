@@ -16,7 +16,7 @@ from typing import Mapping
 
 import math
 
-from .geometry import Footprint, signed_distance_to_line, signed_distance_to_polyline
+from .geometry import SEGMENT_FIELDS, Footprint, signed_distance_to_candidates, signed_distance_to_line, signed_distance_to_polyline
 from .ops import Array, ArrayOps
 from .parameters import ParameterBlock
 
@@ -221,19 +221,35 @@ class LaneCorridor(ConstraintGroup):
     (inside = right of it) and to the right boundary (inside = left of it) is >= the circle radius.
 
     Boundaries are polylines of ``n_segments`` segments, oriented along the driving direction.
+    With ``candidates`` > 0 (and the ``horizon``) each circle's closest segment is searched among
+    that many candidate segments per boundary, given in p (block ``lane_corridor_candidates``, see
+    :func:`~dcil_opt.geometry.signed_distance_to_candidates`) instead of among all of them.
     """
 
     footprint: Footprint
     n_segments: int
     name: str = "lane_corridor"
     alpha: float = 1.0
+    candidates: int = 0
+    horizon: int = 0
+
+    def __post_init__(self) -> None:
+        if self.candidates and not (1 <= self.candidates <= self.n_segments and self.horizon >= 1):
+            raise ValueError(f"{self.name}: candidates must be 1..n_segments ({self.n_segments}) with a horizon "
+                             f">= 1, got {self.candidates} and {self.horizon}")
 
     def parameter_blocks(self):
         shape = (self.n_segments + 1, 2)
-        return (
+        blocks = (
             ParameterBlock("lane_left", shape, "left lane boundary polyline [x m, y m]"),
             ParameterBlock("lane_right", shape, "right lane boundary polyline [x m, y m]"),
         )
+        if not self.candidates:
+            return blocks
+        points = self.horizon * len(self.footprint.offsets)
+        return blocks + (ParameterBlock(
+            "lane_corridor_candidates", (2, points, self.candidates, len(SEGMENT_FIELDS)),
+            "per boundary (left, right) and footprint circle (k = 1..H, circle), its candidate segments"),)
 
     def labels(self, horizon):
         return [
@@ -248,8 +264,12 @@ class LaneCorridor(ConstraintGroup):
         px, py = ops.flatten_trailing(cx, 2), ops.flatten_trailing(cy, 2)
         # Both boundaries in one call, on a new axis of polylines: half the array operations (the
         # training-time correction differentiates this group twice per step, op by op).
-        boundaries = ops.stack([params["lane_left"], params["lane_right"]], axis=-3)
-        distance = signed_distance_to_polyline(px[..., None, :], py[..., None, :], boundaries, ops)
+        if self.candidates:
+            distance = signed_distance_to_candidates(px[..., None, :], py[..., None, :],
+                                                     params["lane_corridor_candidates"], ops)
+        else:
+            boundaries = ops.stack([params["lane_left"], params["lane_right"]], axis=-3)
+            distance = signed_distance_to_polyline(px[..., None, :], py[..., None, :], boundaries, ops)
         # Inside the lane is right of the left boundary (distance < 0) and left of the right one.
         values = ops.stack([self.footprint.radius + distance[..., 0, :], self.footprint.radius - distance[..., 1, :]])
         return ops.flatten_trailing(values, 2)

@@ -106,6 +106,45 @@ def signed_distance_to_polyline(
                            (0, 0) + (1,) * len(geometry))
 
 
+# What one segment contributes to a distance (the outputs of _segment_geometry, in order).
+SEGMENT_FIELDS = ("ax", "ay", "dx", "dy", "start_nx", "start_ny", "end_nx", "end_ny", "length_sq")
+
+
+def signed_distance_to_candidates(px: Array, py: Array, candidates: Array, ops: ArrayOps) -> Array:
+    """:func:`signed_distance_to_polyline` with each point's closest segment chosen among its own
+    candidates: ``candidates (..., n_points, n_candidates, len(SEGMENT_FIELDS))``, rows of
+    :func:`polyline_segments`. Equal to it (value and derivatives) wherever every point's closest
+    segment of the whole polyline is among its candidates: the selection then picks the same
+    segment, whose geometry (vertex normals included) is copied, not recomputed."""
+    fields = [candidates[..., i] for i in range(len(SEGMENT_FIELDS))]
+    return ops.per_element(_signed_distance_of_point, (px, py, *fields), (0, 0) + (1,) * len(fields))
+
+
+def polyline_segments(polyline: np.ndarray) -> np.ndarray:
+    """The geometry of a NumPy polyline's segments, ``(..., n_segments, len(SEGMENT_FIELDS))``."""
+    return np.stack(_segment_geometry(np.asarray(polyline, float), NUMPY), axis=-1)
+
+
+def closest_segments(px: np.ndarray, py: np.ndarray, polyline: np.ndarray) -> np.ndarray:
+    """The index of the segment :func:`signed_distance_to_polyline` picks for each NumPy point
+    ``(..., n_points)`` (the first on ties), as integers of the points' shape."""
+    ax, ay, dx, dy, *_, length_sq = _segment_geometry(np.asarray(polyline, float), NUMPY)
+    keys = _closeness_keys(np.asarray(px, float), np.asarray(py, float), ax[..., None, :], ay[..., None, :],
+                           dx[..., None, :], dy[..., None, :], length_sq[..., None, :], NUMPY)
+    return np.argmin(keys, axis=-1)
+
+
+def segment_window(polyline: np.ndarray, px: np.ndarray, py: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """For each NumPy point ``(n_points,)``, ``count`` consecutive segments of ``polyline`` centred
+    on its closest one (shifted inwards at the ends): their rows of :func:`polyline_segments`
+    ``(n_points, count, len(SEGMENT_FIELDS))`` and the index of each point's first ``(n_points,)``."""
+    segments = polyline_segments(polyline)
+    if not 1 <= count <= segments.shape[0]:
+        raise ValueError(f"count must be 1..{segments.shape[0]} (the polyline's segments), got {count}")
+    first = np.clip(closest_segments(px, py, polyline) - (count - 1) // 2, 0, segments.shape[0] - count)
+    return segments[first[:, None] + np.arange(count)], first
+
+
 def _segment_geometry(polyline: Array, ops: ArrayOps) -> tuple[Array, ...]:
     """Start points, directions, the start and end vertex normals and the squared lengths of a
     polyline's segments, each ``(..., n_segments)``."""
@@ -120,22 +159,27 @@ def _segment_geometry(polyline: Array, ops: ArrayOps) -> tuple[Array, ...]:
     return ax, ay, dx, dy, start_nx, start_ny, end_nx, end_ny, ops.maximum(dx * dx + dy * dy, SEGMENT_LENGTH_EPS)
 
 
+def _closeness_keys(px: Array, py: Array, ax: Array, ay: Array, dx: Array, dy: Array,
+                    segment_length_sq: Array, ops: ArrayOps) -> Array:
+    """The squared distance of points ``(...)`` to each segment on the last axis: a key that only
+    picks the closest segment and is never differentiated, so the plain Euclidean form."""
+    rel_x, rel_y = px[..., None] - ax, py[..., None] - ay
+    along = ops.clip((rel_x * dx + rel_y * dy) / segment_length_sq, 0.0, 1.0)
+    off_x, off_y = rel_x - along * dx, rel_y - along * dy
+    return off_x * off_x + off_y * off_y
+
+
 def _signed_distance_of_point(px: Array, py: Array, ax: Array, ay: Array, dx: Array, dy: Array, start_nx: Array,
                               start_ny: Array, end_nx: Array, end_ny: Array, segment_length_sq: Array,
                               ops: ArrayOps) -> Array:
     """:func:`signed_distance_to_polyline` for points ``(...)`` and segment geometry
     ``(..., n_segments)`` (:func:`_segment_geometry`) that broadcast against each other."""
-    # Segments on the last axis: the squared distance to every segment (a key only, never
-    # differentiated, so the plain Euclidean form) picks the closest one.
-    key_x, key_y = ops.stop_gradient(px), ops.stop_gradient(py)
-    rel_x, rel_y = key_x[..., None] - ax, key_y[..., None] - ay
-    along = ops.clip((rel_x * dx + rel_y * dy) / segment_length_sq, 0.0, 1.0)
-    off_x, off_y = rel_x - along * dx, rel_y - along * dy
     # The closest segment's geometry, then its signed distance alone: the point enters the
     # selection only through comparisons, so derivatives (IPOPT's Jacobian and Hessian, the
     # correction's gradient) go through one segment's formula instead of every segment's.
     ax, ay, dx, dy, start_nx, start_ny, end_nx, end_ny = ops.select_at_min(
-        off_x * off_x + off_y * off_y, [ax, ay, dx, dy, start_nx, start_ny, end_nx, end_ny])
+        _closeness_keys(ops.stop_gradient(px), ops.stop_gradient(py), ax, ay, dx, dy, segment_length_sq, ops),
+        [ax, ay, dx, dy, start_nx, start_ny, end_nx, end_ny])
     length = ops.hypot(dx, dy)
     nx, ny = -dy / length, dx / length
     rel_x, rel_y = px - ax, py - ay

@@ -8,17 +8,18 @@ reports its plan, multipliers and violations in the NLP's own layout.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
 import casadi as ca
 import numpy as np
 
-from dcil_opt import DualSolution, Plan, ProblemInstance, SolveStatus, World
+from dcil_opt import DualSolution, Plan, ProblemInstance, SolveStatus, TrajectoryNLP, World
 from dcil_opt.stages import StagewiseNLP, stagewise
 
 from . import deadline
 from .base import PlannerBase, default_guess, plan_vector, register
+from .candidates import solve_on_candidates
 from .soft import SlackLayout, SoftConstraints
 
 # FATROP's return codes (CasADi's ``return_status``): 0 converged, 1 stopped at max_iter; the
@@ -37,6 +38,7 @@ class FatropOptions:
     mu_init: float | None = None
     extra: tuple[tuple[str, Any], ...] = ()  # any other FATROP option, as (name, value) pairs
     stop_at_deadline: bool = False  # as IpoptOptions.stop_at_deadline
+    corridor_candidates: int = 0  # as IpoptOptions.corridor_candidates
 
     def casadi_options(self, stages: StagewiseNLP) -> dict[str, Any]:
         fatrop: dict[str, Any] = {"max_iter": self.max_iter, "tol": self.tol,
@@ -67,7 +69,7 @@ class _Program:
 
 
 def _compile(world: World, options: FatropOptions, soft: SoftConstraints | None) -> _Program:
-    nlp = world.nlp()
+    nlp = world.candidate_nlp(options.corridor_candidates)
     slacks = SlackLayout.of(nlp, soft)
     stages = stagewise(nlp, slacks.rows)
     objective = stages.objective
@@ -105,16 +107,23 @@ class FatropPlanner(PlannerBase):
         self.soft = soft
         self.name = "fatrop-soft" if soft is not None else "fatrop"
 
-    def program(self, world: World) -> _Program:
-        """The compiled problem of a structure (built on first use, then shared in the process)."""
-        return shared_program(world, self.options, self.soft)
+    def program(self, world: World, candidates: int | None = None) -> _Program:
+        """The compiled problem of a structure (built on first use, then shared in the process),
+        on ``candidates`` segments per point (default: the options')."""
+        candidates = self.options.corridor_candidates if candidates is None else candidates
+        return shared_program(world, replace(self.options, corridor_candidates=candidates), self.soft)
 
     def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
-        nlp = instance.world.nlp()
-        program = self.program(instance.world)
+        def solve(candidates: int, p: np.ndarray, start: Plan | None) -> Plan:
+            return self._solve(self.program(instance.world, candidates), instance,
+                               instance.world.candidate_nlp(candidates), p, start)
+
+        return solve_on_candidates(instance, warm_start, self.options.corridor_candidates, solve)
+
+    def _solve(self, program: _Program, instance: ProblemInstance, nlp: TrajectoryNLP, p: np.ndarray,
+               warm_start: Plan | None) -> Plan:
         stages, slacks = program.stages, program.slacks
-        p = instance.parameter_vector
-        y0 = plan_vector(nlp, warm_start) if warm_start is not None else default_guess(nlp, instance)
+        y0 = plan_vector(nlp, warm_start) if warm_start is not None else default_guess(instance.world.nlp(), instance)
         z0 = stages.initial_point(y0, instance.parameters["previous_control"], slacks.initial(nlp, y0, p))
         try:
             with deadline.native_section():

@@ -7,7 +7,7 @@ slack (:mod:`solvers.soft`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
 import casadi as ca
@@ -18,6 +18,7 @@ from dcil_opt.stages import slack_selection
 
 from . import deadline
 from .base import PlannerBase, default_guess, plan_vector, register
+from .candidates import solve_on_candidates
 from .soft import SlackLayout, SoftConstraints
 
 # IPOPT's return_status (as CasADi reports it) onto the common vocabulary.
@@ -63,6 +64,8 @@ class IpoptOptions:
     # Stop at the deadline of solvers.deadline.wall_clock_limit (an iteration callback: about 80 us
     # per iteration, so only the CLI, which bounds its whole call, turns it on).
     stop_at_deadline: bool = False
+    # Segments per point that the closest-segment searches look at (solvers.candidates); 0: all.
+    corridor_candidates: int = 0
 
     def casadi_options(self) -> dict[str, Any]:
         ipopt: dict[str, Any] = {
@@ -148,7 +151,7 @@ def shared_program(world: World, options: IpoptOptions, soft: SoftConstraints | 
     if key not in _PROGRAMS:
         if len(_PROGRAMS) >= MAX_SHARED_PROGRAMS:
             del _PROGRAMS[next(iter(_PROGRAMS))]  # the oldest
-        _PROGRAMS[key] = _compile(world.nlp(), options, soft)
+        _PROGRAMS[key] = _compile(world.candidate_nlp(options.corridor_candidates), options, soft)
     return _PROGRAMS[key]
 
 
@@ -159,19 +162,27 @@ class IpoptPlanner(PlannerBase):
         self.options = options or IpoptOptions()
         self.soft = soft
         self.name = "ipopt-soft" if soft is not None else "ipopt"
-        self._programs: dict[World, _Program] = {}
+        self._programs: dict[tuple[World, int], _Program] = {}
 
-    def program(self, world: World) -> _Program:
-        """The compiled problem of a structure (built on first use, then reused)."""
-        if world not in self._programs:
-            self._programs[world] = shared_program(world, self.options, self.soft)
-        return self._programs[world]
+    def program(self, world: World, candidates: int | None = None) -> _Program:
+        """The compiled problem of a structure (built on first use, then reused), on
+        ``candidates`` segments per point (default: the options')."""
+        candidates = self.options.corridor_candidates if candidates is None else candidates
+        if (world, candidates) not in self._programs:
+            options = replace(self.options, corridor_candidates=candidates)
+            self._programs[world, candidates] = shared_program(world, options, self.soft)
+        return self._programs[world, candidates]
 
     def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
-        nlp = instance.world.nlp()
-        program = self.program(instance.world)
-        p = instance.parameter_vector
-        y0 = plan_vector(nlp, warm_start) if warm_start is not None else default_guess(nlp, instance)
+        def solve(candidates: int, p: np.ndarray, start: Plan | None) -> Plan:
+            return self._solve(self.program(instance.world, candidates), instance,
+                               instance.world.candidate_nlp(candidates), p, start)
+
+        return solve_on_candidates(instance, warm_start, self.options.corridor_candidates, solve)
+
+    def _solve(self, program: _Program, instance: ProblemInstance, nlp: TrajectoryNLP, p: np.ndarray,
+               warm_start: Plan | None) -> Plan:
+        y0 = plan_vector(nlp, warm_start) if warm_start is not None else default_guess(instance.world.nlp(), instance)
         slack0 = program.slacks.initial(nlp, y0, p)
         arguments = dict(
             x0=np.concatenate([y0, slack0]), p=p,

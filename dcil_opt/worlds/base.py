@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Any, ClassVar, Mapping
 
@@ -20,6 +20,20 @@ from ..validation import InstanceError, check_dataclass_fields, read_image, read
 COMMON_FIELDS = {"world", "horizon", "dt", "state", "previous_control", "reference", "measurement", "image",
                  "image_px_per_m", "image_ego_row"}
 MAX_MEASUREMENT_ENTRIES = 64  # the worlds' measurements have 4 and 5
+
+
+@dataclass(frozen=True)
+class SegmentCandidates:
+    """The candidate segments of a world's :meth:`World.candidate_nlp`, chosen on one plan."""
+
+    blocks: Mapping[str, np.ndarray]  # p's candidate blocks, by name
+    first: np.ndarray  # each searched point's first candidate segment (order of closest_segment_indices)
+    count: int  # candidates per point
+
+    def hold(self, closest: np.ndarray) -> bool:
+        """Whether every point's closest segment (:meth:`World.closest_segment_indices`) is among
+        its candidates: where it is, the candidate NLP's values and derivatives are the NLP's."""
+        return bool(np.all((closest >= self.first) & (closest < self.first + self.count)))
 
 
 class World(ABC):
@@ -44,6 +58,25 @@ class World(ABC):
     def nlp(self) -> TrajectoryNLP:
         """The world's NLP, built once per structure."""
         return _cached_nlp(self)
+
+    def candidate_nlp(self, candidates: int) -> TrajectoryNLP:
+        """The NLP whose closest-segment searches look at ``candidates`` segments per point, given
+        in p (0: :meth:`nlp`). A world without such a search has only its NLP."""
+        return self.nlp()
+
+    def segment_candidates(self, parameters: Mapping[str, np.ndarray], states: np.ndarray,
+                           candidates: int) -> SegmentCandidates:
+        """The candidate blocks of :meth:`candidate_nlp` chosen on planned ``states`` (none here)."""
+        return SegmentCandidates({}, np.zeros(0, dtype=int), candidates)
+
+    def candidate_guess(self, instance: ProblemInstance) -> np.ndarray | None:
+        """States ``(H + 1, n_x)`` to choose candidates on when a solve has no warm start (None:
+        the solver's own initial guess)."""
+        return None
+
+    def closest_segment_indices(self, parameters: Mapping[str, np.ndarray], states: np.ndarray) -> np.ndarray:
+        """Each searched point's closest segment at ``states`` (none here)."""
+        return np.zeros(0, dtype=int)
 
     @classmethod
     @abstractmethod

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
@@ -18,9 +19,12 @@ from ..constraints import (
     control_rates,
 )
 from ..dynamics import KinematicBicycle
-from ..geometry import into_frame, signed_distance_to_line, signed_distance_to_polyline
+from ..geometry import (SEGMENT_FIELDS, closest_segments, into_frame, polyline_segments, segment_window,
+                        signed_distance_to_candidates,
+                        signed_distance_to_line, signed_distance_to_polyline)
 from ..limits import DRIVING_LIMITS, check_structure
-from ..ops import ArrayOps
+from ..ops import NUMPY, ArrayOps
+from ..parameters import ParameterBlock
 from ..rendering import corridor_bev
 from ..transcription import TrajectoryNLP
 from ..types import Observation, ProblemInstance
@@ -33,7 +37,7 @@ from ..validation import (
     read_polyline,
     read_rows,
 )
-from .base import COMMON_FIELDS, World, padded_obstacles
+from .base import COMMON_FIELDS, SegmentCandidates, World, padded_obstacles
 from .car import CarBody
 
 DRIVING_FIELDS = {"lane_left", "lane_right", "stop_line", "v_max", "obstacles"}
@@ -85,6 +89,65 @@ class DrivingWorld(CarBody, World):
             pairs=("acceleration_bounds", "steering_bounds"))
 
     def build_nlp(self) -> TrajectoryNLP:
+        return self._transcribe(candidates=0)
+
+    def candidate_nlp(self, candidates: int) -> TrajectoryNLP:
+        """The NLP whose closest-segment searches (lane corridor, lane-centre cost) look at
+        ``candidates`` segments per point and boundary, given in p; 0 is :meth:`nlp`."""
+        return _cached_candidate_nlp(self, candidates) if candidates else self.nlp()
+
+    def segment_candidates(self, parameters: Mapping[str, np.ndarray], states: np.ndarray,
+                           candidates: int) -> SegmentCandidates:
+        """The candidate blocks of :meth:`candidate_nlp`: for each point of planned ``states``
+        ``(H + 1, n_x)``, the ``candidates`` consecutive segments around its closest one there."""
+        windows = {}
+        for block, (px, py) in self._searched_points(states).items():
+            windows[block] = [segment_window(parameters[side], px, py, candidates) for side in ("lane_left", "lane_right")]
+        blocks = {block: np.stack([rows for rows, _ in sides]) for block, sides in windows.items()}
+        first = np.concatenate([first.ravel() for sides in windows.values() for _, first in sides])
+        return SegmentCandidates(blocks, first, candidates)
+
+    def candidate_guess(self, instance: ProblemInstance) -> np.ndarray:
+        """Where a plan from rest or at speed will go, to choose candidates on without a warm
+        start: along the left boundary, at the start's lateral offset, accelerating at the
+        largest acceleration up to the speed limit (the plan cannot go faster). States ``(H + 1, n_x)``."""
+        state, left = instance.initial_state, np.asarray(instance.parameters["lane_left"], float)
+        time_s = self.dt * np.arange(self.horizon + 1)
+        speed = np.minimum(float(instance.parameters["v_max"][0]), state[3] + self.acceleration_bounds[1] * time_s)
+        travelled = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * self.dt)])
+        segments = polyline_segments(left)
+        ax, ay, dx, dy = (segments[:, i] for i in range(4))
+        length = np.hypot(dx, dy)
+        start_arc = np.concatenate([[0.0], np.cumsum(length)[:-1]])
+        first = int(closest_segments(state[0:1], state[1:2], left)[0])
+        along = ((state[0] - ax[first]) * dx[first] + (state[1] - ay[first]) * dy[first]) / length[first] ** 2
+        arc = start_arc[first] + along * length[first] + travelled
+        index = np.clip(np.searchsorted(start_arc, arc, side="right") - 1, 0, len(length) - 1)
+        fraction = (arc - start_arc[index]) / length[index]  # beyond the end: straight on
+        normal_x, normal_y = -dy[index] / length[index], dx[index] / length[index]
+        offset = float(signed_distance_to_polyline(state[0:1], state[1:2], left, NUMPY)[0])
+        guess = np.zeros((self.horizon + 1, self.dynamics.n_x))
+        guess[:, 0] = ax[index] + fraction * dx[index] + offset * normal_x
+        guess[:, 1] = ay[index] + fraction * dy[index] + offset * normal_y
+        guess[:, 2] = np.arctan2(dy[index], dx[index])
+        guess[:, 3] = speed
+        return guess
+
+    def closest_segment_indices(self, parameters: Mapping[str, np.ndarray], states: np.ndarray) -> np.ndarray:
+        """Each searched point's closest segment at ``states``, in the order of
+        :attr:`SegmentCandidates.first`."""
+        return np.concatenate([closest_segments(px, py, parameters[side]).ravel()
+                               for px, py in self._searched_points(states).values()
+                               for side in ("lane_left", "lane_right")])
+
+    def _searched_points(self, states: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """The points whose closest boundary segment the NLP searches, by candidate block: the
+        footprint circles of k = 1..H (corridor), the states of k = 1..H (lane-centre cost)."""
+        future = np.asarray(states, float)[1:]
+        cx, cy = self.footprint.centres(future[:, 0:1], future[:, 1:2], future[:, 2:3], NUMPY)
+        return {"lane_corridor_candidates": (cx.ravel(), cy.ravel()), "lane_centre_candidates": (future[:, 0], future[:, 1])}
+
+    def _transcribe(self, candidates: int) -> TrajectoryNLP:
         footprint = self.footprint
         groups = [
             ControlBounds(
@@ -97,7 +160,8 @@ class DrivingWorld(CarBody, World):
                 (StateBound("v", self.dynamics.index("v"), 0.0, "v_max"),),
                 alpha=self.kinematic_alpha,
             ),
-            LaneCorridor(footprint, self.n_segments, alpha=self.collision_alpha),
+            LaneCorridor(footprint, self.n_segments, alpha=self.collision_alpha, candidates=candidates,
+                         horizon=self.horizon if candidates else 0),
             StopLine(
                 footprint,
                 speed_index=self.dynamics.index("v"),
@@ -109,13 +173,20 @@ class DrivingWorld(CarBody, World):
             groups.append(
                 ObstacleClearance(footprint, self.n_obstacles, self.obstacle_margin, alpha=self.collision_alpha)
             )
-        return TrajectoryNLP(self.dynamics, self.horizon, self.dt, groups, task_cost=self.task_cost)
+        centre_blocks = (ParameterBlock("lane_centre_candidates", (2, self.horizon, candidates, len(SEGMENT_FIELDS)),
+                                        "per boundary (left, right) and state k = 1..H, its candidate segments"),)
+        return TrajectoryNLP(self.dynamics, self.horizon, self.dt, groups, task_cost=self.task_cost,
+                             task_blocks=centre_blocks if candidates else ())
 
     def task_cost(self, trajectory: Trajectory, params: Mapping[str, Any], ops: ArrayOps):
         """Lane-centre offset and speed error at k = 1..H; acceleration, steering and their rates."""
         x, y = trajectory.states[..., 1:, 0], trajectory.states[..., 1:, 1]
-        inside_left = -signed_distance_to_polyline(x, y, params["lane_left"], ops)
-        inside_right = signed_distance_to_polyline(x, y, params["lane_right"], ops)
+        if "lane_centre_candidates" in params:  # the candidate NLP (see candidate_nlp)
+            distance = signed_distance_to_candidates(x[..., None, :], y[..., None, :], params["lane_centre_candidates"], ops)
+            inside_left, inside_right = -distance[..., 0, :], distance[..., 1, :]
+        else:
+            inside_left = -signed_distance_to_polyline(x, y, params["lane_left"], ops)
+            inside_right = signed_distance_to_polyline(x, y, params["lane_right"], ops)
         lateral = 0.5 * (inside_left - inside_right)
         speed_error = trajectory.states[..., 1:, 3] - params["v_max"]
         controls = trajectory.controls
@@ -259,3 +330,8 @@ class DrivingWorld(CarBody, World):
         if self.n_obstacles:
             fields["obstacles"] = params["obstacles"].tolist()
         return fields
+
+
+@lru_cache(maxsize=16)
+def _cached_candidate_nlp(world: DrivingWorld, candidates: int) -> TrajectoryNLP:
+    return world._transcribe(candidates)

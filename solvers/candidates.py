@@ -1,0 +1,63 @@
+"""Solving on candidate segments: the NLP's closest-segment searches restricted to a few segments
+per point, chosen outside the NLP and checked after the solve.
+
+The driving NLP searches, for every footprint circle and every state of the horizon, the closest
+of each lane boundary's segments. That search is most of what CasADi evaluates in g, its Jacobian
+and the Lagrangian's Hessian. :meth:`~dcil_opt.worlds.base.World.candidate_nlp` is the same NLP
+with each point's search restricted to ``candidates`` consecutive segments given in p; where every
+point's closest segment of the whole boundary is among its candidates, its values and derivatives
+are the NLP's (tested). :func:`solve_on_candidates` chooses the candidates around the closest
+segments of the warm start (without one, of the world's :meth:`~dcil_opt.worlds.base.World.candidate_guess`),
+solves, and checks at the solution; where the check fails it chooses again there and solves from
+that solution. A failed candidate solve, or a second check that fails, falls back to the NLP
+itself from the warm start, so a plan is always the NLP's optimum and every fallback is reported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Callable
+
+import numpy as np
+
+from dcil_opt import Plan, ProblemInstance
+
+from .base import default_guess
+
+# Candidate solves before the fallback: the first on the warm start's candidates, the second from
+# its solution on candidates chosen there.
+MAX_CANDIDATE_SOLVES = 2
+
+Solve = Callable[[int, np.ndarray, Plan | None], Plan]
+"""``(candidates, p, warm start) -> plan``: one solve of ``world.candidate_nlp(candidates)`` at p."""
+
+
+def solve_on_candidates(instance: ProblemInstance, warm_start: Plan | None, candidates: int, solve: Solve) -> Plan:
+    """``solve`` on the instance's candidate NLP until the candidates hold at the solution, else
+    on the NLP itself (``candidates`` 0, or a world without segment searches: that at once).
+
+    ``diagnostics["candidates"]`` says how it ended: ``held after N`` candidate solves, or
+    ``fallback after N`` when a candidate solve failed or the last one's candidates did not hold
+    and the NLP itself was solved from the warm start (its plan and status are then the NLP's).
+    ``iterations`` sums every solve of the call.
+    """
+    world = instance.world
+    if world.candidate_nlp(candidates) is world.nlp():
+        return solve(0, instance.parameter_vector, warm_start)
+    nlp = world.candidate_nlp(candidates)
+    states = warm_start.states if warm_start is not None else world.candidate_guess(instance)
+    if states is None:
+        states = nlp.variables.split(default_guess(world.nlp(), instance))[0]
+    start, iterations = warm_start, 0
+    for solves in range(1, MAX_CANDIDATE_SOLVES + 1):
+        chosen = world.segment_candidates(instance.parameters, states, candidates)
+        plan = solve(candidates, nlp.parameters.pack({**instance.parameters, **chosen.blocks}), start)
+        iterations += plan.iterations
+        if not plan.status.is_success:
+            break
+        if chosen.hold(world.closest_segment_indices(instance.parameters, plan.states)):
+            return replace(plan, iterations=iterations, diagnostics={**plan.diagnostics, "candidates": f"held after {solves}"})
+        start, states = plan, plan.states
+    plan = solve(0, instance.parameter_vector, warm_start)
+    return replace(plan, iterations=iterations + plan.iterations,
+                   diagnostics={**plan.diagnostics, "candidates": f"fallback after {solves}"})
