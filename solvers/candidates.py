@@ -45,10 +45,9 @@ def solve_on_candidates(instance: ProblemInstance, warm_start: Plan | None, cand
     if world.candidate_nlp(candidates) is world.nlp():
         return solve(0, instance.parameter_vector, warm_start)
     nlp = world.candidate_nlp(candidates)
-    states = warm_start.states if warm_start is not None else world.candidate_guess(instance)
-    if states is None:
-        states = nlp.variables.split(default_guess(world.nlp(), instance))[0]
-    start, iterations = warm_start, 0
+    start = warm_start if warm_start is not None else world.candidate_guess(instance)
+    states = start.states if start is not None else nlp.variables.split(default_guess(world.nlp(), instance))[0]
+    iterations = 0
     for solves in range(1, MAX_CANDIDATE_SOLVES + 1):
         chosen = world.segment_candidates(instance.parameters, states, candidates)
         plan = solve(candidates, nlp.parameters.pack({**instance.parameters, **chosen.blocks}), start)

@@ -27,7 +27,7 @@ from ..ops import NUMPY, ArrayOps
 from ..parameters import ParameterBlock
 from ..rendering import corridor_bev
 from ..transcription import TrajectoryNLP
-from ..types import Observation, ProblemInstance
+from ..types import Observation, Plan, ProblemInstance, SolveStatus
 from ..validation import (
     InstanceError,
     check_dataclass_fields,
@@ -107,7 +107,7 @@ class DrivingWorld(CarBody, World):
         first = np.concatenate([first.ravel() for sides in windows.values() for _, first in sides])
         return SegmentCandidates(blocks, first, candidates)
 
-    def candidate_guess(self, instance: ProblemInstance) -> np.ndarray:
+    def candidate_guess(self, instance: ProblemInstance) -> Plan:
         """Where a plan from rest or at speed will go, to choose candidates on without a warm
         start: along the left boundary, at the start's lateral offset, accelerating at the
         largest acceleration up to the speed limit (the plan cannot go faster). States ``(H + 1, n_x)``."""
@@ -129,9 +129,12 @@ class DrivingWorld(CarBody, World):
         guess = np.zeros((self.horizon + 1, self.dynamics.n_x))
         guess[:, 0] = ax[index] + fraction * dx[index] + offset * normal_x
         guess[:, 1] = ay[index] + fraction * dy[index] + offset * normal_y
-        guess[:, 2] = np.arctan2(dy[index], dx[index])
+        turn = np.arctan2(dy[index], dx[index]) - state[2]
+        guess[:, 2] = state[2] + np.arctan2(np.sin(turn), np.cos(turn))  # the start's own heading branch
         guess[:, 3] = speed
-        return guess
+        controls = np.zeros((self.horizon, self.dynamics.n_u))
+        controls[:, 0] = np.diff(speed) / self.dt
+        return Plan(guess, controls, SolveStatus.SOLVED)
 
     def closest_segment_indices(self, parameters: Mapping[str, np.ndarray], states: np.ndarray) -> np.ndarray:
         """Each searched point's closest segment at ``states``, in the order of

@@ -12,7 +12,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dcil_opt import NUMPY, TORCH, DrivingWorld, RobotWorld, load_instance
+from dcil_opt import NUMPY, TORCH, DrivingWorld, RobotWorld, load_instance, parse_instance
 from dcil_opt.geometry import closest_segments, segment_window, signed_distance_to_candidates, signed_distance_to_polyline
 from solvers import make_planner
 
@@ -84,13 +84,32 @@ def test_the_candidate_nlp_has_the_nlps_values_and_derivatives_where_the_candida
 def test_the_guess_without_a_warm_start_drives_along_the_lane():
     instance, plan = driving_step()
     guess = instance.world.candidate_guess(instance)
-    assert guess.shape == plan.states.shape and np.isfinite(guess).all()
-    # Along the lane at no more than the speed limit: ahead of the start, inside the corridor.
-    assert np.all(np.diff(guess[:, 0] * np.cos(guess[0, 2]) + guess[:, 1] * np.sin(guess[0, 2])) >= 0)
-    assert np.all(guess[:, 3] <= instance.parameters["v_max"][0] + 1e-12)
-    inside_left = -signed_distance_to_polyline(guess[:, 0], guess[:, 1], instance.parameters["lane_left"], NUMPY)
-    inside_right = signed_distance_to_polyline(guess[:, 0], guess[:, 1], instance.parameters["lane_right"], NUMPY)
+    states = guess.states
+    assert states.shape == plan.states.shape and guess.controls.shape == plan.controls.shape
+    assert np.isfinite(states).all() and np.isfinite(guess.controls).all()
+    # Along the lane at no more than the speed limit: ahead of the start, inside the corridor, on
+    # the start's heading branch (a heading 2 pi away would ask the car to turn on the spot).
+    assert np.all(np.diff(states[:, 0] * np.cos(states[0, 2]) + states[:, 1] * np.sin(states[0, 2])) >= 0)
+    assert np.all(states[:, 3] <= instance.parameters["v_max"][0] + 1e-12)
+    assert np.all(np.abs(states[:, 2] - instance.initial_state[2]) < np.pi / 2)
+    inside_left = -signed_distance_to_polyline(states[:, 0], states[:, 1], instance.parameters["lane_left"], NUMPY)
+    inside_right = signed_distance_to_polyline(states[:, 0], states[:, 1], instance.parameters["lane_right"], NUMPY)
     assert np.all(inside_left > 0) and np.all(inside_right > 0)
+    for heading in (np.pi - 0.05, -np.pi + 0.05, 3 * np.pi):  # the lane turned to face -x, heading on any branch
+        turned = rotated_about_the_start(instance, heading)
+        assert np.all(np.abs(turned.world.candidate_guess(turned).states[:, 2] - heading) < np.pi / 2)
+
+
+def rotated_about_the_start(instance, heading: float):
+    """``instance`` rotated about its start so that its initial heading is ``heading`` (rad)."""
+    state = instance.initial_state
+    angle = heading - state[2]
+    rotation = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    turn = lambda points: (np.asarray(points) - state[:2]) @ rotation.T + state[:2]
+    fields = instance.world.instance_fields(instance)
+    fields.update(state=[*state[:2], heading, *state[3:]], lane_left=turn(fields["lane_left"]).tolist(),
+                  lane_right=turn(fields["lane_right"]).tolist(), stop_line=turn(fields["stop_line"]).tolist())
+    return parse_instance(fields)
 
 
 def test_a_world_without_segment_searches_has_only_its_nlp():
