@@ -73,7 +73,7 @@ TARGETS = {  # docs/design.md §8
     "largest state difference, ipopt on candidates against ipopt at tolerance 1e-10 (driving first steps)": 1e-6,
 }
 # Candidate segments per point of the driving searches (solvers.candidates) in the comparisons.
-CANDIDATES = 3
+CANDIDATES = STUDY_FATROP.corridor_candidates
 # The studies' settings of the direct solvers, and where the plans are compared: where both
 # interior-point methods are tight (at the studies' 1e-8 they stop up to ~1e-4 apart on driving),
 # tolerance 1e-10 with room to reach it.
@@ -293,10 +293,8 @@ def _direct_solvers(profile: str, route: Sequence[tuple[ProblemInstance, Plan | 
 def _direct(name: str, options: dict):
     """The direct planner ``name`` ("ipopt", "fatrop", or either "on candidates") with ``options`` by method."""
     method = name.split()[0]
-    settings = options[method]
-    if name.endswith("on candidates"):
-        settings = replace(settings, corridor_candidates=CANDIDATES)
-    return make_planner(method, options=settings)
+    candidates = CANDIDATES if name.endswith("on candidates") else 0
+    return make_planner(method, options=replace(options[method], corridor_candidates=candidates))
 
 
 def _endings(plans: Sequence[Plan]) -> str:

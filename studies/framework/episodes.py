@@ -46,8 +46,10 @@ STUDY_IPOPT = IpoptOptions(max_iter=60, max_cpu_time_s=2.0)
 # studies it stops at 2000 iterations and 1e-4 tolerances (1e-4 m on a constraint), which about
 # halves the iterations of a solve; a capped solve is a failed status (the layer then falls back).
 STUDY_QP = QpOptions(max_iter=2000, eps_abs=1e-4, eps_rel=1e-4)
-# FATROP has no time limit of its own: the same iteration cap as IPOPT's bounds it.
-STUDY_FATROP = FatropOptions(max_iter=STUDY_IPOPT.max_iter)
+# FATROP has no time limit of its own: the same iteration cap as IPOPT's bounds it. It searches the
+# driving lane boundaries on 3 candidate segments per point (solvers.candidates: the NLP's optimum,
+# falling back to every segment where they do not hold); IPOPT stays the reference on every segment.
+STUDY_FATROP = FatropOptions(max_iter=STUDY_IPOPT.max_iter, corridor_candidates=3)
 STUDY_OPTIONS = {SolverOptions.IPOPT: STUDY_IPOPT, SolverOptions.FATROP: STUDY_FATROP, SolverOptions.QP: STUDY_QP}
 
 
