@@ -1,4 +1,4 @@
-"""The QP safety layer's linearised QP, solved by OSQP directly or through cvxpy (the reference).
+"""The QP safety layer's linearised QP, solved by OSQP or DAQP directly or through cvxpy (the reference).
 
 Both solve, for the data of one linearisation,
 
@@ -9,6 +9,9 @@ Both solve, for the data of one linearisation,
 - :class:`OsqpQp` sets OSQP up once per structure, with A = [J_h; J_g] in CSC form whose pattern
   is fixed, and later only updates its values, q and the bounds in place: OSQP's own work is what
   a call costs.
+- :class:`DaqpQp` hands the same data to DAQP, a dual active-set method, through CasADi's conic
+  interface: it ends on an active set and solves it exactly, so it needs no polishing; CasADi does
+  not report its iterations.
 - :class:`CvxpyQp` is a DPP cvxpy problem with the same data as parameters; cvxpy's per-call
   canonicalisation costs several times OSQP's own time. It is kept to check the direct one against.
 """
@@ -20,6 +23,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, replace
 from typing import Any
 
+import casadi as ca
 import numpy as np
 import osqp
 import scipy.sparse as sp
@@ -114,8 +118,8 @@ OSQP_STATUS = {
 }
 
 
-class OsqpQp(LinearisedQp):
-    """OSQP called directly: set up on the first call, values updated in place afterwards."""
+class StackedQp(LinearisedQp):
+    """A backend that takes A = [J_h; J_g] as one sparse matrix with bounds lower <= A y <= upper."""
 
     def __init__(self, nlp: TrajectoryNLP):
         super().__init__(nlp)
@@ -123,11 +127,18 @@ class OsqpQp(LinearisedQp):
                                              np.concatenate([self.pattern_h[1], self.pattern_g[1]]),
                                              (self.n_h + self.n_g, self.n_y))  # A = [J_h; J_g]
         self._lower_g = np.full(self.n_g, -np.inf)
-        self._solver: osqp.OSQP | None = None
-        self._setup_key: QpSettings | None = None  # the settings it was set up with, but the time limit
 
     def _bounds(self, data: QpData) -> tuple[np.ndarray, np.ndarray]:
         return (np.concatenate([-data.offset_h, self._lower_g]), np.concatenate([-data.offset_h, -data.offset_g]))
+
+
+class OsqpQp(StackedQp):
+    """OSQP called directly: set up on the first call, values updated in place afterwards."""
+
+    def __init__(self, nlp: TrajectoryNLP):
+        super().__init__(nlp)
+        self._solver: osqp.OSQP | None = None
+        self._setup_key: QpSettings | None = None  # the settings it was set up with, but the time limit
 
     def solve(self, data: QpData, settings: QpSettings) -> QpAnswer:
         values = np.concatenate([data.jac_h, data.jac_g])
@@ -165,6 +176,42 @@ def _own_time(info: Any, set_up: bool) -> float:
     """OSQP's own seconds of one solve: its setup (only when it was set up for it; OSQP keeps
     reporting the first setup's time after every update) or its update, then solve and polish."""
     return float((info.setup_time if set_up else info.update_time) + info.solve_time + info.polish_time)
+
+
+# DAQP's exit flags (daqp.dev): 1 optimal, 2 optimal with soft constraints relaxed (none here),
+# -1 infeasible, -4 iteration limit; the others (cycling, unbounded, non-convex, a singular active
+# set) are numerical failures.
+DAQP_STATUS = {1: SolveStatus.SOLVED, 2: SolveStatus.SOLVED, -1: SolveStatus.INFEASIBLE, -4: SolveStatus.MAX_ITER}
+
+
+class DaqpQp(StackedQp):
+    """DAQP through CasADi's ``conic``: one solver per iteration limit, the pattern fixed. DAQP has
+    no time limit; its iteration limit (``QpSettings.max_iter``) bounds a call."""
+
+    def __init__(self, nlp: TrajectoryNLP):
+        super().__init__(nlp)
+        pattern = self.constraints.template
+        self._a_sparsity = ca.Sparsity(*pattern.shape, pattern.indptr.tolist(), pattern.indices.tolist())
+        self._hessian = ca.DM(sp.identity(self.n_y, format="csc") * 2.0)
+        self._solvers: dict[int, ca.Function] = {}
+
+    def _solver(self, iteration_limit: int) -> ca.Function:
+        if iteration_limit not in self._solvers:
+            self._solvers[iteration_limit] = ca.conic(
+                "daqp", "daqp", {"h": self._hessian.sparsity(), "a": self._a_sparsity},
+                {"daqp": {"iter_limit": iteration_limit}, "error_on_fail": False})
+        return self._solvers[iteration_limit]
+
+    def solve(self, data: QpData, settings: QpSettings) -> QpAnswer:
+        solver = self._solver(settings.max_iter)
+        lower, upper = self._bounds(data)
+        a = ca.DM(self._a_sparsity, self.constraints.data(np.concatenate([data.jac_h, data.jac_g])))
+        result = solver(h=self._hessian, g=-2.0 * data.target, a=a, lba=lower, uba=upper)
+        stats = solver.stats()
+        flag = int(stats["return_status"])
+        status = DAQP_STATUS.get(flag, SolveStatus.NUMERICAL_ERROR)
+        y = np.asarray(result["x"], float).ravel() if status.is_success else None
+        return QpAnswer(status, f"daqp exit flag {flag}", y, 0, float(stats["t_wall_solver"]))
 
 
 class CvxpyQp(LinearisedQp):
@@ -215,4 +262,4 @@ class CvxpyQp(LinearisedQp):
                         float(stats.solve_time or 0.0) if stats else 0.0)
 
 
-QP_BACKENDS: dict[str, type[LinearisedQp]] = {"osqp": OsqpQp, "cvxpy": CvxpyQp}
+QP_BACKENDS: dict[str, type[LinearisedQp]] = {"osqp": OsqpQp, "daqp": DaqpQp, "cvxpy": CvxpyQp}

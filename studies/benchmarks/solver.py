@@ -8,8 +8,8 @@ measured, never asserted:
   function CasADi evaluates for IPOPT (objective, constraints, their derivatives, the Lagrangian's
   Hessian), the rest of IPOPT's own time (the linear solver and IPOPT's iterations), and the Python
   around the call (the wall time beyond IPOPT's own);
-- for the QP safety layer: its own wall time per step (linearisation and QP) with OSQP called directly
-  and through the cvxpy reference, on the same plans, against the target of 1 ms
+- for the QP safety layer: its own wall time per step (linearisation and QP) with OSQP and DAQP
+  called directly and OSQP through the cvxpy reference, interleaved on the same plans, against the target of 1 ms
   (docs/design.md §8), and the largest difference between the two backends' plans. The plans to
   correct are the IPOPT optimum with seeded Gaussian noise on every state and control (standing in
   for a learned plan; ``--noise``).
@@ -20,14 +20,16 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from typing import Sequence
 
 import numpy as np
 
 from dcil_opt import NUMPY, Plan, ProblemInstance, SolveStatus
-from solvers import QpOptions, QpSafetyLayer, make_planner
+from solvers import QpSafetyLayer, make_planner
 
 from ..framework.episodes import STUDY_IPOPT, STUDY_QP, environment
+from ..framework.interleave import interleaved_plans, largest_state_difference
 from ..worlds import study_world
 
 QP_TARGET_S = 1e-3  # the layer's own time per step, p50 (docs/design.md §8)
@@ -85,32 +87,27 @@ def ipopt_breakdown(batch: Sequence[ProblemInstance]) -> list[Plan]:
 
 
 def qp_backends(batch: Sequence[ProblemInstance], optima: Sequence[Plan], noise: float, seed: int) -> None:
-    """The QP layer's own time with each backend on the same noisy plans, and their difference."""
+    """The QP layer's time with each backend on the same noisy plans, interleaved, and each direct
+    backend's largest plan difference from the cvxpy reference."""
     rng = np.random.default_rng(seed)
     starts = [Plan(p.states + noise * rng.normal(size=p.states.shape),
                    p.controls + noise * rng.normal(size=p.controls.shape), SolveStatus.SOLVED) for p in optima]
-    walls, answers = {}, {}
-    for backend in ("osqp", "cvxpy"):
-        layer = QpSafetyLayer(QpOptions(**{**STUDY_QP.__dict__, "backend": backend}))
-        layer.plan(batch[0], starts[0])  # sets the structure's QP up outside the timing
-        walls[backend], answers[backend] = [], []
-        for instance, start in zip(batch, starts):
-            started = time.perf_counter()
-            answers[backend].append(layer.plan(instance, start))
-            walls[backend].append(time.perf_counter() - started)
-    nlp = batch[0].world.nlp()
-    difference = max(float(np.abs(nlp.variables.join(a.states, a.controls, NUMPY)
-                                  - nlp.variables.join(b.states, b.controls, NUMPY)).max())
-                     for a, b in zip(answers["osqp"], answers["cvxpy"]))
-    for backend in walls:
-        solved = sum(a.status.is_success for a in answers[backend])
-        osqp_own = np.median([a.diagnostics["solver_time_s"] for a in answers[backend]])
-        print(f"  qp layer, {backend:<6} {_ms(walls[backend])}   (OSQP's own p50 {1e3 * osqp_own:.3f} ms, "
-              f"{np.median([a.iterations for a in answers[backend]]):g} iterations median, {solved}/{len(batch)} solved)")
-    p50 = float(np.median(walls["osqp"]))
+    layers = {backend: QpSafetyLayer(replace(STUDY_QP, backend=backend)) for backend in ("osqp", "daqp", "cvxpy")}
+    timed = interleaved_plans(layers, list(zip(batch, starts)))
+    for backend, (walls, answers) in timed.items():
+        solved = sum(a.status.is_success for a in answers)
+        own = np.median([a.diagnostics["solver_time_s"] for a in answers])
+        difference = largest_state_difference(answers, timed["cvxpy"][1])
+        iterations = np.median([a.iterations for a in answers])  # CasADi does not report DAQP's
+        print(f"  qp layer, {backend:<6} {_ms(walls)}   (the QP solver's own p50 {1e3 * own:.3f} ms, "
+              f"{'iterations not reported' if backend == 'daqp' else f'{iterations:g} iterations median'}, "
+              f"{solved}/{len(batch)} solved; "
+              f"largest state difference from cvxpy {difference:.1e})")
+    p50 = float(np.median(timed[STUDY_QP.backend][0]))
     verdict = "meets" if p50 <= QP_TARGET_S else f"misses by {p50 / QP_TARGET_S:.1f}x"
-    print(f"  qp layer p50 {1e3 * p50:.3f} ms against the target of {1e3 * QP_TARGET_S:g} ms: {verdict}; "
-          f"direct / cvxpy p50 {p50 / np.median(walls['cvxpy']):.3f}; largest plan difference {difference:.1e}")
+    print(f"  qp layer ({STUDY_QP.backend}, the studies') p50 {1e3 * p50:.3f} ms against the target of "
+          f"{1e3 * QP_TARGET_S:g} ms: {verdict}; daqp / osqp p50 "
+          f"{np.median(timed['daqp'][0]) / np.median(timed['osqp'][0]):.3f}")
 
 
 def build_parser() -> argparse.ArgumentParser:

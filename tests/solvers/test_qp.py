@@ -65,7 +65,7 @@ def test_sqp_rounds_converge_to_the_exact_projection(robot_instance):
 
 
 def test_qp_reports_an_infeasible_linearisation(wrong_lane_instance):
-    for backend, message in (("osqp", "primal infeasible"), ("cvxpy", "infeasible")):
+    for backend, message in (("osqp", "primal infeasible"), ("daqp", "daqp exit flag -1"), ("cvxpy", "infeasible")):
         plan = QpSafetyLayer(QpOptions(backend=backend)).plan(wrong_lane_instance)
         assert plan.status is SolveStatus.INFEASIBLE
         assert plan.diagnostics["qp_statuses"] == [message]
@@ -126,14 +126,15 @@ def test_a_sparse_assembly_adds_values_that_share_a_place():
                                   [[2.0, 0.0, 0.0], [0.0, 0.0, 4.0], [0.0, 4.0, 0.0]])
 
 
+@pytest.mark.parametrize("backend", ["osqp", "daqp"])
 @pytest.mark.parametrize("fixture", ["robot_instance", "driving_instance"])
-def test_osqp_called_directly_equals_the_cvxpy_reference(fixture, request):
+def test_a_direct_backend_equals_the_cvxpy_reference(fixture, backend, request):
     """The same plans to <= 1e-6 over a sequence of calls on one structure (set up, then updated in
     place), from plans of different distances to the feasible set."""
     instance = request.getfixturevalue(fixture)
     nlp = instance.world.nlp()
     optimum = make_planner("ipopt").plan(instance)
-    direct, reference = QpSafetyLayer(QpOptions(backend="osqp")), QpSafetyLayer(QpOptions(backend="cvxpy"))
+    direct, reference = QpSafetyLayer(QpOptions(backend=backend)), QpSafetyLayer(QpOptions(backend="cvxpy"))
     for seed, scale in enumerate((1e-1, 1e-2, 3e-2, 1e-3)):
         start = perturbed(optimum, scale, seed=seed)
         a, b = direct.plan(instance, start), reference.plan(instance, start)
