@@ -81,6 +81,7 @@ class Report:
                 if isinstance(item, Table):
                     written.append(write_atomic(out / "tables" / f"{item.name}.tex", item.to_latex()))
                     written.append(write_atomic(out / "tables" / f"{item.name}.csv", item.to_csv()))
+                    written.append(write_atomic(out / "tables" / f"{item.name}.md", item.to_markdown()))
                     content_boxes.append(None)  # a table's page is drawn afresh
                 else:
                     figure = drawn[item.name]

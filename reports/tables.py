@@ -65,7 +65,7 @@ Cell = Union[str, int, float, MeanStd, Interval, None]
 class Table:
     """A captioned table. ``columns`` name the columns (units in brackets, e.g. ``"GRR [%]"``)."""
 
-    name: str  # file stem: tables/NAME.tex and tables/NAME.csv
+    name: str  # file stem: tables/NAME.tex, tables/NAME.csv and tables/NAME.md
     caption: str
     columns: tuple[str, ...]
     rows: tuple[tuple[Cell, ...], ...]
@@ -92,6 +92,15 @@ class Table:
             rf"\label{{tab:{self.name}}}", rf"\begin{{tabular}}{{{spec}}}", r"\toprule", header, r"\midrule",
             *body, r"\bottomrule", r"\end{tabular}", r"\end{table}", "",
         ])
+
+    def to_markdown(self) -> str:
+        """A GitHub-flavoured Markdown table, cells as in the PDF, then the caption as a paragraph
+        (what a README or docs/results.md shows verbatim)."""
+        def line(cells) -> str:
+            return "| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |"
+
+        rows = [line(self.columns), "|" + "---|" * len(self.columns), *(line(row) for row in self.formatted_rows())]
+        return "\n".join(rows) + f"\n\n{self.caption}\n"
 
     def to_csv(self) -> str:
         extra = [_extra_columns([row[i] for row in self.rows]) for i in range(len(self.columns))]

@@ -35,6 +35,13 @@ def test_csv_keeps_numbers_and_splits_mean_and_std():
     assert rows[2] == ["ipopt", "", "", ""]
 
 
+def test_markdown_has_the_pdfs_cells_and_the_caption():
+    lines = _table().to_markdown().splitlines()
+    assert lines[0] == "| method | GRR [%] | count |" and lines[1] == "|---|---|---|"
+    assert lines[2] == "| dcil | 97.50 ± 1.25 | 3 |" and lines[3] == "| ipopt | – | – |"
+    assert lines[-1] == _table().caption and Table("t", "c", ("a",), (("x|y",),)).to_markdown().splitlines()[2] == r"| x\|y |"
+
+
 def test_table_rejects_ragged_rows_and_bad_names():
     with pytest.raises(ValueError, match="cells"):
         Table("t", "c", ("a", "b"), (("x",),))
@@ -69,7 +76,7 @@ def test_report_pdf_has_title_page_pages_captions_and_vector_figures(tmp_path):
     with pytest.raises(TypeError, match="spec"):
         report.add_figure("x", object(), "A caption.")
     written = report.write(tmp_path)
-    assert {p.name for p in written} >= {"report.pdf", "bars.pdf", "lines.pdf", "paths.pdf", "demo.tex", "demo.csv"}
+    assert {p.name for p in written} >= {"report.pdf", "bars.pdf", "lines.pdf", "paths.pdf", "demo.tex", "demo.csv", "demo.md"}
     reader = pypdf.PdfReader(tmp_path / "report.pdf")
     assert len(reader.pages) == report.page_count == 5
     text = [page.extract_text() for page in reader.pages]
