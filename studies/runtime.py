@@ -20,7 +20,6 @@ from __future__ import annotations
 import sys
 import time
 from collections import Counter
-from dataclasses import replace
 from typing import Sequence
 
 import numpy as np
@@ -33,10 +32,9 @@ from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, ru
 from solvers import make_planner
 
 from .closed_loop import closed_loop_scenarios, episode_tasks
-from .framework.episodes import (ALL_METHODS, MODEL_OF, STUDY_FATROP, STUDY_IPOPT, environment, run_episode_task,
-                                 study_planner)
+from .framework.episodes import ALL_METHODS, MODEL_OF, STUDY_IPOPT, environment, run_episode_task, study_planner
 from .framework.executors import Executor
-from .framework.interleave import interleaved_plans, largest_state_difference
+from .framework.direct import DIRECT_TARGETS, RecordingPlanner, closed_loop_route_steps, compare_direct_solvers
 from .framework.models import load_policy
 from .framework.results import summarise
 from .framework.runner import StudyRun, document, main as run_main, title_facts, write_outputs
@@ -63,23 +61,8 @@ TARGETS = {  # docs/design.md §8
     "driving ipopt p50, every step of a closed-loop route [ms]": 50.0,
     "driving ipopt p95, every step of a closed-loop route [ms]": 100.0,
     "learned driving step with its BEV rendered p50 (DCIL) [ms]": 5.0,
-    # The direct solvers against today's IPOPT (the speed issue), interleaved on the same steps.
-    "fatrop / ipopt p50 (robot first steps)": 0.25,
-    "fatrop / ipopt p50 (driving first steps, fatrop on candidate segments)": 0.25,
-    "ipopt on candidate segments / ipopt p50 (driving first steps)": 0.5,
-    "fatrop / ipopt p95 (driving closed-loop route, fatrop on candidate segments)": 0.3,
-    "largest state difference, fatrop against ipopt at tolerance 1e-10 (robot first steps)": 1e-6,
-    "largest state difference, fatrop on candidates against ipopt at tolerance 1e-10 (driving first steps)": 1e-6,
-    "largest state difference, ipopt on candidates against ipopt at tolerance 1e-10 (driving first steps)": 1e-6,
+    **DIRECT_TARGETS,
 }
-# Candidate segments per point of the driving searches (solvers.candidates) in the comparisons.
-CANDIDATES = STUDY_FATROP.corridor_candidates
-# The studies' settings of the direct solvers, and where the plans are compared: where both
-# interior-point methods are tight (at the studies' 1e-8 they stop up to ~1e-4 apart on driving),
-# tolerance 1e-10 with room to reach it.
-STUDIED = {"ipopt": STUDY_IPOPT, "fatrop": STUDY_FATROP}
-TIGHT = {"ipopt": replace(STUDY_IPOPT, tol=1e-10, constr_viol_tol=1e-10, max_iter=500, max_cpu_time_s=None),
-         "fatrop": replace(STUDY_FATROP, tol=1e-10, constr_viol_tol=1e-10, max_iter=500)}
 # The closed-loop route whose every ipopt step is timed: (route length m, steps at most).
 ROUTE_STEPS = {"smoke": (30.0, 5), "default": (200.0, 2000), "paper": (200.0, 2000)}
 # Closed-loop hybrid steps measured: (episodes, steps per episode).
@@ -183,9 +166,10 @@ def _ratios(plans_of, paths, observe, profile: str) -> dict:
     hybrid_loop = _closed_loop_hybrid(load_policy(paths[("robot", "dcil")]), *CLOSED_LOOP_STEPS[profile])
     own_qp = {world: float(1e3 * (np.median(plans_of[(world, "qp")][0]) - np.median(plans_of[(world, "dkm")][0])))
               for world in WORLDS}
-    route_steps = _closed_loop_route_ipopt(*ROUTE_STEPS[profile])
+    route_steps = closed_loop_route_steps(*ROUTE_STEPS[profile])
     route_walls = np.array([plan.solve_time_s for _, _, plan in route_steps])
-    direct, direct_notes = _direct_solvers(profile, [(instance, start) for instance, start, _ in route_steps])
+    direct, direct_notes = compare_direct_solvers({world: instances(world, STEPS[profile], None) for world in WORLDS},
+                                                  [(instance, start) for instance, start, _ in route_steps])
     rendered = _rendered_driving_steps(load_policy(paths[("driving", "dcil")]), STEPS[profile])
     batch_one = float(np.median(dcil_walls))
     measured = {
@@ -245,64 +229,6 @@ def _ipopt_time(plan: Plan) -> float:
     return plan.solve_time_s - plan.diagnostics.get("dcil_time_s", 0.0)
 
 
-def _closed_loop_route_ipopt(route_length_m: float, max_steps: int) -> list[tuple[ProblemInstance, Plan | None, Plan]]:
-    """Every ipopt step (instance, warm start, plan) while driving a test-town route in the closed loop."""
-    planner = _RecordingPlanner(make_planner("ipopt", options=STUDY_IPOPT))
-    env = environment(study_world("driving").scenario(0, town_seed=0, route_length_m=route_length_m))
-    run_episode(env, PlannerController(planner, study_world("driving").sim.tracker(), FailurePolicy.BRAKE),
-                SimulatorConfig(max_steps=max_steps))
-    return planner.steps
-
-
-def _direct_solvers(profile: str, route: Sequence[tuple[ProblemInstance, Plan | None]]) -> tuple[dict, dict]:
-    """FATROP and candidate segments against today's IPOPT (the studies' settings), interleaved on
-    the first steps of both worlds and on the steps of the closed-loop ``route`` (replayed with
-    ipopt's warm starts); then the plans at tolerance 1e-10. The measured lines and their notes."""
-    measured, notes = {}, {}
-    for world in WORLDS:
-        steps = [(instance, None) for instance in instances(world, STEPS[profile], None)]
-        names = ("ipopt", "fatrop") if world == "robot" else ("ipopt", "fatrop", "ipopt on candidates", "fatrop on candidates")
-        timed = interleaved_plans({name: _direct(name, STUDIED) for name in names}, steps)
-        tight = interleaved_plans({name: _direct(name, TIGHT) for name in names}, steps)
-        p50 = {name: float(np.median(walls)) for name, (walls, _) in timed.items()}
-        reference = tight["ipopt"][1]
-        if world == "robot":
-            measured["fatrop / ipopt p50 (robot first steps)"] = p50["fatrop"] / p50["ipopt"]
-            measured["largest state difference, fatrop against ipopt at tolerance 1e-10 (robot first steps)"] = (
-                largest_state_difference(tight["fatrop"][1], reference))
-            continue
-        measured["fatrop / ipopt p50 (driving first steps, fatrop on candidate segments)"] = p50["fatrop on candidates"] / p50["ipopt"]
-        measured["ipopt on candidate segments / ipopt p50 (driving first steps)"] = p50["ipopt on candidates"] / p50["ipopt"]
-        for name in ("fatrop on candidates", "ipopt on candidates"):
-            measured[f"largest state difference, {name} against ipopt at tolerance 1e-10 (driving first steps)"] = (
-                largest_state_difference(tight[name][1], reference))
-        notes["fatrop / ipopt p50 (driving first steps, fatrop on candidate segments)"] = (
-            f"fatrop on every segment: {p50['fatrop'] / p50['ipopt']:.2f}; candidate solves: "
-            + _endings(timed["fatrop on candidates"][1]))
-        notes["ipopt on candidate segments / ipopt p50 (driving first steps)"] = _endings(timed["ipopt on candidates"][1])
-    replayed = interleaved_plans({name: _direct(name, STUDIED) for name in ("ipopt", "fatrop on candidates")}, route)
-    p95 = {name: float(np.percentile(walls, 95)) for name, (walls, _) in replayed.items()}
-    line = "fatrop / ipopt p95 (driving closed-loop route, fatrop on candidate segments)"
-    measured[line] = p95["fatrop on candidates"] / p95["ipopt"]
-    outcomes = sum(a.status is not b.status for a, b in zip(*(plans for _, plans in replayed.values())))
-    notes[line] = (f"the {len(route)} steps of the ipopt route replayed from ipopt's warm starts; statuses differ on "
-                   f"{outcomes}; candidate solves: {_endings(replayed['fatrop on candidates'][1])}")
-    return measured, notes
-
-
-def _direct(name: str, options: dict):
-    """The direct planner ``name`` ("ipopt", "fatrop", or either "on candidates") with ``options`` by method."""
-    method = name.split()[0]
-    candidates = CANDIDATES if name.endswith("on candidates") else 0
-    return make_planner(method, options=replace(options[method], corridor_candidates=candidates))
-
-
-def _endings(plans: Sequence[Plan]) -> str:
-    """How the candidate solves of ``plans`` ended, counted."""
-    return ", ".join(f"{ending} {count}" for ending, count in sorted(Counter(p.diagnostics.get("candidates", "none")
-                                                                          for p in plans).items()))
-
-
 def _rendered_driving_steps(policy, count: int) -> list[float]:
     """Wall time (s) of a learned driving step that renders its own BEV: the environment's instance
     with the observation the model declares, then the plan (first steps of ``count`` routes)."""
@@ -330,24 +256,11 @@ def _batched_dcil(policy, observe, steps: int) -> tuple[float, float]:
     return per_sample, float(np.mean([p.diagnostics["network_time_s"] for p in plans]))
 
 
-class _RecordingPlanner:
-    """Passes plan() on and keeps every (instance, warm start, plan) of the closed loop."""
-
-    def __init__(self, planner):
-        self.planner, self.name, self.observation_spec = planner, planner.name, planner.observation_spec
-        self.steps: list[tuple[ProblemInstance, Plan | None, Plan]] = []
-
-    def plan(self, instance: ProblemInstance, warm_start: Plan | None = None) -> Plan:
-        plan = self.planner.plan(instance, warm_start)
-        self.steps.append((instance, warm_start, plan))
-        return plan
-
-
 def _closed_loop_hybrid(policy, episodes: int, steps: int) -> tuple[float, float, str]:
     """Median hybrid IPOPT iterations and wall over closed-loop robot steps that carry the previous
     step's multipliers, each divided by those of a cold IPOPT solve of the same instance, and a
     line saying what was measured."""
-    hybrid = _RecordingPlanner(make_planner("hybrid", policy=policy, options=STUDY_IPOPT))
+    hybrid = RecordingPlanner(make_planner("hybrid", policy=policy, options=STUDY_IPOPT))
     cold = make_planner("ipopt", options=STUDY_IPOPT)
     for k in range(episodes):
         env = environment(study_world("robot").scenario(k))

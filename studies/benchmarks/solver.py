@@ -9,10 +9,13 @@ measured, never asserted:
   Hessian), the rest of IPOPT's own time (the linear solver and IPOPT's iterations), and the Python
   around the call (the wall time beyond IPOPT's own);
 - for the QP safety layer: its own wall time per step (linearisation and QP) with OSQP and DAQP
-  called directly and OSQP through the cvxpy reference, interleaved on the same plans, against the target of 1 ms
-  (docs/design.md §8), and the largest difference between the two backends' plans. The plans to
-  correct are the IPOPT optimum with seeded Gaussian noise on every state and control (standing in
-  for a learned plan; ``--noise``).
+  called directly and OSQP through the cvxpy reference, interleaved on the same plans, against the
+  target of 1 ms (docs/design.md §8), and each backend's largest plan difference from cvxpy's. The
+  plans to correct are the IPOPT optimum with seeded Gaussian noise on every state and control
+  (standing in for a learned plan; ``--noise``);
+- then FATROP and candidate segments against ``ipopt`` (``studies.framework.direct``), interleaved
+  on those first steps and on the steps of a closed-loop driving route (``--route-m``), and their
+  plans at tolerance 1e-10: the speed issue's lines, also in ``python -m studies.runtime``.
 """
 
 from __future__ import annotations
@@ -25,9 +28,10 @@ from typing import Sequence
 
 import numpy as np
 
-from dcil_opt import NUMPY, Plan, ProblemInstance, SolveStatus
+from dcil_opt import Plan, ProblemInstance, SolveStatus
 from solvers import QpSafetyLayer, make_planner
 
+from ..framework.direct import DIRECT_TARGETS, closed_loop_route_steps, compare_direct_solvers
 from ..framework.episodes import STUDY_IPOPT, STUDY_QP, environment
 from ..framework.interleave import interleaved_plans, largest_state_difference
 from ..worlds import study_world
@@ -115,6 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--steps", type=int, default=40, help="first steps per world (default 40)")
     parser.add_argument("--noise", type=float, default=0.05, help="std of the noise on the plans the QP corrects")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--route-m", type=float, default=200.0, help="length of the closed-loop driving route (m)")
     return parser
 
 
@@ -123,11 +128,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.steps < 2:
         print("error: --steps: must be >= 2", file=sys.stderr)
         return 2
+    batches = {}
     for world in ("robot", "driving"):
         print(f"{world}: the first steps of {args.steps} unseen {'episodes' if world == 'robot' else 'routes'}")
-        batch = first_steps(world, args.steps)
-        optima = ipopt_breakdown(batch)
-        qp_backends(batch, optima, args.noise, args.seed)
+        batches[world] = first_steps(world, args.steps)
+        optima = ipopt_breakdown(batches[world])
+        qp_backends(batches[world], optima, args.noise, args.seed)
+    print(f"the direct solvers against ipopt, interleaved on those steps and on a {args.route_m:g} m closed-loop route")
+    route = [(instance, start) for instance, start, _ in closed_loop_route_steps(args.route_m, 5000)]
+    measured, notes = compare_direct_solvers(batches, route)
+    for name, value in measured.items():
+        target = DIRECT_TARGETS[name]
+        verdict = "meets" if value <= target else f"misses by {value / target:.1f}x"
+        print(f"  {name}: {value:.3g} (target <= {target:g}) -> {verdict}" + (f" ({notes[name]})" if name in notes else ""))
     return 0
 
 
