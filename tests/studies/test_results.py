@@ -15,7 +15,7 @@ from scipy import optimize, stats
 from sims.metrics import recovery
 from solvers import IpoptOptions
 from studies.framework.collect import seed_table
-from studies.framework.episodes import STUDY_IPOPT, STUDY_QP
+from studies.framework.episodes import STUDY_FATROP, STUDY_IPOPT, STUDY_QP
 from studies.framework.results import (newcombe_paired_interval, paired_difference, paired_relative_change, plain,
                                        summarise, summarise_seeds, wilson_interval, without_timing)
 from studies.worlds import STUDY_WORLDS, study_world
@@ -267,11 +267,11 @@ def test_every_study_records_its_commit(smoke_runs):
 
 
 def test_every_study_records_the_closed_loop_solver_settings(smoke_runs):
-    """IPOPT's and the QP layer's settings are knobs of every closed-loop figure; the IPOPT budget is
-    CPU time, so a study's rows do not depend on what else shares the machine."""
+    """IPOPT's, FATROP's and the QP layer's settings are knobs of every closed-loop figure; the IPOPT
+    budget is CPU time, so a study's rows do not depend on what else shares the machine."""
     for name in STUDIES:
         solvers = json.loads((smoke_runs[name] / "results.json").read_text())["config"]["solvers"]
-        assert solvers == {"ipopt": plain(STUDY_IPOPT), "qp": plain(STUDY_QP)}, name
+        assert solvers == {"ipopt": plain(STUDY_IPOPT), "fatrop": plain(STUDY_FATROP), "qp": plain(STUDY_QP)}, name
     assert STUDY_IPOPT.max_cpu_time_s == 2.0 and STUDY_IPOPT.max_wall_time_s == IpoptOptions.max_wall_time_s
 
 
