@@ -23,6 +23,7 @@ from ..framework.executors import Executor
 from ..framework.models import (ModelSource, TrainedModel, chain_stages, prepare_training_data, stored_model,
                                 trained_model)
 from ..framework.results import plain
+from .canaries import platform_record
 from .slots import slot_setup
 from .store import Zoo, ZooEntry, ZooSlot
 
@@ -90,7 +91,7 @@ def zoo_entry(slot: ZooSlot, model: TrainedModel, stages: Sequence[str], chain_w
         chain_wall_s=None if chain_wall_s is None else round(chain_wall_s, 2),  # as training_wall_s, so never below it
         train_samples=int(extra["train_samples"]), validation_samples=int(extra["validation_samples"]),
         epochs_run=len(log), best_epoch=int(best["epoch"]), best_val_loss=float(best["val_loss"]),
-        weights_sha256=weights)
+        weights_sha256=weights, platform=None if chain_wall_s is None else platform_record())
 
 
 def build(slots: Sequence[ZooSlot], cache: Path, zoo: Path, executor: Executor, budget_min: float | None,

@@ -78,6 +78,9 @@ class ZooEntry:
     best_epoch: int
     best_val_loss: float
     weights_sha256: str  # of the tensors alone (dcil_opt.checkpoints.weights_digest)
+    # What bit-identical weights depend on beyond the key (torch build, CPU capability, machine;
+    # studies.zoo.canaries.platform_record) where the whole chain was trained on one; None: not recorded.
+    platform: dict[str, str] | None = None
 
     def as_record(self) -> dict[str, Any]:
         record = asdict(self)

@@ -22,6 +22,7 @@ from studies import closed_loop
 from studies.framework.executors import Executor
 from studies.framework.models import ModelSource, chain_stages, model_path, stored_model, trained_model
 from studies.framework.profiles import training_setup
+from studies.zoo.canaries import platform_record
 from studies.zoo import Zoo, ZooIntegrityError, ZooSlot
 from studies.zoo.__main__ import main as zoo_main
 from studies.zoo.build import build
@@ -53,6 +54,7 @@ def test_build_publishes_the_model_with_its_manifest_entry(smoke_zoo):
     assert entry.training_wall_s > 0 and entry.training_cpu_s > 0 and entry.chain_wall_s >= entry.training_wall_s
     assert entry.commit and entry.dataset_key == SETUP.dataset.key()
     assert len(entry.weights_sha256) == 64 and entry.stages == (entry.key,)
+    assert entry.platform == platform_record()  # the whole chain was trained here
     assert [s.state for s in slot_status(Zoo(smoke_zoo), [SLOT])] == [SlotState.PRESENT]
 
 
