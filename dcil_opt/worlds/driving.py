@@ -108,9 +108,10 @@ class DrivingWorld(CarBody, World):
         return SegmentCandidates(blocks, first, candidates)
 
     def candidate_guess(self, instance: ProblemInstance) -> Plan:
-        """Where a plan from rest or at speed will go, to choose candidates on without a warm
-        start: along the left boundary, at the start's lateral offset, accelerating at the
-        largest acceleration up to the speed limit (the plan cannot go faster). States ``(H + 1, n_x)``."""
+        """Where a plan from rest or at speed will go, to choose candidates on (and start from)
+        without a warm start: along the left boundary at the start's lateral offset, accelerating
+        at the largest acceleration up to the speed limit (the plan cannot go faster), steering
+        none. Not dynamically consistent: a starting point for the solver, not a plan."""
         state, left = instance.initial_state, np.asarray(instance.parameters["lane_left"], float)
         time_s = self.dt * np.arange(self.horizon + 1)
         speed = np.minimum(float(instance.parameters["v_max"][0]), state[3] + self.acceleration_bounds[1] * time_s)
