@@ -20,12 +20,13 @@ from typing import Callable
 
 import numpy as np
 
-from dcil_opt import Plan, ProblemInstance
+from dcil_opt import Plan, ProblemInstance, SolveStatus
 
 from .base import default_guess
 
 # Candidate solves before the fallback: the first on the warm start's candidates, the second from
-# its solution on candidates chosen there.
+# its solution on candidates chosen there. Each solve has the solver's own iteration cap, so a step
+# that falls back may take up to three solves' iterations (summed in ``iterations``).
 MAX_CANDIDATE_SOLVES = 2
 
 Solve = Callable[[int, np.ndarray, Plan | None], Plan]
@@ -39,7 +40,8 @@ def solve_on_candidates(instance: ProblemInstance, warm_start: Plan | None, cand
     ``diagnostics["candidates"]`` says how it ended: ``held after N`` candidate solves, or
     ``fallback after N`` when a candidate solve failed or the last one's candidates did not hold
     and the NLP itself was solved from the warm start (its plan and status are then the NLP's).
-    ``iterations`` sums every solve of the call.
+    A candidate solve stopped by its time limit is returned as it is: the time is spent.
+    ``iterations`` and ``diagnostics["solver_time_s"]`` sum every solve of the call.
     """
     world = instance.world
     if world.candidate_nlp(candidates) is world.nlp():
@@ -47,16 +49,22 @@ def solve_on_candidates(instance: ProblemInstance, warm_start: Plan | None, cand
     nlp = world.candidate_nlp(candidates)
     start = warm_start if warm_start is not None else world.candidate_guess(instance)
     states = start.states if start is not None else nlp.variables.split(default_guess(world.nlp(), instance))[0]
-    iterations = 0
+    iterations, solver_time = 0, 0.0
+
+    def ended(plan: Plan, how: str) -> Plan:
+        diagnostics = {**plan.diagnostics, "candidates": how,
+                       "solver_time_s": solver_time + plan.diagnostics.get("solver_time_s", 0.0)}
+        return replace(plan, iterations=iterations + plan.iterations, diagnostics=diagnostics)
+
     for solves in range(1, MAX_CANDIDATE_SOLVES + 1):
         chosen = world.segment_candidates(instance.parameters, states, candidates)
         plan = solve(candidates, nlp.parameters.pack({**instance.parameters, **chosen.blocks}), start)
-        iterations += plan.iterations
+        if plan.status is SolveStatus.TIME_LIMIT:
+            return ended(plan, f"time limit in {solves}")
+        if plan.status.is_success and chosen.hold(world.closest_segment_indices(instance.parameters, plan.states)):
+            return ended(plan, f"held after {solves}")
+        iterations, solver_time = iterations + plan.iterations, solver_time + plan.diagnostics.get("solver_time_s", 0.0)
         if not plan.status.is_success:
             break
-        if chosen.hold(world.closest_segment_indices(instance.parameters, plan.states)):
-            return replace(plan, iterations=iterations, diagnostics={**plan.diagnostics, "candidates": f"held after {solves}"})
         start, states = plan, plan.states
-    plan = solve(0, instance.parameter_vector, warm_start)
-    return replace(plan, iterations=iterations + plan.iterations,
-                   diagnostics={**plan.diagnostics, "candidates": f"fallback after {solves}"})
+    return ended(solve(0, instance.parameter_vector, warm_start), f"fallback after {solves}")

@@ -118,6 +118,8 @@ class FatropPlanner(PlannerBase):
             return self._solve(self.program(instance.world, candidates), instance,
                                instance.world.candidate_nlp(candidates), p, start)
 
+        if self.options.corridor_candidates:
+            self.program(instance.world, 0)  # the fallback's, built on a structure's first (untimed) call
         return solve_on_candidates(instance, warm_start, self.options.corridor_candidates, solve)
 
     def _solve(self, program: _Program, instance: ProblemInstance, nlp: TrajectoryNLP, p: np.ndarray,

@@ -185,8 +185,10 @@ DAQP_STATUS = {1: SolveStatus.SOLVED, 2: SolveStatus.SOLVED, -1: SolveStatus.INF
 
 
 class DaqpQp(StackedQp):
-    """DAQP through CasADi's ``conic``: one solver per iteration limit, the pattern fixed. DAQP has
-    no time limit; its iteration limit (``QpSettings.max_iter``) bounds a call."""
+    """DAQP through CasADi's ``conic``: one solver per iteration limit, the pattern fixed. Of
+    :class:`QpSettings` it takes the iteration limit alone: an active-set method ends on an exact
+    solution of its active set (no tolerances to loosen, nothing to polish), and DAQP has no time
+    limit, so ``max_iter`` bounds a call. CasADi does not report its iterations (0 here)."""
 
     def __init__(self, nlp: TrajectoryNLP):
         super().__init__(nlp)

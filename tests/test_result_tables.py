@@ -27,13 +27,14 @@ def table_after(lines: list[str], start: int) -> list[str]:
 
 
 def marked_tables() -> list[tuple[str, int, str]]:
+    """(document relative to the root, line of the marker, the table file it names)."""
     found = []
     for document in DOCUMENTS:
         lines = document.read_text().splitlines()
         for number, line in enumerate(lines):
             match = MARKER.search(line)
             if match:
-                found.append((document.name, number + 1, match.group(1)))
+                found.append((str(document.relative_to(ROOT)), number + 1, match.group(1)))
     return found
 
 
@@ -45,7 +46,7 @@ def test_the_readme_shows_study_written_tables():
 def test_a_shown_table_is_the_one_its_study_wrote(document, line, path):
     source = ROOT / path
     assert source.is_file(), f"{document}:{line}: {path} does not exist"
-    shown = table_after((ROOT / ("docs/results.md" if document == "results.md" else document)).read_text().splitlines(), line)
+    shown = table_after((ROOT / document).read_text().splitlines(), line)
     written = [row for row in source.read_text().splitlines() if row.startswith("|")]
     assert shown and shown == written, f"{document}:{line}: the table differs from {path}"
     # The study output it came from names the commit that wrote it, clean (no uncommitted changes).

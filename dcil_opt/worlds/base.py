@@ -13,7 +13,7 @@ from ..dynamics import Dynamics
 from ..limits import LIMITS, MAX_IMAGE_CHANNELS, MAX_IMAGE_SIDE_PX, check_list_length
 from ..observation import ObservationSpec, pixel_centres
 from ..transcription import TrajectoryNLP
-from ..types import Observation, ProblemInstance
+from ..types import Observation, Plan, ProblemInstance
 from ..validation import InstanceError, check_dataclass_fields, read_image, read_integer, read_number, read_rows, read_vector
 
 # Fields every world's instance JSON accepts (docs/design.md §10).
@@ -69,9 +69,9 @@ class World(ABC):
         """The candidate blocks of :meth:`candidate_nlp` chosen on planned ``states`` (none here)."""
         return SegmentCandidates({}, np.zeros(0, dtype=int), candidates)
 
-    def candidate_guess(self, instance: ProblemInstance) -> np.ndarray | None:
-        """States ``(H + 1, n_x)`` to choose candidates on when a solve has no warm start (None:
-        the solver's own initial guess)."""
+    def candidate_guess(self, instance: ProblemInstance) -> Plan | None:
+        """Where to choose candidates, and start the first candidate solve, when a solve has no
+        warm start (None: the solver's own initial guess)."""
         return None
 
     def closest_segment_indices(self, parameters: Mapping[str, np.ndarray], states: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ from ..constraints import (
     control_rates,
 )
 from ..dynamics import KinematicBicycle
-from ..geometry import (SEGMENT_FIELDS, closest_segments, into_frame, polyline_segments, segment_window,
+from ..geometry import (SEGMENT_FIELDS, SEGMENT_LENGTH_EPS, closest_segments, into_frame, polyline_segments, segment_window,
                         signed_distance_to_candidates,
                         signed_distance_to_line, signed_distance_to_polyline)
 from ..limits import DRIVING_LIMITS, check_structure
@@ -118,7 +118,7 @@ class DrivingWorld(CarBody, World):
         travelled = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * self.dt)])
         segments = polyline_segments(left)
         ax, ay, dx, dy = (segments[:, i] for i in range(4))
-        length = np.hypot(dx, dy)
+        length = np.maximum(np.hypot(dx, dy), np.sqrt(SEGMENT_LENGTH_EPS))  # the Python API takes repeated points
         start_arc = np.concatenate([[0.0], np.cumsum(length)[:-1]])
         first = int(closest_segments(state[0:1], state[1:2], left)[0])
         along = ((state[0] - ax[first]) * dx[first] + (state[1] - ay[first]) * dy[first]) / length[first] ** 2

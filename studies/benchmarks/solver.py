@@ -36,6 +36,8 @@ from ..framework.episodes import STUDY_IPOPT, STUDY_QP, environment
 from ..framework.interleave import interleaved_plans, largest_state_difference
 from ..worlds import study_world
 
+# The closed-loop route ends at its goal; this only bounds one that stalls.
+ROUTE_MAX_STEPS = 6000
 QP_TARGET_S = 1e-3  # the layer's own time per step, p50 (docs/design.md §8)
 # CasADi's timers of the functions nlpsol evaluates for IPOPT, by what they compute.
 FUNCTIONS = {"objective": "t_wall_nlp_f", "constraints": "t_wall_nlp_g", "objective gradient": "t_wall_nlp_grad_f",
@@ -135,7 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         optima = ipopt_breakdown(batches[world])
         qp_backends(batches[world], optima, args.noise, args.seed)
     print(f"the direct solvers against ipopt, interleaved on those steps and on a {args.route_m:g} m closed-loop route")
-    route = [(instance, start) for instance, start, _ in closed_loop_route_steps(args.route_m, 5000)]
+    route = [(instance, start) for instance, start, _ in closed_loop_route_steps(args.route_m, ROUTE_MAX_STEPS)]
     measured, notes = compare_direct_solvers(batches, route)
     for name, value in measured.items():
         target = DIRECT_TARGETS[name]

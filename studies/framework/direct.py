@@ -35,6 +35,7 @@ ROBOT_PLANS = "largest state difference, fatrop against ipopt at tolerance 1e-10
 
 
 def driving_plans(name: str) -> str:
+    """The line of ``name``'s driving plans against ipopt's at tolerance 1e-10."""
     return f"largest state difference, {name} against ipopt at tolerance 1e-10 (driving first steps)"
 
 
@@ -87,9 +88,14 @@ def compare_direct_solvers(first_steps: Mapping[str, Sequence[ProblemInstance]],
         measured[CANDIDATE_P50] = p50["ipopt on candidates"] / p50["ipopt"]
         for name in ("fatrop on candidates", "ipopt on candidates"):
             measured[driving_plans(name)] = largest_state_difference(tight[name][1], reference)
+        # Without a warm start a candidate solve also starts elsewhere (the lane guess, not the held
+        # control): the iterations say how much of the time that start saves.
+        iterations = {name: float(np.median([p.iterations for p in plans])) for name, (_, plans) in timed.items()}
         notes[DRIVING_P50] = (f"{len(steps)} first steps; fatrop on every segment {p50['fatrop'] / p50['ipopt']:.2f}; "
-                              f"candidate solves: {_endings(timed['fatrop on candidates'][1])}")
-        notes[CANDIDATE_P50] = f"candidate solves: {_endings(timed['ipopt on candidates'][1])}"
+                              f"candidate solves: {_endings(timed['fatrop on candidates'][1])}, from the lane guess; "
+                              f"median iterations {iterations['fatrop on candidates']:g} against {iterations['fatrop']:g}")
+        notes[CANDIDATE_P50] = (f"candidate solves: {_endings(timed['ipopt on candidates'][1])}, from the lane guess; "
+                                f"median iterations {iterations['ipopt on candidates']:g} against {iterations['ipopt']:g}")
     replayed = interleaved_plans({name: _direct(name, STUDIED) for name in ("ipopt", "fatrop on candidates")}, route)
     p95 = {name: float(np.percentile(walls, 95)) for name, (walls, _) in replayed.items()}
     measured[ROUTE_P95] = p95["fatrop on candidates"] / p95["ipopt"]

@@ -48,9 +48,10 @@ STUDY_IPOPT = IpoptOptions(max_iter=60, max_cpu_time_s=2.0)
 # DAQP (an active-set method) solves the same QPs as OSQP to 1e-11 in about half its own time on
 # the zoo's DKM driving plans (0.41 against 0.73 ms p50) and a quarter on robot ones; the same cap.
 STUDY_QP = QpOptions(max_iter=2000, eps_abs=1e-4, eps_rel=1e-4, backend="daqp")
-# FATROP has no time limit of its own: the same iteration cap as IPOPT's bounds it. It searches the
-# driving lane boundaries on 3 candidate segments per point (solvers.candidates: the NLP's optimum,
-# falling back to every segment where they do not hold); IPOPT stays the reference on every segment.
+# FATROP has no time limit of its own: the same iteration cap as IPOPT's bounds each solve. It searches
+# the driving lane boundaries on 3 candidate segments per point (solvers.candidates: the NLP's optimum,
+# falling back to every segment where they do not hold, so a step may take up to three capped solves);
+# IPOPT stays the reference on every segment.
 STUDY_FATROP = FatropOptions(max_iter=STUDY_IPOPT.max_iter, corridor_candidates=3)
 STUDY_OPTIONS = {SolverOptions.IPOPT: STUDY_IPOPT, SolverOptions.FATROP: STUDY_FATROP, SolverOptions.QP: STUDY_QP}
 

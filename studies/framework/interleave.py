@@ -1,6 +1,7 @@
 """Planners timed against each other on the same steps, interleaved: every step is planned by each
 planner in turn before the next step, so that a change of load on the machine (another process, a
-frequency step) falls on all of them alike instead of on whichever ran its batch at the time."""
+frequency step) falls on all of them alike instead of on whichever ran its batch at the time. The
+order rotates from step to step, so no planner always runs right after another's caches."""
 
 from __future__ import annotations
 
@@ -22,10 +23,11 @@ def interleaved_plans(planners: Mapping[str, Planner], steps: Sequence[Step]) ->
         planner.plan(*steps[0])
     walls: dict[str, list[float]] = {name: [] for name in planners}
     plans: dict[str, list[Plan]] = {name: [] for name in planners}
-    for instance, warm_start in steps:
-        for name, planner in planners.items():
+    names = list(planners)
+    for k, (instance, warm_start) in enumerate(steps):
+        for name in names[k % len(names):] + names[:k % len(names)]:
             started = time.perf_counter()
-            plans[name].append(planner.plan(instance, warm_start))
+            plans[name].append(planners[name].plan(instance, warm_start))
             walls[name].append(time.perf_counter() - started)
     return {name: (np.array(walls[name]), plans[name]) for name in planners}
 

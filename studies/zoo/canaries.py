@@ -99,9 +99,15 @@ def write_canaries(zoo: str | Path, canaries: Mapping[str, Canary]) -> Path:
     """Record ``canaries`` as this platform's, keeping the other platforms' records."""
     path = canaries_path(zoo)
     here = platform_record()
-    others = [r for r in _records(path) if r["platform"] != here] if path.exists() else []
     record = {"platform": here, "canaries": {name: asdict(canary) for name, canary in sorted(canaries.items())}}
-    document: dict[str, Any] = {"platforms": [*others, record]}
+    records = _records(path) if path.exists() else []
+    # In place when this platform has one (the first record is what unknown platforms compare with).
+    mine = [i for i, r in enumerate(records) if r["platform"] == here]
+    if mine:
+        records[mine[0]] = record
+    else:
+        records.append(record)
+    document: dict[str, Any] = {"platforms": records}
     return write_atomic(path, json.dumps(document, indent=1) + "\n")
 
 

@@ -44,33 +44,51 @@ def test_the_robot_world_has_no_candidates_to_choose():
 
 
 class ScriptedSolves:
-    """A stand-in solver: the plan of every call, the candidate counts it was called with."""
+    """A stand-in solver: each call's plan from a script, and what every call was given."""
 
-    def __init__(self, instance, statuses, stay: bool):
-        self.instance, self.statuses, self.stay, self.calls = instance, list(statuses), stay, []
+    def __init__(self, instance, statuses, moves):
+        self.instance, self.statuses, self.moves, self.calls = instance, list(statuses), list(moves), []
         self.reference = make_planner("ipopt").plan(instance)
 
     def __call__(self, candidates, p, start):
-        self.calls.append(candidates)
-        status = self.statuses.pop(0) if candidates else SolveStatus.SOLVED
-        # Moving away: standing still after the drive ahead was asked for and the drive after standing
-        # still, so the candidates chosen on the last plan never hold on the next.
-        stand = self.stay and candidates and len(self.calls) % 2 == 1
-        states = np.repeat(self.reference.states[:1], len(self.reference.states), axis=0) if stand \
-            else self.reference.states
-        return Plan(states, self.reference.controls, status, iterations=5)
+        self.calls.append((candidates, p, start))
+        if not candidates:  # the NLP itself
+            return Plan(self.reference.states, self.reference.controls, SolveStatus.SOLVED, iterations=7,
+                        diagnostics={"solver_time_s": 0.5})
+        # A plan that stands still at the start or drives ahead: candidates chosen on the one never
+        # hold on the other.
+        states = self.reference.states
+        if self.moves.pop(0) == "stand":
+            states = np.repeat(states[:1], len(states), axis=0)
+        return Plan(states, self.reference.controls, self.statuses.pop(0), iterations=5,
+                    diagnostics={"solver_time_s": 0.25})
 
 
-@pytest.mark.parametrize("statuses, stay, calls", [
-    ([SolveStatus.INFEASIBLE], False, [3, 0]),  # a failed candidate solve: at once on every segment
-    ([SolveStatus.SOLVED] * MAX_CANDIDATE_SOLVES, True, [3] * MAX_CANDIDATE_SOLVES + [0]),  # never held
-    ([SolveStatus.SOLVED], False, [3]),  # held at once
-], ids=["failed", "not held", "held"])
-def test_candidates_fall_back_to_every_segment_and_say_so(statuses, stay, calls):
+@pytest.mark.parametrize("statuses, moves, ending, status", [
+    ([SolveStatus.SOLVED], ["drive"], "held after 1", SolveStatus.SOLVED),
+    ([SolveStatus.SOLVED] * 2, ["stand", "stand"], "held after 2", SolveStatus.SOLVED),
+    ([SolveStatus.INFEASIBLE], ["drive"], "fallback after 1", SolveStatus.SOLVED),
+    ([SolveStatus.SOLVED] * MAX_CANDIDATE_SOLVES, ["stand", "drive"], f"fallback after {MAX_CANDIDATE_SOLVES}",
+     SolveStatus.SOLVED),
+    ([SolveStatus.TIME_LIMIT], ["drive"], "time limit in 1", SolveStatus.TIME_LIMIT),
+], ids=["held", "held after a re-choice", "failed", "never held", "out of time"])
+def test_candidates_hold_or_fall_back_to_every_segment_and_say_so(statuses, moves, ending, status):
     instance = load_instance(EXAMPLES / "driving.json")
-    solves = ScriptedSolves(instance, statuses, stay)
-    plan = solve_on_candidates(instance, None, 3, solves)
-    assert solves.calls == calls and plan.iterations == 5 * len(calls)
-    candidate_solves = len([c for c in calls if c])
-    ending = "fallback" if calls[-1] == 0 else "held"
-    assert plan.diagnostics["candidates"] == f"{ending} after {candidate_solves}"
+    warm = make_planner("ipopt").plan(instance)
+    for warm_start in (None, warm):
+        solves = ScriptedSolves(instance, statuses, moves)
+        plan = solve_on_candidates(instance, warm_start, 3, solves)
+        assert plan.diagnostics["candidates"] == ending and plan.status is status
+        counts = [candidates for candidates, _, _ in solves.calls]
+        assert counts == [3] * len(statuses) + ([0] if ending.startswith("fallback") else [])
+        assert plan.iterations == 5 * len(statuses) + (7 if ending.startswith("fallback") else 0)
+        assert plan.diagnostics["solver_time_s"] == pytest.approx(0.25 * len(statuses) + (0.5 if ending.startswith("fallback") else 0))
+        candidate_nlp = instance.world.candidate_nlp(3)
+        assert all(len(p) == candidate_nlp.n_p for candidates, p, _ in solves.calls if candidates)
+        if ending.startswith("fallback"):
+            # The NLP itself, at the instance's own parameters, from the caller's warm start.
+            _, p, start = solves.calls[-1]
+            np.testing.assert_array_equal(p, instance.parameter_vector)
+            assert start is warm_start
+        if ending == "held after 2":  # the second solve starts from the first's plan
+            assert solves.calls[1][2].status is SolveStatus.SOLVED and np.all(solves.calls[1][2].states == warm.states[:1])

@@ -17,11 +17,11 @@ class Stub:
         return Plan(np.full((3, 2), instance + self.offset), np.zeros((2, 1)), SolveStatus.SOLVED)
 
 
-def test_steps_are_planned_by_each_planner_in_turn():
+def test_steps_are_planned_by_each_planner_in_turn_in_a_rotating_order():
     calls = []
     planners = {"a": Stub("a", calls, 0.0), "b": Stub("b", calls, 0.25)}
     result = interleaved_plans(planners, [(1, None), (2, None), (3, None)])
-    assert calls == [("a", 1), ("b", 1), ("a", 1), ("b", 1), ("a", 2), ("b", 2), ("a", 3), ("b", 3)]
+    assert calls == [("a", 1), ("b", 1), ("a", 1), ("b", 1), ("b", 2), ("a", 2), ("a", 3), ("b", 3)]
     for name in planners:
         walls, plans = result[name]
         assert walls.shape == (3,) and np.all(walls >= 0) and len(plans) == 3

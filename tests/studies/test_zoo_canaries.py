@@ -55,6 +55,7 @@ def test_a_training_change_without_a_revision_bump_is_caught(canary_cache, monke
 def test_each_platform_keeps_its_own_record(tmp_path, monkeypatch):
     """A platform without a record reads the first one's (compared by fingerprint); writing adds its
     own beside the others, which it then reads (compared digest by digest)."""
+    import dataclasses
     import shutil
 
     import studies.zoo.canaries as canaries
@@ -65,8 +66,13 @@ def test_each_platform_keeps_its_own_record(tmp_path, monkeypatch):
     monkeypatch.setattr(canaries, "platform_record", lambda: other)
     platform, first = canaries.read_canaries(tmp_path)
     assert platform == recorded[0] and platform != other
-    changed = {name: __import__("dataclasses").replace(canary, weights_sha256="0" * 64) for name, canary in first.items()}
+    changed = {name: dataclasses.replace(canary, weights_sha256="0" * 64) for name, canary in first.items()}
     canaries.write_canaries(tmp_path, changed)
     assert [r["platform"] for r in canaries._records(tmp_path / "canaries.json")] == [*recorded, other]
     platform, mine = canaries.read_canaries(tmp_path)
     assert platform == other and mine == changed
+    # Written again, the record is replaced where it stands: the first stays the first.
+    monkeypatch.setattr(canaries, "platform_record", lambda: recorded[0])
+    canaries.write_canaries(tmp_path, changed)
+    assert [r["platform"] for r in canaries._records(tmp_path / "canaries.json")] == [*recorded, other]
+    assert canaries.read_canaries(tmp_path) == (recorded[0], changed)
