@@ -15,14 +15,15 @@ itself from the warm start, so a plan is always the NLP's optimum and every fall
 
 from __future__ import annotations
 
+from abc import abstractmethod
 from dataclasses import replace
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
-from dcil_opt import Plan, ProblemInstance, SolveStatus
+from dcil_opt import Plan, ProblemInstance, SolveStatus, TrajectoryNLP, World
 
-from .base import default_guess
+from .base import PlannerBase, default_guess
 
 # Candidate solves before the fallback: the first on the warm start's candidates, the second from
 # its solution on candidates chosen there. Each solve has the solver's own iteration cap, so a step
@@ -68,3 +69,29 @@ def solve_on_candidates(instance: ProblemInstance, warm_start: Plan | None, cand
             break
         start, states = plan, plan.states
     return ended(solve(0, instance.parameter_vector, warm_start), f"fallback after {solves}")
+
+
+class CandidateSolver(PlannerBase):
+    """An NLP solver that plans through :func:`solve_on_candidates` with its options'
+    ``corridor_candidates``: it provides the compiled program of a structure and one solve."""
+
+    options: Any  # with a ``corridor_candidates`` field
+
+    @abstractmethod
+    def program(self, world: World, candidates: int | None = None) -> Any:
+        """The compiled problem of ``world`` on ``candidates`` segments per point (default: the options')."""
+
+    @abstractmethod
+    def _solve(self, program: Any, instance: ProblemInstance, nlp: TrajectoryNLP, p: np.ndarray,
+               warm_start: Plan | None) -> Plan:
+        """One solve of ``nlp`` (the program's) at parameter vector ``p``."""
+
+    def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
+        world, candidates = instance.world, self.options.corridor_candidates
+
+        def solve(count: int, p: np.ndarray, start: Plan | None) -> Plan:
+            return self._solve(self.program(world, count), instance, world.candidate_nlp(count), p, start)
+
+        if candidates:
+            self.program(world, 0)  # the fallback's, built on a structure's first (untimed) call
+        return solve_on_candidates(instance, warm_start, candidates, solve)

@@ -18,8 +18,8 @@ from dcil_opt import DualSolution, Plan, ProblemInstance, SolveStatus, Trajector
 from dcil_opt.stages import StagewiseNLP, stagewise
 
 from . import deadline
-from .base import PlannerBase, default_guess, plan_vector, register
-from .candidates import solve_on_candidates
+from .base import default_guess, plan_vector, register
+from .candidates import CandidateSolver
 from .soft import SlackLayout, SoftConstraints
 
 # FATROP's return codes (CasADi's ``return_status``): 0 converged, 1 stopped at max_iter; the
@@ -99,7 +99,7 @@ def shared_program(world: World, options: FatropOptions, soft: SoftConstraints |
     return _PROGRAMS[key]
 
 
-class FatropPlanner(PlannerBase):
+class FatropPlanner(CandidateSolver):
     """Solves the world's NLP with FATROP; ``soft`` turns on per-group L1 slacks."""
 
     def __init__(self, options: FatropOptions | None = None, soft: SoftConstraints | None = None):
@@ -112,15 +112,6 @@ class FatropPlanner(PlannerBase):
         on ``candidates`` segments per point (default: the options')."""
         candidates = self.options.corridor_candidates if candidates is None else candidates
         return shared_program(world, replace(self.options, corridor_candidates=candidates), self.soft)
-
-    def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
-        def solve(candidates: int, p: np.ndarray, start: Plan | None) -> Plan:
-            return self._solve(self.program(instance.world, candidates), instance,
-                               instance.world.candidate_nlp(candidates), p, start)
-
-        if self.options.corridor_candidates:
-            self.program(instance.world, 0)  # the fallback's, built on a structure's first (untimed) call
-        return solve_on_candidates(instance, warm_start, self.options.corridor_candidates, solve)
 
     def _solve(self, program: _Program, instance: ProblemInstance, nlp: TrajectoryNLP, p: np.ndarray,
                warm_start: Plan | None) -> Plan:

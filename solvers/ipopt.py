@@ -17,8 +17,8 @@ from dcil_opt import DualSolution, Plan, ProblemInstance, SolveStatus, Trajector
 from dcil_opt.stages import slack_selection
 
 from . import deadline
-from .base import PlannerBase, default_guess, plan_vector, register
-from .candidates import solve_on_candidates
+from .base import default_guess, plan_vector, register
+from .candidates import CandidateSolver
 from .soft import SlackLayout, SoftConstraints
 
 # IPOPT's return_status (as CasADi reports it) onto the common vocabulary.
@@ -155,7 +155,7 @@ def shared_program(world: World, options: IpoptOptions, soft: SoftConstraints | 
     return _PROGRAMS[key]
 
 
-class IpoptPlanner(PlannerBase):
+class IpoptPlanner(CandidateSolver):
     """Solves the world's NLP with IPOPT; ``soft`` turns on per-group L1 slacks."""
 
     def __init__(self, options: IpoptOptions | None = None, soft: SoftConstraints | None = None):
@@ -172,15 +172,6 @@ class IpoptPlanner(PlannerBase):
             options = replace(self.options, corridor_candidates=candidates)
             self._programs[world, candidates] = shared_program(world, options, self.soft)
         return self._programs[world, candidates]
-
-    def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
-        def solve(candidates: int, p: np.ndarray, start: Plan | None) -> Plan:
-            return self._solve(self.program(instance.world, candidates), instance,
-                               instance.world.candidate_nlp(candidates), p, start)
-
-        if self.options.corridor_candidates:
-            self.program(instance.world, 0)  # the fallback's, built on a structure's first (untimed) call
-        return solve_on_candidates(instance, warm_start, self.options.corridor_candidates, solve)
 
     def _solve(self, program: _Program, instance: ProblemInstance, nlp: TrajectoryNLP, p: np.ndarray,
                warm_start: Plan | None) -> Plan:
