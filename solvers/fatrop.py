@@ -27,10 +27,18 @@ from .soft import SlackLayout, SoftConstraints
 FATROP_STATUS: dict[int, SolveStatus] = {0: SolveStatus.SOLVED, 1: SolveStatus.MAX_ITER}
 
 
+def fatrop_iteration_limit(max_iter: int) -> int:
+    """FATROP's own ``max_iter`` for at most ``max_iter`` iterations. Measured (CasADi 3.8's FATROP):
+    a limit of N >= 1 stops after N + 1 iterations (as many Hessian evaluations), a limit of 0 after
+    none, so N - 1 gives N iterations, and a cap of 1 becomes 0 (none: one cannot be asked for)."""
+    return max(max_iter - 1, 0)
+
+
 @dataclass(frozen=True)
 class FatropOptions:
-    """FATROP settings (names as FATROP's). FATROP has no time limit of its own: a study bounds
-    it by ``max_iter``, the CLI by its deadline (``stop_at_deadline``)."""
+    """FATROP settings (names as FATROP's; ``max_iter`` is the most iterations a solve takes, see
+    :func:`fatrop_iteration_limit`). FATROP has no time limit of its own: a study bounds it by
+    ``max_iter``, the CLI by its deadline (``stop_at_deadline``)."""
 
     max_iter: int = 500
     tol: float = 1e-8
@@ -41,7 +49,7 @@ class FatropOptions:
     corridor_candidates: int = 0  # as IpoptOptions.corridor_candidates
 
     def casadi_options(self, stages: StagewiseNLP) -> dict[str, Any]:
-        fatrop: dict[str, Any] = {"max_iter": self.max_iter, "tol": self.tol,
+        fatrop: dict[str, Any] = {"max_iter": fatrop_iteration_limit(self.max_iter), "tol": self.tol,
                                   "constr_viol_tol": self.constr_viol_tol, "print_level": 0}
         if self.mu_init is not None:
             fatrop["mu_init"] = self.mu_init

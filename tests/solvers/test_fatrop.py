@@ -58,8 +58,23 @@ def test_the_wrong_lane_start_is_infeasible_hard_and_recovered_soft(wrong_lane_i
 
 def test_the_iteration_cap_is_a_typed_status(driving_instance):
     plan = make_planner("fatrop", options=FatropOptions(max_iter=2)).plan(driving_instance)
-    assert plan.status is SolveStatus.MAX_ITER and plan.iterations <= 3
+    assert plan.status is SolveStatus.MAX_ITER and plan.iterations == 2
     assert plan.states.shape == (driving_instance.world.horizon + 1, 4)
+
+
+@pytest.mark.parametrize("cap", [2, 3, 5])
+def test_max_iter_caps_the_iterations_as_ipopts_does(robot_instance, cap):
+    # FATROP's own limit N runs N + 1 iterations; FatropOptions.max_iter is the most a solve takes.
+    fatrop = make_planner("fatrop", options=FatropOptions(max_iter=cap)).plan(robot_instance)
+    ipopt = make_planner("ipopt", options=IpoptOptions(max_iter=cap)).plan(robot_instance)
+    assert fatrop.status is ipopt.status is SolveStatus.MAX_ITER
+    assert fatrop.iterations == ipopt.iterations == cap
+
+
+def test_a_cap_of_the_iterations_a_solve_needs_still_converges(robot_instance):
+    needed = make_planner("fatrop").plan(robot_instance)
+    capped = make_planner("fatrop", options=FatropOptions(max_iter=needed.iterations)).plan(robot_instance)
+    assert capped.status is SolveStatus.SOLVED and capped.iterations == needed.iterations
 
 
 def test_a_warm_start_at_the_optimum_converges_at_once(robot_instance):
