@@ -254,7 +254,8 @@ def shared_fast_correction(nlp: TrajectoryNLP, config: CorrectionConfig) -> Fast
     return _fast_correction(nlp, config.step_size, config.n_steps, tuple(sorted(config.alpha.items())))
 
 
-@lru_cache(maxsize=16)
+# 32: the budget study's correction-step levels of two methods in two worlds fit in one process.
+@lru_cache(maxsize=32)
 def _fast_correction(nlp: TrajectoryNLP, step_size: float | tuple[float, ...], n_steps: int,
                      alpha: tuple[tuple[str, float], ...]) -> FastCorrection:
     return FastCorrection(nlp, CorrectionConfig(step_size, n_steps, dict(alpha)))

@@ -1,5 +1,6 @@
 """Figures from plain numbers: bar charts with error bars, line plots, violation over time in small
-multiples by method family, rate grids (method × bin, with counts) and top-down trajectory panels.
+multiples by method family, rate grids (method × bin, with counts), top-down trajectory panels and
+quality-against-cost trade-offs with their Pareto front.
 
 Each figure is a frozen dataclass of numbers (a *figure spec*) whose :meth:`draw` returns a
 Matplotlib :class:`~matplotlib.figure.Figure` of vector artists only (no images), with units on
@@ -293,4 +294,77 @@ def _draw_panel(axis: Axes, panel: TrajectoryPanel, handles: dict[str, object]) 
     axis.set(title=panel.title, xlabel="x [m]", ylabel="y [m]")
 
 
-FigureSpec = BarChart | LinePlot | FamilyLines | RateGrid | TrajectoryFigure
+@dataclass(frozen=True)
+class TradeoffLine:
+    """One method through its budget levels: ``x`` (e.g. the p50 step time) against ``y`` with its
+    interval [``low``, ``high``] (NaN: undefined, no bar). One point for a method without a knob."""
+
+    method: str
+    x: np.ndarray
+    y: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+
+
+@dataclass(frozen=True)
+class TradeoffPanel:
+    """A quality metric against cost: every method's line, and the Pareto front (the points no
+    other point beats in both cost and quality), as (x, y, level label) triples in x order."""
+
+    title: str
+    ylabel: str
+    lines: Sequence[TradeoffLine]
+    front: Sequence[tuple[float, float, str]] = ()
+
+
+@dataclass(frozen=True)
+class TradeoffPlot:
+    """Quality against cost, one panel per metric side by side, x on a log scale; the Pareto front
+    a grey staircase through ringed points, each labelled with its level."""
+
+    panels: Sequence[TradeoffPanel]
+    xlabel: str
+    ylim: tuple[float, float] | None = None
+
+    def draw(self) -> Figure:
+        figure, axes = plt.subplots(1, len(self.panels), figsize=(FIGURE_WIDTH_IN, 3.0), squeeze=False)
+        handles: dict[str, object] = {}
+        for axis, panel in zip(axes[0], self.panels):
+            for line in panel.lines:
+                _plot_tradeoff_line(axis, line, handles)
+            if panel.front:
+                x, y, labels = zip(*panel.front)
+                # Grey and black, no method's gid: the front is no method's artist.
+                axis.step(x, y, where="post", color="0.55", linewidth=0.8, zorder=0)
+                axis.scatter(x, y, s=40, facecolors="none", edgecolors="black", linewidths=0.7, zorder=3)
+                for xi, yi, label in panel.front:
+                    axis.annotate(label, (xi, yi), textcoords="offset points", xytext=(3, 3), fontsize=5.5)
+                handles.setdefault("Pareto front", Line2D([], [], color="0.55", linewidth=0.8, marker="o",
+                                                          markerfacecolor="none", markeredgecolor="black"))
+            axis.set_xscale("log")
+            axis.set(title=panel.title, xlabel=self.xlabel, ylabel=panel.ylabel)
+            if self.ylim is not None:
+                axis.set_ylim(*self.ylim)
+        figure.tight_layout()
+        _legend(figure, handles, columns=5, above=1.0)
+        return figure
+
+
+def _plot_tradeoff_line(axis: Axes, line: TradeoffLine, handles: dict[str, object]) -> None:
+    style = method_style(line.method)
+    x, y = np.asarray(line.x, dtype=float), np.asarray(line.y, dtype=float)
+    shown = np.isfinite(x) & np.isfinite(y)
+    if not shown.any():
+        return
+    x, y = x[shown], y[shown]
+    low, high = np.asarray(line.low, dtype=float)[shown], np.asarray(line.high, dtype=float)[shown]
+    (drawn,) = axis.plot(x, y, color=style.colour, linestyle=style.linestyle, marker=style.marker, markersize=3.5,
+                         linewidth=1.0, label=style.label, gid=line.method)
+    defined = np.isfinite(low) & np.isfinite(high)
+    if defined.any():  # only defined intervals: a zero-length bar would read as an exact value
+        axis.errorbar(x[defined], y[defined], yerr=np.vstack([y[defined] - low[defined], high[defined] - y[defined]]),
+                      fmt="none", ecolor=style.colour, elinewidth=0.6, capsize=1.5, alpha=0.8)
+    handles.setdefault(style.label, drawn)
+
+
+FigureSpec = BarChart | LinePlot | FamilyLines | RateGrid | TrajectoryFigure | TradeoffPlot

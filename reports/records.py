@@ -16,14 +16,15 @@ from typing import Any
 import numpy as np
 
 from .document import Report
-from .figures import (Bar, BarChart, FamilyLines, LinePlot, Path2D, RateGrid, RatePanel, Series, TrajectoryFigure,
-                      TrajectoryPanel)
+from .figures import (Bar, BarChart, FamilyLines, LinePlot, Path2D, RateGrid, RatePanel, Series, TradeoffLine,
+                      TradeoffPanel, TradeoffPlot, TrajectoryFigure, TrajectoryPanel)
 from .tables import Interval, MeanStd, Table
 
 RECORD_FORMAT = 1  # raise when a stored record would decode into something else
 ARRAY_DTYPES = ("float64", "float32", "int64", "int32", "uint8", "bool")  # what figures draw; nothing else decodes
 _TYPES = {cls.__name__: cls for cls in (Bar, BarChart, FamilyLines, LinePlot, Path2D, RateGrid, RatePanel, Series,
-                                        TrajectoryFigure, TrajectoryPanel, Interval, MeanStd, Table)}
+                                        TradeoffLine, TradeoffPanel, TradeoffPlot, TrajectoryFigure, TrajectoryPanel,
+                                        Interval, MeanStd, Table)}
 _TYPE, _ARRAY, _TUPLE, _FLOAT = "__type__", "__array__", "__tuple__", "__float__"
 
 

@@ -41,9 +41,11 @@ HYBRID_IPOPT = IpoptOptions(warm_start_init_point=True, mu_init=1e-4, warm_start
 
 
 class LearnedPlanner(PlannerBase):
-    """A trained policy as a planner; ``method`` may turn a DKM checkpoint into DKM<= ("dkm-corr")."""
+    """A trained policy as a planner; ``method`` may turn a DKM checkpoint into DKM<= ("dkm-corr").
+    ``correction_steps`` replaces the checkpoint's number of correction steps at test time (a
+    correcting method only; the budget study's knob): the network is the same, only the steps differ."""
 
-    def __init__(self, policy: Policy, method: str | None = None):
+    def __init__(self, policy: Policy, method: str | None = None, correction_steps: int | None = None):
         if policy.observation_spec is None:
             raise ValueError("the policy has no observation spec (load it with load_checkpoint, or call "
                              "Policy.attach_observation with the raster it was trained on)")
@@ -56,9 +58,17 @@ class LearnedPlanner(PlannerBase):
         if spec is None or spec.name not in POLICY_METHODS or spec.trained_model != policy.method:
             raise ValueError(f"a {policy.method!r} checkpoint cannot serve as planner {self.name!r}")
         self.corrects = spec.corrects
+        if correction_steps is not None and not self.corrects:
+            raise ValueError(f"correction_steps: planner {self.name!r} does not correct its plans")
+        if correction_steps is not None and (isinstance(correction_steps, bool) or not isinstance(correction_steps, int)
+                                             or correction_steps < 0):
+            raise ValueError(f"correction_steps: must be an integer >= 0, got {correction_steps!r}")
         # Control methods complete (and correct) through one generated function, shared by every
         # planner of this NLP and correction in the process; n_steps = 0 is the completion alone (DKM).
-        correction = policy.config.correction if self.corrects else replace(policy.config.correction, n_steps=0)
+        correction = policy.config.correction
+        if not self.corrects or correction_steps is not None:
+            correction = replace(correction, n_steps=0 if not self.corrects else correction_steps)
+        self.correction_steps = correction.n_steps
         self._fast = None if spec.output is PolicyOutput.TRAJECTORY else shared_fast_correction(policy.nlp, correction)
 
     @classmethod
@@ -120,7 +130,7 @@ class LearnedPlanner(PlannerBase):
             # A network fed non-finite inputs (or diverged) returns NaN: a numerical error, not a plan.
             status = SolveStatus.SOLVED if np.all(np.isfinite(y[k])) else SolveStatus.NUMERICAL_ERROR
             plans.append(Plan(states, controls, status,
-                              iterations=self.policy.config.correction.n_steps if self.corrects else 0,
+                              iterations=self.correction_steps,
                               objective=float(objectives[k]),
                               violations=nlp.violations_of(g[k], h[k]),
                               diagnostics={"network_time_s": network_time / len(instances),
@@ -177,13 +187,14 @@ class HybridPlanner(PlannerBase):
 
 
 def _learned_factory(method: str):
-    def factory(model: str | Path | None = None, policy: Policy | None = None) -> LearnedPlanner:
+    def factory(model: str | Path | None = None, policy: Policy | None = None,
+                correction_steps: int | None = None) -> LearnedPlanner:
         if policy is None:
             if model is None:
                 raise ValueError(f"method {method!r} needs --model PATH "
                                  "(a checkpoint of python -m studies.tools.train)")
             policy, _, _ = load_checkpoint(model)
-        return LearnedPlanner(policy, method)
+        return LearnedPlanner(policy, method, correction_steps)
 
     factory.__doc__ = f"Learned planner {method!r} from a checkpoint."
     return factory

@@ -106,11 +106,11 @@ def test_layers_import_downward_only():
 
 
 # Inside studies, layers by role: the framework, the worlds' suites and the model zoo are the base;
-# the four studies, the tools and the benchmarks stand on it; the Python API is on top of them all.
+# the five studies, the tools and the benchmarks stand on it; the Python API is on top of them all.
 STUDIES_LAYERS = (
     ("studies.framework", "studies.worlds", "studies.zoo"),
-    ("studies.infeasible_start", "studies.loss_ablation", "studies.closed_loop", "studies.runtime", "studies.tools",
-     "studies.benchmarks"),
+    ("studies.infeasible_start", "studies.loss_ablation", "studies.closed_loop", "studies.runtime", "studies.budget",
+     "studies.tools", "studies.benchmarks"),
     ("studies.api",),
 )
 

@@ -28,6 +28,7 @@ from sims.worlds import sim_world
 from solvers import FatropOptions, IpoptOptions, QpOptions, make_planner
 
 from ..worlds import study_world
+from .budgets import budget_knob, budgeted_planner_options
 from .models import load_policy, model_path
 from .records import EpisodeRow, EpisodeTiming
 from .scenario import Scenario
@@ -64,11 +65,14 @@ class EpisodeTask:
     seed: int = 0  # the training seed of the models
     variant: str = ""  # e.g. the loss ablation's norm; reported as "METHOD/VARIANT"
     animation: str | None = None  # also write the episode as a top-down animation (.gif / .mp4) here
+    budget: int | None = None  # the level of the method's budget knob (studies.framework.budgets); None: the study's
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"EpisodeTask.method: unknown method {self.method!r}; expected one of "
                              f"{tuple(METHODS)}")
+        if self.budget is not None and (self.method == "expert" or budget_knob(self.method) is None):
+            raise ValueError(f"EpisodeTask.budget: method {self.method!r} has no budget knob")
 
     @property
     def label(self) -> str:
@@ -85,6 +89,7 @@ class EpisodeTrace:
     first_plan: np.ndarray | None  # planned states at t = 0
     recovery_plan: np.ndarray | None  # planned states when it recovered (or at the end)
     recovery_index: int | None
+    solve_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the planner's wall time of each step [ms]
 
 
 @dataclass(frozen=True)
@@ -112,13 +117,14 @@ def controller(task: EpisodeTask):
     trained = MODEL_OF.get(task.method)
     if trained is not None and trained not in task.models:
         raise ValueError(f"method {task.method!r} needs a trained {trained!r} model")
-    return planner_controller(task.scenario.world, task.method, trained and task.models[trained])
+    return planner_controller(task.scenario.world, task.method, trained and task.models[trained], task.budget)
 
 
-def planner_controller(world: str, method: str, checkpoint: str | None = None):
-    """``method``'s planner (on the model at path ``checkpoint``, if it plans with one) with the
-    world's tracker, braking when a step fails: the studies' closed-loop controller."""
-    planner = study_planner(method, None if checkpoint is None else load_policy(checkpoint))
+def planner_controller(world: str, method: str, checkpoint: str | None = None, budget: int | None = None):
+    """``method``'s planner (on the model at path ``checkpoint``, if it plans with one; its knob at
+    ``budget``, if given) with the world's tracker, braking when a step fails: the studies'
+    closed-loop controller."""
+    planner = study_planner(method, None if checkpoint is None else load_policy(checkpoint), budget)
     return PlannerController(planner, sim_world(world).tracker(), FailurePolicy.BRAKE)
 
 
@@ -136,12 +142,14 @@ def _learner(cache: str, world: str, episodes: OnPolicyEpisodes):
     return planner_controller(world, episodes.method, str(path))
 
 
-def study_planner(method: str, policy=None):
+def study_planner(method: str, policy=None, budget: int | None = None):
     """The planner of ``method`` with the studies' solver options, on ``policy`` (a loaded model)
-    for the methods that plan with one."""
+    for the methods that plan with one, with its budget knob at ``budget`` if given."""
     options: dict[str, Any] = {}
     if method_spec(method).options in STUDY_OPTIONS:
         options["options"] = STUDY_OPTIONS[method_spec(method).options]
+    if budget is not None:
+        options = budgeted_planner_options(method, budget, options)
     if policy is not None:
         options["policy"] = policy
     return make_planner(method, **options)
@@ -175,7 +183,8 @@ def measure(task: EpisodeTask, env, record: EpisodeRecord, wall_s: float) -> Epi
                            for i, s in enumerate(steps)] or [0.0])
     rec = recovery(violations, record.sim_dt, reached_goal=record.outcome is Outcome.GOAL)
     statuses = [s.status for s in steps if s.status is not None]
-    solve_ms = np.array([1e3 * s.solve_time_s for s in steps if s.status is not None])
+    planned = [s for s in steps if s.status is not None]
+    solve_ms = np.array([1e3 * s.solve_time_s for s in planned])
     timing = EpisodeTiming(wall_s, float(np.median(solve_ms)) if solve_ms.size else None,
                            float(np.percentile(solve_ms, 95)) if solve_ms.size else None)
     row = _row(task, record.outcome.value, len(steps), record.duration_s,
@@ -187,6 +196,7 @@ def measure(task: EpisodeTask, env, record: EpisodeRecord, wall_s: float) -> Epi
                start_violation_m=rec.start_violation_m, max_violation_m=rec.max_violation_m,
                integrated_violation_m_s=rec.integrated_violation_m_s, recovered=rec.recovered,
                time_to_recover_s=rec.time_to_recover_s, timing=timing,
+               max_iterations=max((s.iterations for s in planned), default=None),
                metrics=sim_world(task.scenario.world).episode_metrics(env, record))
     index = None if rec.time_to_recover_s is None else min(int(round(rec.time_to_recover_s / record.sim_dt)),
                                                            len(steps) - 1)
@@ -199,6 +209,7 @@ def measure(task: EpisodeTask, env, record: EpisodeRecord, wall_s: float) -> Epi
         first_plan=plans[0] if plans else None,
         recovery_plan=(plans[index] if index is not None else plans[-1]) if plans else None,
         recovery_index=index,
+        solve_ms=solve_ms,
     )
     return EpisodeResult(row.as_row(), trace)
 
@@ -210,7 +221,7 @@ def _error_result(task: EpisodeTask, env, message: str) -> EpisodeResult:
     row = _row(task, Outcome.PLANNER_ERROR.value, 0, 0.0, first_status="error", first_step_infeasible=False,
                first_step_failed=True, failed_steps=0, infeasible_steps=0, planner_error=True,
                start_violation_m=violation, max_violation_m=violation, integrated_violation_m_s=0.0,
-               recovered=False, time_to_recover_s=None, timing=EpisodeTiming(0.0, None, None),
+               recovered=False, time_to_recover_s=None, timing=EpisodeTiming(0.0, None, None), max_iterations=None,
                metrics=sim_world(task.scenario.world).failed_episode_metrics(), error=message)
     trace = EpisodeTrace(np.zeros(1), state[None], np.array([violation]), None, None, None)
     return EpisodeResult(row.as_row(), trace)
@@ -218,4 +229,4 @@ def _error_result(task: EpisodeTask, env, message: str) -> EpisodeResult:
 
 def _row(task: EpisodeTask, outcome: str, steps: int, duration_s: float, **fields: Any) -> EpisodeRow:
     return EpisodeRow(scenario_label(task.scenario), task.seed, task.label, task.method, task.scenario.world,
-                      task.scenario, outcome, steps, duration_s, **fields)
+                      task.scenario, outcome, steps, duration_s, budget=task.budget, **fields)

@@ -78,6 +78,8 @@ class StudyWorld(ABC):
     summary_columns: ClassVar[tuple[tuple[str, str, float], ...]]
     # The closed-loop study's bar chart: (panel title, metric, scale).
     headline: ClassVar[tuple[str, str, float]]
+    # The budget study's quality axes, its headline first: (axis label, metric, scale, higher is better).
+    budget_quality: ClassVar[tuple[tuple[str, str, float, bool], ...]]
     # Closed-loop metrics taken as % of the expert's on the same episode: name -> metric (the
     # robot's Time: its duration).
     expert_relative: ClassVar[dict[str, str]] = {}

@@ -79,6 +79,7 @@ class DrivingStudy(StudyWorld):
     robustness_caption = "the car spawned on the opposite lane"
     view_margin_m = 6.0
     headline = ("driving: driving score", "driving_score", 1.0)
+    budget_quality = (("DS [%]", "driving_score", 1.0, True), ("success [%]", "success", 100.0, True))
     summary_columns = (("success", "success", 100.0), ("DS", "driving_score", 1.0), ("RC", "route_completion_percent", 1.0))
 
     def raster(self, size_px: int) -> RasterSpec:

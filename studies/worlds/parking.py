@@ -41,6 +41,7 @@ class ParkingStudy(MarginStartWorld):
     robustness_caption = "the car spawned inside a box's safety margin (grey: boxes)"
     view_margin_m = 3.0
     headline = ("parking: parked rate", "goal_reached", 100.0)
+    budget_quality = (("parked [%]", "goal_reached", 100.0, True), ("CR [%]", "collision", 100.0, False))
     summary_columns = (("parked", "goal_reached", 100.0), ("CR", "collision", 100.0), ("time", "duration_s", 1.0),
                        ("dist", "final_distance_m", 1.0))
 

@@ -50,6 +50,7 @@ class RobotStudy(MarginStartWorld):
     value_ranges = {"duration_s": (0.0, math.inf), "kcv_count": (0.0, math.inf), "kcv_percent": (0.0, 100.0),
                     "time_percent_of_expert": (0.0, math.inf)}
     headline = ("robot: goal reaching rate", "goal_reached", 100.0)
+    budget_quality = (("GRR [%]", "goal_reached", 100.0, True), ("CR [%]", "collision", 100.0, False))
     summary_columns = (("GRR", "goal_reached", 100.0), ("CR", "collision", 100.0), ("Time", "time_percent_of_expert", 1.0),
                        ("KCV%", "kcv_percent", 1.0))
 

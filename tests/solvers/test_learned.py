@@ -124,6 +124,32 @@ def test_hybrid_falls_back_to_dcil_on_an_infeasible_start():
     assert soft.status.is_success and soft.diagnostics["slack_max"]["obstacles"] > 0
 
 
+@pytest.mark.parametrize("method, checkpoint", [("dcil", "dcil"), ("dkm-corr", "dkm")])
+def test_correction_steps_replace_the_checkpoints_count(method, checkpoint):
+    """The budget study's knob: the checkpoint's own count gives the planner's plan bit for bit; 0
+    steps is the completion alone (DKM's plan for a DKM checkpoint); each step is one iteration."""
+    policy, _ = trained("robot", checkpoint)
+    _, instance = robot_step()
+    own = policy.config.correction.n_steps
+    default = make_planner(method, policy=policy).plan(instance)
+    same = make_planner(method, policy=policy, correction_steps=own).plan(instance)
+    assert np.array_equal(same.controls, default.controls) and same.iterations == default.iterations == own
+    none = make_planner(method, policy=policy, correction_steps=0).plan(instance)
+    assert none.iterations == 0 and not np.array_equal(none.controls, default.controls)
+    if checkpoint == "dkm":
+        np.testing.assert_array_equal(none.controls, make_planner("dkm", policy=policy).plan(instance).controls)
+    assert make_planner(method, policy=policy, correction_steps=own + 3).plan(instance).iterations == own + 3
+
+
+@pytest.mark.parametrize("method, steps, message", [("dkm", 2, "does not correct"), ("sl", 1, "does not correct"),
+                                                    ("dcil", -1, "integer >= 0"), ("dcil", 1.5, "integer >= 0"),
+                                                    ("dcil", True, "integer >= 0")])
+def test_correction_steps_are_checked(method, steps, message):
+    policy, _ = trained("robot", "dkm" if method == "dkm" else "sl" if method == "sl" else "dcil")
+    with pytest.raises(ValueError, match=f"correction_steps: .*{message}"):
+        LearnedPlanner(policy, method, correction_steps=steps)
+
+
 def test_a_checkpoint_of_another_method_is_refused():
     policy, _ = trained("robot", "dcil")
     with pytest.raises(ValueError, match="cannot serve"):

@@ -1,4 +1,4 @@
-"""The smoke runs of the four studies, shared by the study tests (one per session)."""
+"""The smoke runs of the five studies, shared by the study tests (one per session)."""
 
 from __future__ import annotations
 
@@ -8,12 +8,12 @@ import pytest
 
 from typing import Any
 
-from studies import closed_loop, infeasible_start, loss_ablation, runtime
+from studies import budget, closed_loop, infeasible_start, loss_ablation, runtime
 from studies.framework.results import without_timing
 from studies.framework.runner import ALL_WORLDS
 
 STUDIES = {"infeasible_start": infeasible_start, "loss_ablation": loss_ablation, "closed_loop": closed_loop,
-           "runtime": runtime}
+           "runtime": runtime, "budget": budget}
 # The smoke runs cover every registered world.
 EVERY_WORLD = ["--worlds", *ALL_WORLDS]
 # A rerun that checks a study's machinery (a kill, a resume, an executor) runs one world and is

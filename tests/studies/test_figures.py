@@ -19,14 +19,13 @@ from matplotlib.text import Text
 import studies.tools.gallery
 from dcil_opt.methods import METHODS
 from reports import TrajectoryFigure, method_style, report_from_record, report_style
-from studies import closed_loop, infeasible_start, loss_ablation, runtime
+from studies import closed_loop, infeasible_start
 
-STUDY_MODULES = {"infeasible_start": infeasible_start, "loss_ablation": loss_ablation, "closed_loop": closed_loop,
-                 "runtime": runtime}
+from .conftest import STUDIES
 LABELS = {method_style(name).label: name for m in METHODS for name in (m, f"{m}/unsquared", f"{m}/squared")}
-# Legend entries that are no method: a trajectory path's role (the panel's title names the method)
-# and the scene's outlines.
-NOT_METHODS = {"executed", "planned", "safety distance", "boxes"}
+# Legend entries that are no method: a trajectory path's role (the panel's title names the method),
+# the scene's outlines and the budget study's Pareto front.
+NOT_METHODS = {"executed", "planned", "safety distance", "boxes", "Pareto front"}
 
 
 def _figures(smoke_runs):
@@ -99,7 +98,7 @@ def test_no_two_methods_of_a_figure_share_an_encoding(smoke_runs):
         assert not shared, f"{name}: methods drawn alike: {shared}"
 
 
-@pytest.mark.parametrize("study", sorted(STUDY_MODULES))
+@pytest.mark.parametrize("study", sorted(STUDIES))
 def test_replot_draws_a_finished_report_again_from_results_json(study, smoke_runs, tmp_path, monkeypatch):
     out = tmp_path / study
     shutil.copytree(smoke_runs[study], out)
@@ -111,7 +110,7 @@ def test_replot_draws_a_finished_report_again_from_results_json(study, smoke_run
         raise AssertionError("--replot ran the study")
 
     monkeypatch.setattr("studies.framework.runner.StudyRun", no_study)
-    assert STUDY_MODULES[study].main(["--profile", "smoke", "--out", str(out), "--replot"]) == 0
+    assert STUDIES[study].main(["--profile", "smoke", "--out", str(out), "--replot"]) == 0
     names = {p.stem for p in (smoke_runs[study] / "figures").glob("*.pdf")}
     assert names and {p.stem for p in (out / "figures").glob("*.pdf")} == names
     assert (out / "report.pdf").stat().st_size > 0

@@ -12,13 +12,12 @@ from __future__ import annotations
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from studies import closed_loop, infeasible_start, loss_ablation, runtime
 from studies.framework.executors import EXECUTORS
 from studies.framework.profiles import PROFILES
 from studies.framework.runner import UsageError, parse_options
 
-STUDIES = {"infeasible_start": infeasible_start, "loss_ablation": loss_ablation, "closed_loop": closed_loop,
-           "runtime": runtime}
+from .conftest import STUDIES
+
 FLAGS = ["--profile", "--out", "--seeds", "--executor", "--scheduler", "--workers", "--device", "--cache", "--quiet",
          "--animate", "--dry-run", "--prof", "--seed", "--exec", "--profile=smoke", "--seeds=2", "-q", "--", "-"]
 NUMBER_TEXT = st.one_of(st.integers(-5, 5).map(str), st.sampled_from(

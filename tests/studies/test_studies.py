@@ -1,4 +1,4 @@
-"""The four studies end to end on the smoke profile: outputs, schema, PDF, CLI errors (a second run giving
+"""The five studies end to end on the smoke profile: outputs, schema, PDF, CLI errors (a second run giving
 the same results: tests/studies/test_kill.py, whose reruns compare with these smoke runs)."""
 
 from __future__ import annotations
