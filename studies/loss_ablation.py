@@ -62,8 +62,8 @@ def run(run: StudyRun) -> list[str]:
     for world in section:
         report.add_figure(f"training_curves_{world}", _curve_figure(curves[world]),
                           f"Training curves, {world} world: validation loss and mean inequality violation per "
-                          "epoch, mean over seeds (bands: min-max). Dashed (the learned methods' line): unsquared norm; "
-                          "dotted: squared.")
+                          "epoch, mean over seeds over the epochs they all ran (bands: min-max). Dashed (the learned "
+                          "methods' line): unsquared norm; dotted: squared.")
     write_outputs(run, result, report)
     over_pairs = {world: {method: c["over_pairs"] for method, c in methods.items()}
                   for world, methods in comparisons.items()}
@@ -102,8 +102,10 @@ def _curve_figure(curves):
     for quantity, title in (("val_loss", "validation loss"), ("val_violation", "mean violation (sum of groups)")):
         series = []
         for label, seeds in curves.items():
-            values = np.array([seed[quantity] for seed in seeds.values()])
-            epochs = np.array(next(iter(seeds.values()))["epoch"])
+            # Over the epochs every seed ran: a run that stopped early has a shorter log.
+            shared = min(len(seed[quantity]) for seed in seeds.values())
+            values = np.array([seed[quantity][:shared] for seed in seeds.values()])
+            epochs = np.array(next(iter(seeds.values()))["epoch"][:shared])
             series.append(Series(label, epochs, values.mean(axis=0), band=(values.min(axis=0), values.max(axis=0))))
         panels.append((title, series))
     return LinePlot(panels, "epoch", ["validation loss [-]", "mean violation [m, rad, m/s]"], logy=True)

@@ -111,6 +111,14 @@ def test_loss_ablation_pairs_both_norms(smoke_runs):
         assert set(curves) == {"sl/unsquared", "sl/squared", "dcil/unsquared", "dcil/squared"}
 
 
+def test_training_curves_of_seeds_that_ran_different_epochs_share_the_epochs_they_all_ran():
+    curves = {"sl/unsquared": {"0": {"epoch": [1, 2, 3], "val_loss": [3.0, 2.0, 1.0], "val_violation": [0.3, 0.2, 0.1]},
+                               "1": {"epoch": [1, 2], "val_loss": [5.0, 4.0], "val_violation": [0.5, 0.4]}}}
+    loss, violation = (series for _, (series,) in loss_ablation._curve_figure(curves).panels)
+    assert list(loss.x) == [1, 2] and list(loss.y) == [4.0, 3.0] and list(loss.band[1]) == [5.0, 4.0]
+    assert list(violation.y) == pytest.approx([0.4, 0.3])
+
+
 def test_closed_loop_has_the_paper_tables(smoke_runs):
     out = smoke_runs["closed_loop"]
     assert (out / "tables" / "table1_robot.tex").exists() and (out / "tables" / "table2_driving.tex").exists()
