@@ -89,8 +89,11 @@ class LearnedPlanner(PlannerBase):
         """The observation the network gets for ``instance``: the parts the instance lacks rendered
         from it, the parts it carries checked against the spec."""
         if instance.world != self.policy.world:
-            raise ValueError(f"planner {self.name!r}: the instance's world {instance.world} is not the "
-                             "structure its checkpoint was trained for")
+            # Names, not the worlds' reprs: a structure's repr holds every one of its parameters.
+            same_kind = instance.world.name == self.policy.world.name
+            raise ValueError(f"planner {self.name!r}: the instance's {instance.world.name!r} world is not the "
+                             f"{self.policy.world.name!r} world its checkpoint was trained for"
+                             + (" (the same kind, another structure: horizon, sizes or limits differ)" if same_kind else ""))
         given = instance.observation or Observation()
         if given.image is not None and given.measurement is not None:
             observation = given

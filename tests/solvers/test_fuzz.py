@@ -78,7 +78,7 @@ def test_learned_planners_on_hostile_robot_instances(data, image):
         try:
             plan = make_planner(method, policy=policy).plan(instance)
         except ValueError as error:  # a wrong image shape or another structure (e.g. 4 obstacles): named
-            assert ("image" in str(error) and image == "shape") or "structure its checkpoint" in str(error)
+            assert ("image" in str(error) and image == "shape") or "world its checkpoint was trained for" in str(error)
             continue
         assert plan.status.value in STATUSES
         if plan.status.is_success:

@@ -150,6 +150,16 @@ def test_correction_steps_are_checked(method, steps, message):
         LearnedPlanner(policy, method, correction_steps=steps)
 
 
+def test_an_instance_of_another_structure_is_refused_in_one_short_line():
+    policy, _ = trained("robot", "dcil")
+    other = RobotWorld(n_obstacles=4).instance([0.0, 0.0, 0.0], [8.0, 0.0], [[3.0, 0.5, 1.0]] * 4)
+    with pytest.raises(ValueError) as raised:
+        LearnedPlanner(policy).plan(other)
+    message = str(raised.value)
+    assert "'robot' world" in message and "another structure" in message
+    assert "\n" not in message and len(message) < 200  # names, not the structures' reprs
+
+
 def test_a_checkpoint_of_another_method_is_refused():
     policy, _ = trained("robot", "dcil")
     with pytest.raises(ValueError, match="cannot serve"):
