@@ -90,10 +90,10 @@ class LearnedPlanner(PlannerBase):
         from it, the parts it carries checked against the spec."""
         if instance.world != self.policy.world:
             # Names, not the worlds' reprs: a structure's repr holds every one of its parameters.
-            same_kind = instance.world.name == self.policy.world.name
+            detail = (" (the same kind, another structure: horizon, sizes or limits differ)"
+                      if instance.world.name == self.policy.world.name else "")
             raise ValueError(f"planner {self.name!r}: the instance's {instance.world.name!r} world is not the "
-                             f"{self.policy.world.name!r} world its checkpoint was trained for"
-                             + (" (the same kind, another structure: horizon, sizes or limits differ)" if same_kind else ""))
+                             f"{self.policy.world.name!r} world its checkpoint was trained for{detail}")
         given = instance.observation or Observation()
         if given.image is not None and given.measurement is not None:
             observation = given

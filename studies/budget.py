@@ -245,8 +245,9 @@ def level_table(world: str, levels: Mapping[str, Any]) -> Table:
                      "yes" if budget["pareto"] else ""))
     caption = (f"Every budget level, {world} world: quality with its 95 % interval over the episodes, the p50 and p95 "
                "of the planner's wall time per step pooled over the episodes, the steps where the failure policy or "
-               "the planner's fallback acted, the most iterations (or correction steps) of one step (0 for the QP layer: "
-               "DAQP, its backend in the studies, does not report them) and whether the level is on a Pareto front.")
+               "the planner's fallback acted, the most iterations (or correction steps) of one step (0 for the QP "
+               "layer: DAQP, its backend in the studies, does not report them) and whether the level is on a Pareto "
+               "front.")
     return Table(f"budget_{world}", caption, ("method", "knob", "level", *[label for label, *_ in quality],
                                               "p50 [ms]", "p95 [ms]", "fallback [% steps]", "max iter", "Pareto"),
                  tuple(rows))
