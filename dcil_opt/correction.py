@@ -254,8 +254,9 @@ def shared_fast_correction(nlp: TrajectoryNLP, config: CorrectionConfig) -> Fast
     return _fast_correction(nlp, config.step_size, config.n_steps, tuple(sorted(config.alpha.items())))
 
 
-# 32: the budget study's correction-step levels of two methods in two worlds fit in one process.
-@lru_cache(maxsize=32)
+# 64: the budget study's correction-step levels (up to 6) of its two correcting methods in all
+# three worlds fit in one process.
+@lru_cache(maxsize=64)
 def _fast_correction(nlp: TrajectoryNLP, step_size: float | tuple[float, ...], n_steps: int,
                      alpha: tuple[tuple[str, float], ...]) -> FastCorrection:
     return FastCorrection(nlp, CorrectionConfig(step_size, n_steps, dict(alpha)))

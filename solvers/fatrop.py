@@ -28,9 +28,9 @@ FATROP_STATUS: dict[int, SolveStatus] = {0: SolveStatus.SOLVED, 1: SolveStatus.M
 
 
 def fatrop_iteration_limit(max_iter: int) -> int:
-    """FATROP's own ``max_iter`` for at most ``max_iter`` iterations. Measured (CasADi 3.8's FATROP):
-    a limit of N >= 1 stops after N + 1 iterations (as many Hessian evaluations), a limit of 0 after
-    none, so N - 1 gives N iterations, and a cap of 1 becomes 0 (none: one cannot be asked for)."""
+    """FATROP's own ``max_iter`` for at most ``max_iter`` (0, or 2 and more) iterations. Measured
+    (CasADi 3.8's FATROP): a limit of N >= 1 stops after N + 1 iterations (as many Hessian
+    evaluations), a limit of 0 after none; so N - 1 gives N, and exactly one cannot be asked for."""
     return max(max_iter - 1, 0)
 
 
@@ -47,6 +47,12 @@ class FatropOptions:
     extra: tuple[tuple[str, Any], ...] = ()  # any other FATROP option, as (name, value) pairs
     stop_at_deadline: bool = False  # as IpoptOptions.stop_at_deadline
     corridor_candidates: int = 0  # as IpoptOptions.corridor_candidates
+
+    def __post_init__(self) -> None:
+        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 0 \
+                or self.max_iter == 1:
+            raise ValueError("FatropOptions.max_iter must be 0 or an integer >= 2 (FATROP cannot stop after exactly "
+                             f"one iteration), got {self.max_iter!r}")
 
     def casadi_options(self, stages: StagewiseNLP) -> dict[str, Any]:
         fatrop: dict[str, Any] = {"max_iter": fatrop_iteration_limit(self.max_iter), "tol": self.tol,

@@ -24,6 +24,7 @@ class BudgetKnob:
     levels: Mapping[str, tuple[int, ...]]  # profile -> levels
 
     def levels_of(self, profile: str) -> tuple[int, ...]:
+        """The levels the budget study runs at ``profile``."""
         return self.levels[profile]
 
 
@@ -33,9 +34,10 @@ class BudgetKnob:
 SOLVER_ITERATIONS = BudgetKnob("max_iter", "iterations", {
     "smoke": (2, 60), "default": (2, 5, 10, 20, 60), "paper": (2, 3, 5, 10, 20, 60)})
 # The hybrids' solver starts at DCIL's plan: 0 iterations is DCIL's plan as the fallback, at the
-# hybrid's cost (its solver called and stopped at once).
+# hybrid's cost (its solver called and stopped at once); 60 is the closed-loop study's. No level 1:
+# FATROP cannot stop after exactly one iteration (solvers.fatrop.fatrop_iteration_limit).
 HYBRID_ITERATIONS = BudgetKnob("max_iter after DCIL", "iterations", {
-    "smoke": (0, 10), "default": (0, 1, 2, 5, 10), "paper": (0, 1, 2, 5, 10, 60)})
+    "smoke": (0, 10), "default": (0, 2, 5, 10, 60), "paper": (0, 2, 3, 5, 10, 60)})
 # The QP layer's cap on its active-set iterations (DAQP; the studies' cap is 2000).
 QP_ITERATIONS = BudgetKnob("QP max_iter", "iterations", {
     "smoke": (1, 2000), "default": (1, 3, 10, 30, 100, 2000), "paper": (1, 3, 10, 30, 100, 2000)})
@@ -56,14 +58,21 @@ def budget_knob(method: str) -> BudgetKnob | None:
     return None
 
 
+def check_budget(method: str, level: Any, field: str = "budget") -> BudgetKnob:
+    """The knob of ``method`` if ``level`` can be one of its levels (an integer >= 0); else
+    ``ValueError`` naming ``field``."""
+    knob = budget_knob(method)
+    if knob is None:
+        raise ValueError(f"{field}: method {method!r} has no budget knob")
+    if isinstance(level, bool) or not isinstance(level, int) or level < 0:
+        raise ValueError(f"{field}: must be an integer >= 0, got {level!r}")
+    return knob
+
+
 def budgeted_planner_options(method: str, level: int, options: Mapping[str, Any]) -> dict[str, Any]:
     """``options`` (keyword arguments of ``solvers.make_planner``; ``options=`` the solver's options
     dataclass, if the method takes one) with ``method``'s knob set to ``level``."""
-    knob = budget_knob(method)
-    if knob is None:
-        raise ValueError(f"budget: method {method!r} has no budget knob")
-    if isinstance(level, bool) or not isinstance(level, int) or level < 0:
-        raise ValueError(f"budget: must be an integer >= 0, got {level!r}")
+    knob = check_budget(method, level)
     if knob is CORRECTION_STEPS:
         return {**options, "correction_steps": level}
     if "options" not in options:

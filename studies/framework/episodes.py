@@ -28,7 +28,7 @@ from sims.worlds import sim_world
 from solvers import FatropOptions, IpoptOptions, QpOptions, make_planner
 
 from ..worlds import study_world
-from .budgets import budget_knob, budgeted_planner_options
+from .budgets import budgeted_planner_options, check_budget
 from .models import load_policy, model_path
 from .records import EpisodeRow, EpisodeTiming
 from .scenario import Scenario
@@ -71,8 +71,8 @@ class EpisodeTask:
         if self.method not in METHODS:
             raise ValueError(f"EpisodeTask.method: unknown method {self.method!r}; expected one of "
                              f"{tuple(METHODS)}")
-        if self.budget is not None and (self.method == "expert" or budget_knob(self.method) is None):
-            raise ValueError(f"EpisodeTask.budget: method {self.method!r} has no budget knob")
+        if self.budget is not None:
+            check_budget(self.method, self.budget, "EpisodeTask.budget")
 
     @property
     def label(self) -> str:
@@ -172,8 +172,9 @@ def run_episode_task(task: EpisodeTask) -> EpisodeResult:
 
 
 def task_name(task: EpisodeTask) -> str:
-    """A file name for a task: method (and variant), seed and scenario."""
-    return f"{task.label.replace('/', '-')}-seed{task.seed}-{scenario_label(task.scenario)}"
+    """A file name for a task: method (and variant), its budget level, seed and scenario."""
+    budget = "" if task.budget is None else f"-budget{task.budget}"
+    return f"{task.label.replace('/', '-')}{budget}-seed{task.seed}-{scenario_label(task.scenario)}"
 
 
 def measure(task: EpisodeTask, env, record: EpisodeRecord, wall_s: float) -> EpisodeResult:
@@ -182,8 +183,8 @@ def measure(task: EpisodeTask, env, record: EpisodeRecord, wall_s: float) -> Epi
     violations = np.array([env.constraint_violation(s.state, steps[i - 1].progress_m if i else 0.0)
                            for i, s in enumerate(steps)] or [0.0])
     rec = recovery(violations, record.sim_dt, reached_goal=record.outcome is Outcome.GOAL)
-    statuses = [s.status for s in steps if s.status is not None]
     planned = [s for s in steps if s.status is not None]
+    statuses = [s.status for s in planned]
     solve_ms = np.array([1e3 * s.solve_time_s for s in planned])
     timing = EpisodeTiming(wall_s, float(np.median(solve_ms)) if solve_ms.size else None,
                            float(np.percentile(solve_ms, 95)) if solve_ms.size else None)

@@ -50,8 +50,8 @@ class EpisodeRow:
     recovered: bool
     time_to_recover_s: float | None
     timing: EpisodeTiming
-    max_iterations: int | None  # the most iterations (or correction steps) of one step's plan; None: no planner
     metrics: Any  # the world's record: sim_world(world).metrics_type
+    max_iterations: int | None = None  # the most iterations (or correction steps) of one step's plan; None: no planner
     budget: int | None = None  # the level of the method's budget knob (the budget study); None: the study's
     error: str | None = None
 

@@ -71,6 +71,12 @@ def test_max_iter_caps_the_iterations_as_ipopts_does(robot_instance, cap):
     assert fatrop.iterations == ipopt.iterations == cap
 
 
+@pytest.mark.parametrize("cap", [1, -1, 2.5, True])
+def test_a_cap_fatrop_cannot_keep_is_refused_naming_it(cap):
+    with pytest.raises(ValueError, match="FatropOptions.max_iter"):
+        FatropOptions(max_iter=cap)
+
+
 def test_a_cap_of_the_iterations_a_solve_needs_still_converges(robot_instance):
     needed = make_planner("fatrop").plan(robot_instance)
     capped = make_planner("fatrop", options=FatropOptions(max_iter=needed.iterations)).plan(robot_instance)

@@ -85,4 +85,4 @@ def _row_of(task):
 
     return EpisodeRow("id", 0, "expert", "expert", task.scenario.world, task.scenario, "goal", 0, 0.0, "expert",
                       False, False, 0, 0, False, 0.0, 0.0, 0.0, True, 0.0, EpisodeTiming(0.0, None, None),
-                      None, sim_world(task.scenario.world).failed_episode_metrics())
+                      sim_world(task.scenario.world).failed_episode_metrics())
