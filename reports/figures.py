@@ -23,6 +23,7 @@ from matplotlib.collections import PatchCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from .style import FAMILY_ORDER, FIGURE_WIDTH_IN, method_label, method_style
 
@@ -342,6 +343,10 @@ class TradeoffPlot:
                 handles.setdefault("Pareto front", Line2D([], [], color="0.55", linewidth=0.8, marker="o",
                                                           markerfacecolor="none", markeredgecolor="black"))
             axis.set_xscale("log")
+            # Plain numbers at 1-2-5 steps: the log axis' own minor labels (2×10⁰, 3×10⁰, ...) run together.
+            axis.xaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+            axis.xaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+            axis.xaxis.set_minor_formatter(NullFormatter())
             axis.set(title=panel.title, xlabel=self.xlabel, ylabel=panel.ylabel)
             if self.ylim is not None:
                 axis.set_ylim(*self.ylim)
