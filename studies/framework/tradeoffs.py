@@ -92,7 +92,7 @@ def mark_pareto_fronts(world: str, levels: Mapping[str, Any]) -> None:
             levels[keys[i]]["budget"]["timing"]["pareto"].append(metric)
 
 
-def paired_difference(treatment: Mapping[str, Any], control: Mapping[str, Any], metric: str) -> Summary:
+def level_difference(treatment: Mapping[str, Any], control: Mapping[str, Any], metric: str) -> Summary:
     """``treatment - control`` in ``metric`` over the episodes both levels drove, paired by
     training seed and episode (a method without a trained model pairs with every seed)."""
     rows = [*treatment["episodes"], *control["episodes"]]
@@ -123,10 +123,9 @@ def ahead_at(world: str, levels: Mapping[str, Any], limits_ms: Sequence[float]) 
             continue
         best = ranked[0]
         runner_up = next((k for k in ranked if split_level_key(k)[0] != split_level_key(best)[0]), None)
-        answers[f"{limit:g}"] = {
-            "best": best, "runner_up": runner_up, "metric": metric, "scale": scale,
-            "best_minus_runner_up": None if runner_up is None else paired_difference(levels[best], levels[runner_up],
-                                                                                     metric)}
+        difference = None if runner_up is None else level_difference(levels[best], levels[runner_up], metric)
+        answers[f"{limit:g}"] = {"best": best, "runner_up": runner_up, "metric": metric, "scale": scale,
+                                 "best_minus_runner_up": difference}
     return answers
 
 
@@ -144,7 +143,6 @@ def warm_start_against_direct(world: str, levels: Mapping[str, Any]) -> dict[str
             continue
         affordable = [k for k in direct if step_ms_p50(levels[k]) <= step_ms_p50(level)]
         rival = max(affordable, key=lambda k: sign * quality(world, levels[k]), default=None)
-        comparisons[key] = {"direct": rival, "metric": metric, "scale": scale,
-                            "hybrid_minus_direct": None if rival is None else paired_difference(level, levels[rival],
-                                                                                                 metric)}
+        difference = None if rival is None else level_difference(level, levels[rival], metric)
+        comparisons[key] = {"direct": rival, "metric": metric, "scale": scale, "hybrid_minus_direct": difference}
     return comparisons

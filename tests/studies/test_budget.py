@@ -15,7 +15,7 @@ from studies.budget import TIME_BUDGETS_MS, budget_tasks
 from studies.framework.budgets import (CORRECTION_STEPS, HYBRID_ITERATIONS, QP_ITERATIONS, SOLVER_ITERATIONS,
                                        budget_knob, budgeted_planner_options)
 from studies.framework.episodes import STUDY_OPTIONS, EpisodeTask, study_planner
-from studies.framework.tradeoffs import level_key, pareto_front, paired_difference
+from studies.framework.tradeoffs import level_difference, level_key, pareto_front
 from studies.worlds import study_world
 
 from ..learned_fixtures import trained
@@ -133,7 +133,7 @@ def test_a_direct_method_pairs_with_every_training_seed_of_a_learned_one():
 
     direct = {"episodes": rows("ipopt", [0], [True, False, True])}
     learned = {"episodes": rows("dcil", [0, 1], [True, True, True])}
-    difference = paired_difference(learned, direct, "goal_reached")
+    difference = level_difference(learned, direct, "goal_reached")
     assert difference["n"] == 6 and difference["mean"] == pytest.approx(1 / 3)
 
 
