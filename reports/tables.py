@@ -42,20 +42,23 @@ class MeanStd:
 @dataclass(frozen=True)
 class Interval:
     """A value with its confidence interval, shown as ``mean [low, high]``; ``low`` and ``high``
-    None: undefined (fewer than 2 samples), shown as ``mean [n/a]``."""
+    None: undefined (fewer than 2 samples), shown as ``mean [n/a]``. ``signed``: a difference,
+    shown with its sign (``+1.8 [-0.6, +4.2]``); otherwise a level (``94.4 [81.9, 98.5]``)."""
 
     mean: float
     low: float | None
     high: float | None
+    signed: bool = True
 
     @classmethod
-    def of(cls, summary: Mapping[str, Any] | None, scale: float = 1.0) -> "Interval | None":
+    def of(cls, summary: Mapping[str, Any] | None, scale: float = 1.0, signed: bool = True) -> "Interval | None":
         """``mean [ci95_low, ci95_high]`` of a summary dict, scaled; None where the mean is
         undefined, and the bounds stay undefined (None) where the interval is."""
         if summary is None or summary.get("mean") is None:
             return None
         low, high = summary.get("ci95_low"), summary.get("ci95_high")
-        return cls(summary["mean"] * scale, None if low is None else low * scale, None if high is None else high * scale)
+        return cls(summary["mean"] * scale, None if low is None else low * scale, None if high is None else high * scale,
+                   signed)
 
 
 Cell = Union[str, int, float, MeanStd, Interval, None]
@@ -152,9 +155,10 @@ def format_cell(cell: Cell, digits: int = 2) -> str:
     if cell is None:
         return "–"
     if isinstance(cell, Interval):
+        shown = _signed if cell.signed else _fixed
         if cell.low is None or cell.high is None:
-            return f"{_signed(cell.mean, digits)} [{UNDEFINED}]"
-        return f"{_signed(cell.mean, digits)} [{_signed(cell.low, digits)}, {_signed(cell.high, digits)}]"
+            return f"{shown(cell.mean, digits)} [{UNDEFINED}]"
+        return f"{shown(cell.mean, digits)} [{shown(cell.low, digits)}, {shown(cell.high, digits)}]"
     if isinstance(cell, MeanStd):
         return f"{_fixed(cell.mean, digits)} ± {UNDEFINED if cell.std is None else _fixed(cell.std, digits)}"
     if isinstance(cell, bool):

@@ -141,7 +141,7 @@ def level_table(world: str, levels: Mapping[str, Any]) -> Table:
         timing = budget["timing"]
         rows.append((method_label(budget["method"]), budget["knob"] or "none",
                      "-" if budget["level"] is None else budget["level"],
-                     *[Interval.of(entry["metrics"].get(metric), scale) for _, metric, scale, _ in quality_columns],
+                     *[Interval.of(entry["metrics"].get(metric), scale, signed=False) for _, metric, scale, _ in quality_columns],
                      _optional(timing["step_ms_p50"]), _optional(timing["step_ms_p95"]),
                      _optional(budget["fallback_percent"]), budget["max_iterations"],
                      "yes" if timing["pareto"] else ""))

@@ -17,7 +17,8 @@ from typing import Sequence
 from dcil_opt.methods import REFERENCE_METHOD
 from reports import BarChart, Report, method_label
 
-from .framework.collect import error_lines, failure_table, group, metric_bars, seed_table, worlds_section
+from .framework.collect import (error_lines, failure_table, group, metric_bars, seed_table, short_table,
+                                worlds_section)
 from .framework.episodes import MODEL_OF, EpisodeTask, Scenario
 from .framework.pairing import arm_comparison, difference_lines, difference_table, keyed_rows
 from .framework.runner import StudyRun, document, main as run_main, title_facts, write_outputs
@@ -73,6 +74,8 @@ def run(run: StudyRun) -> list[str]:
     comparisons = {f"{REFERENCE_METHOD}_minus_method": against} if against else None
     result = document(run, section, config, comparisons)
     report = Report("Closed-loop performance", title_facts(result))
+    for world in section:
+        report.add_table(short_table(world, section[world], STUDY))
     for world in section:
         report.add_table(study_world(world).closed_loop_table(section[world]))
     for world in section:

@@ -75,7 +75,7 @@ def seed_table(world: str, section: Mapping[str, Any], study: str) -> Table | No
         seeds = max((summary["n"] for summary in summaries.values()), default=0)
         if seeds >= 2:
             rows.append((method_label(method), seeds,
-                         *[Interval.of(summaries.get(metric), scale) for _, metric, scale in columns]))
+                         *[Interval.of(summaries.get(metric), scale, signed=False) for _, metric, scale in columns]))
     if not rows:
         return None
     caption = (f"Between training seeds, {world} world: each seed's mean over its episodes, then the mean of those "
@@ -83,6 +83,25 @@ def seed_table(world: str, section: Mapping[str, Any], study: str) -> Table | No
                "fail together, so this, not the interval over all episodes, is a configuration's uncertainty.")
     return Table(f"{study}_seeds_{world}", caption, ("method", "seeds", *[f"{label} [%]" if scale == 100.0 else label
                                                                      for label, _, scale in columns]), tuple(rows))
+
+
+def short_table(world: str, section: Mapping[str, Any], study: str) -> Table:
+    """Methods as rows, the world's first two summary metrics (its headline rate and its partner)
+    with their 95 % intervals over all episodes and seeds, beside the paper's values
+    (:attr:`~studies.worlds.base.StudyWorld.paper_values`; "–" where the paper has no such row)."""
+    suite = study_world(world)
+    columns = suite.summary_columns[:2]
+    rows = []
+    for method, entry in section["methods"].items():
+        paper = suite.paper_values.get(method)
+        rows.append((method_label(method), *[Interval.of(entry["metrics"].get(metric), scale, signed=False)
+                                                   for _, metric, scale in columns],
+                     "–" if paper is None else " / ".join(f"{value:g}" for value in paper)))
+    headers = [f"{label} [%]" if scale == 100.0 else label for label, _, scale in columns]
+    caption = (f"In short, {world} world: {headers[0]} and {headers[1]}, mean and 95 % interval over every episode "
+               "and seed (Wilson for a rate, Student t for a score), and the paper's values.")
+    return Table(f"{study}_short_{world}", caption, ("method", *headers, f"paper {' / '.join(headers)}"), tuple(rows),
+                 digits=1)
 
 
 def metric_table(name: str, caption: str, section: Mapping[str, Any],

@@ -74,8 +74,12 @@ class StudyWorld(ABC):
     start_offset_label: ClassVar[str]
     robustness_caption: ClassVar[str]
     view_margin_m: ClassVar[float]  # space around a trajectory panel's paths
-    # The closed-loop study's printed summary, (header, metric, scale) per column.
+    # The closed-loop study's printed summary, (header, metric, scale) per column; the first two are
+    # the short table's (the headline rate and its partner).
     summary_columns: ClassVar[tuple[tuple[str, str, float], ...]]
+    # The paper's values of those first two columns per method (its Table I or II), in the columns'
+    # units, for the short table beside ours; empty where the paper has no counterpart.
+    paper_values: ClassVar[dict[str, tuple[float, float]]] = {}
     # The closed-loop study's bar chart: (panel title, metric, scale).
     headline: ClassVar[tuple[str, str, float]]
     # The budget study's quality axes, its headline first: (axis label, metric, scale, higher is better).

@@ -81,6 +81,8 @@ class DrivingStudy(StudyWorld):
     headline = ("driving: driving score", "driving_score", 1.0)
     budget_quality = (("DS [%]", "driving_score", 1.0, True), ("success [%]", "success", 100.0, True))
     summary_columns = (("success", "success", 100.0), ("DS", "driving_score", 1.0), ("RC", "route_completion_percent", 1.0))
+    paper_values = {"il": (36.0, 50.18), "dkm": (76.0, 76.69), "dkm-corr": (76.0, 87.66), "sl": (92.0, 96.09),
+                    "dcil": (96.0, 97.40)}  # success, DS (paper Table II; its IL++ is not a method here)
 
     def raster(self, size_px: int) -> RasterSpec:
         # The paper's 38.4 m field of view, the ego 40/192 of the side above the bottom edge.

@@ -53,6 +53,7 @@ class RobotStudy(MarginStartWorld):
     budget_quality = (("GRR [%]", "goal_reached", 100.0, True), ("CR [%]", "collision", 100.0, False))
     summary_columns = (("GRR", "goal_reached", 100.0), ("CR", "collision", 100.0), ("Time", "time_percent_of_expert", 1.0),
                        ("KCV%", "kcv_percent", 1.0))
+    paper_values = {"il": (100.0, 3.94), "sl": (92.0, 6.57), "dcil": (100.0, 0.0)}  # GRR, CR (paper Table I)
 
     # Closed loop: about twice the expert's time (26 s on average), so a stuck method ends by
     # timeout instead of idling through the world's own blocked window (20 s).

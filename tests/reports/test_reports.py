@@ -138,6 +138,12 @@ def test_intervals_render_signed_and_split_in_csv():
     assert rows[1] == ["sl", "-7.27", "-13.5", "-1.03"] and rows[2] == ["dcil", "", "", ""]
 
 
+def test_a_level_interval_renders_without_signs():
+    table = Table("level", "Rates.", ("method", "GRR [%]"), (("dcil", Interval(84.44, 75.6, 90.5, signed=False)),
+                                                              ("sl", Interval(4.0, None, None, signed=False))), digits=1)
+    assert "| dcil | 84.4 [75.6, 90.5] |" in table.to_markdown() and "| sl | 4.0 [n/a] |" in table.to_markdown()
+
+
 def test_undefined_intervals_and_stds_render_as_not_available():
     table = Table("undefined", "One pair.", ("method", "DS [%]", "GRR [%]"),
                   (("sl", Interval(4.0, None, None), MeanStd(100.0, None)),))

@@ -16,6 +16,8 @@ from studies.framework.episodes import MODEL_OF
 from studies.framework.pairing import key_metrics
 from studies.framework.results import validate
 from studies.framework.runner import ALL_WORLDS
+from studies.worlds import study_world
+from reports import method_label
 
 from .conftest import STUDIES
 
@@ -125,6 +127,25 @@ def test_closed_loop_has_the_paper_tables(smoke_runs):
     result = json.loads((out / "results.json").read_text())
     assert "expert" in result["worlds"]["robot"]["methods"]
     assert "red_light_per_km" in result["worlds"]["driving"]["methods"]["dcil"]["aggregate"]
+
+
+def test_closed_loop_writes_the_short_tables_beside_the_papers_values(smoke_runs):
+    out = smoke_runs["closed_loop"]
+    result = json.loads((out / "results.json").read_text())
+    for world, paper_dcil in (("robot", "100 / 0"), ("driving", "96 / 97.4")):
+        rows = [line.split(" | ") for line in (out / "tables" / f"closed_loop_short_{world}.md").read_text().splitlines()
+                if line.startswith("| ") and not line.startswith("| method")]
+        shown = {cells[0].lstrip("| "): cells for cells in rows}
+        methods = result["worlds"][world]["methods"]
+        assert set(shown) == {method_label(method) for method in methods}
+        rate = study_world(world).summary_columns[0][1]
+        summary = methods["dcil"]["metrics"][rate]
+        # A level: no sign; the rate in % with its interval (undefined over the smoke run's one
+        # episode); the paper's row beside it.
+        interval = ("n/a" if summary["ci95_low"] is None else
+                    f"{100 * summary['ci95_low']:.1f}, {100 * summary['ci95_high']:.1f}")
+        assert shown["DCIL"][1] == f"{100 * summary['mean']:.1f} [{interval}]"
+        assert shown["DCIL"][3].rstrip(" |") == paper_dcil and shown["expert"][3].rstrip(" |") == "–"
 
 
 def test_closed_loop_pairs_every_trained_planner_against_dcil(smoke_runs):
