@@ -167,7 +167,10 @@ class HybridPlanner(PlannerBase):
     def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
         proposal = self.learned.plan(instance)
         if not proposal.status.is_success:
-            return proposal  # nothing to warm-start the solver with
+            # Nothing to warm-start the solver with: DCIL's failure, and no solver iteration (its
+            # correction steps are not the hybrid's iterations).
+            return replace(proposal, iterations=0, diagnostics={**proposal.diagnostics, "solver_status": "not run",
+                                                                "dcil_time_s": proposal.solve_time_s})
         parameters = dict(instance.parameters)
         parameters["reference_states"] = proposal.states
         parameters["objective_weights"] = np.array([1.0, self.task_weight])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -197,6 +198,18 @@ def test_studies_train_writes_a_checkpoint_the_cli_uses(tmp_path, capsys):
     step.write_text(json.dumps(instance_to_json(instance)))
     assert main(["dkm-corr", "--model", str(out / "dkm.pt"), "--instance", str(step)]) == 0
     assert json.loads(capsys.readouterr().out)["iterations"] == 5  # n_grad correction steps at test time
+
+
+def test_a_hybrid_whose_dcil_plan_fails_reports_that_failure_and_no_solver_iterations(monkeypatch):
+    policy, _ = trained("robot", "dcil")
+    hybrid = make_planner("hybrid", policy=policy)
+    _, instance = robot_step()
+    failed = replace(hybrid.learned.plan(instance), status=SolveStatus.NUMERICAL_ERROR)
+    assert failed.iterations == hybrid.learned.correction_steps > 0
+    monkeypatch.setattr(hybrid.learned, "plan", lambda instance: failed)
+    plan = hybrid.plan(instance)
+    assert plan.status is SolveStatus.NUMERICAL_ERROR and not plan.fallback_used
+    assert plan.iterations == 0 and plan.diagnostics["solver_status"] == "not run"
 
 
 def test_hybrid_uses_the_multipliers_of_a_previous_solution():
