@@ -8,6 +8,8 @@ then record the canaries again (``python -m studies.zoo canaries --write``).
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from dcil_opt.methods import TRAINED_METHODS
@@ -42,7 +44,7 @@ def test_a_training_change_without_a_revision_bump_is_caught(canary_cache, monke
     original = training.train
 
     def changed(world, config, *args, **kwargs):
-        return original(world, __import__("dataclasses").replace(config, learning_rate=config.learning_rate * 1.5),
+        return original(world, dataclasses.replace(config, learning_rate=config.learning_rate * 1.5),
                         *args, **kwargs)
 
     monkeypatch.setattr("studies.framework.models.train", changed)
@@ -55,7 +57,6 @@ def test_a_training_change_without_a_revision_bump_is_caught(canary_cache, monke
 def test_each_platform_keeps_its_own_record(tmp_path, monkeypatch):
     """A platform without a record reads the first one's (compared by fingerprint); writing adds its
     own beside the others, which it then reads (compared digest by digest)."""
-    import dataclasses
     import shutil
 
     import studies.zoo.canaries as canaries
