@@ -2,13 +2,15 @@
 
 Each RUN is a study's output folder; its figures are drawn from its results.json (the report's
 record, :mod:`reports.records`) with this version's figure code, as ``--replot`` draws them, and
-written as ``OUT/STUDY-FIGURE.png`` for a README or a web page. The vector PDFs stay the study's
-own ``figures/`` folder.
+written as ``OUT/STUDY-FIGURE.png`` (``--prefix`` in place of STUDY: e.g. two runs of one study) for
+a README or a web page. Two runs that would write one file in one call are refused. The vector PDFs
+stay the study's own ``figures/`` folder.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -24,9 +26,12 @@ from ..framework.runner import EXIT_USAGE, OneLineParser, UsageError
 DPI = 150  # sharp on a screen at the report's 6.3 in, and a few hundred kB per figure
 
 
-def gallery(runs: Sequence[Path], out: Path, dpi: int = DPI, only: Sequence[str] = ()) -> list[Path]:
-    """Write every figure of every run (or those named in ``only``) as a PNG under ``out``."""
-    written = []
+def gallery(runs: Sequence[Path], out: Path, dpi: int = DPI, only: Sequence[str] = (),
+            prefix: str | None = None) -> list[Path]:
+    """Write every figure of every run (or those named in ``only``) as ``PREFIX-FIGURE.png`` under
+    ``out``, PREFIX the run's study unless ``prefix`` is given. Raises :class:`UsageError` before
+    writing anything when a run has no report record or two runs would write one file."""
+    reports, sources = [], {}
     for run in runs:
         path = run / "results.json"
         try:
@@ -34,17 +39,24 @@ def gallery(runs: Sequence[Path], out: Path, dpi: int = DPI, only: Sequence[str]
             report = report_from_record(result["report"])
         except (OSError, ValueError, KeyError, TypeError) as error:
             raise UsageError(f"RUN: {str(path)!r} holds no report record ({error})") from error
-        with report_style():
-            for item in report.figures:
-                if only and item.name not in only:
-                    continue
-                figure = item.spec.draw()
-                target = out / f"{result['study']}-{item.name}.png"
-                target.parent.mkdir(parents=True, exist_ok=True)
-                with atomic_path(target) as temporary:
-                    figure.savefig(temporary, format="png", dpi=dpi, bbox_inches="tight")
-                plt.close(figure)
-                written.append(target)
+        for item in report.figures:
+            if only and item.name not in only:
+                continue
+            target = out / f"{prefix or result['study']}-{item.name}.png"
+            if target in sources:
+                raise UsageError(f"RUN: {str(sources[target])!r} and {str(run)!r} would both write {target.name}; "
+                                 "give them in separate calls, or --prefix")
+            sources[target] = run
+            reports.append((item, target))
+    written = []
+    with report_style():
+        for item, target in reports:
+            figure = item.spec.draw()
+            target.parent.mkdir(parents=True, exist_ok=True)
+            with atomic_path(target) as temporary:
+                figure.savefig(temporary, format="png", dpi=dpi, bbox_inches="tight")
+            plt.close(figure)
+            written.append(target)
     return written
 
 
@@ -54,11 +66,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=file_path, default=Path("docs/figures"), help="default: docs/figures")
     parser.add_argument("--dpi", type=int, default=DPI)
     parser.add_argument("--figures", nargs="+", default=(), metavar="NAME", help="only these figures")
+    parser.add_argument("--prefix", help="the files' prefix in place of the study's name, e.g. table1")
     args = parser.parse_args(argv)
     try:
         if args.dpi < 10:
             raise UsageError(f"--dpi: must be >= 10, got {args.dpi}")
-        written = gallery(args.runs, args.out, args.dpi, args.figures)
+        if args.prefix is not None and not re.fullmatch(r"[A-Za-z0-9_]+", args.prefix):
+            raise UsageError(f"--prefix: letters, digits and underscores only, got {args.prefix!r}")
+        written = gallery(args.runs, args.out, args.dpi, args.figures, args.prefix)
     except UsageError as error:
         print(f"error: {one_line(str(error))}", file=sys.stderr)
         return EXIT_USAGE

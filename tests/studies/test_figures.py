@@ -130,3 +130,13 @@ def test_the_gallery_writes_a_png_per_figure(smoke_runs, tmp_path):
     names = {p.stem for p in (smoke_runs["infeasible_start"] / "figures").glob("*.pdf")}
     assert {p.name for p in tmp_path.glob("*.png")} == {f"infeasible_start-{n}.png" for n in names}
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in tmp_path.glob("*.png"))
+
+
+def test_the_gallery_takes_a_prefix_and_refuses_two_runs_writing_one_file(smoke_runs, tmp_path, capsys):
+    run = str(smoke_runs["runtime"])
+    assert studies.tools.gallery.main([run, "--out", str(tmp_path), "--prefix", "table1"]) == 0
+    assert {p.name for p in tmp_path.glob("*.png")} == {"table1-latency.png"}
+    assert studies.tools.gallery.main([run, run, "--out", str(tmp_path / "twice")]) == 2
+    assert "both write runtime-latency.png" in capsys.readouterr().err and not (tmp_path / "twice").exists()
+    assert studies.tools.gallery.main([run, "--out", str(tmp_path), "--prefix", "../up"]) == 2
+    assert "--prefix" in capsys.readouterr().err
