@@ -10,7 +10,9 @@ At test time the correction runs on the generated CasADi gradient (:class:`FastC
 autograd; a test proves both give the same steps. A learned planner always returns its plan
 (status ``solved``) with the violations measured on it. The hybrid hands DCIL's plan to an NLP
 solver (IPOPT or FATROP) as primal warm start and as the reference of the imitation objective; when
-the solver fails it returns DCIL's plan with status ``fallback`` and ``fallback_used``.
+the solver fails it returns DCIL's plan with status ``fallback`` and ``fallback_used``. When DCIL's
+own plan fails (a non-finite network output) the solver is not run: the hybrid returns that plan,
+its status, no iterations and ``diagnostics["solver_status"] == NOT_RUN``.
 """
 
 from __future__ import annotations
@@ -141,6 +143,9 @@ class LearnedPlanner(PlannerBase):
         return plans
 
 
+NOT_RUN = "not_run"  # diagnostics["solver_status"] of a hybrid whose DCIL plan failed: no solve
+
+
 class HybridPlanner(PlannerBase):
     """DCIL's plan warm-starts an NLP solver (IPOPT, hard or soft, or FATROP) on min d(y_DCIL, y).
 
@@ -169,8 +174,9 @@ class HybridPlanner(PlannerBase):
         if not proposal.status.is_success:
             # Nothing to warm-start the solver with: DCIL's failure, and no solver iteration (its
             # correction steps are not the hybrid's iterations).
-            return replace(proposal, iterations=0, diagnostics={**proposal.diagnostics, "solver_status": "not run",
-                                                                "dcil_time_s": proposal.solve_time_s})
+            return replace(proposal, iterations=0, diagnostics={**proposal.diagnostics, "solver_status": NOT_RUN,
+                                                                "dcil_time_s": proposal.solve_time_s,
+                                                                "multipliers": "none"})
         parameters = dict(instance.parameters)
         parameters["reference_states"] = proposal.states
         parameters["objective_weights"] = np.array([1.0, self.task_weight])

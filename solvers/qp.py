@@ -153,7 +153,10 @@ class SafetyLayeredPlanner(PlannerBase):
     def _plan(self, instance: ProblemInstance, warm_start: Plan | None) -> Plan:
         proposal = self.proposer.plan(instance)
         if not proposal.status.is_success:
-            return proposal  # nothing to project
+            # Nothing to project: the model's failure, and no QP iteration (a correcting model's
+            # steps are not the layer's iterations).
+            return replace(proposal, iterations=0, diagnostics={**proposal.diagnostics, "qp_status": "not_run",
+                                                                "learned_method": self.proposer.name})
         corrected = self.layer.plan(instance, proposal)
         diagnostics = {**corrected.diagnostics, "learned_violations": dict(proposal.violations),
                        "learned_time_s": proposal.solve_time_s, "learned_method": self.proposer.name}

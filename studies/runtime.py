@@ -12,8 +12,8 @@ step (studies.framework.interleave): FATROP, and both on candidate segments (sol
 the first steps of both worlds and on the steps of the closed-loop driving route replayed from
 ipopt's warm starts; their plans are compared at tolerance 1e-10. The process pool's speed-up is
 timed on ``closed_loop``'s evaluation phase at the same profile (seed 0), on one worker process and
-on two: the whole phase, or at the default profile every 4th scenario of each method and world
-(the same mix of episodes at a quarter of the cost).
+on two: the whole phase, or at the default profile every 4th start of each world (every method's
+share of the episodes at a quarter of the cost).
 """
 
 from __future__ import annotations
@@ -33,13 +33,13 @@ from sims.simulator import FailurePolicy, PlannerController, SimulatorConfig, ru
 from solvers import make_planner
 
 from .closed_loop import closed_loop_scenarios, episode_tasks
-from .framework.episodes import (ALL_METHODS, MODEL_OF, STUDY_IPOPT, EpisodeTask, environment, run_episode_task,
-                                study_planner)
+from .framework.episodes import ALL_METHODS, MODEL_OF, STUDY_IPOPT, environment, run_episode_task, study_planner
 from .framework.executors import Executor
 from .framework.direct import DIRECT_TARGETS, RecordingPlanner, closed_loop_route_steps, compare_direct_solvers
 from .framework.models import load_policy
 from .framework.results import summarise
 from .framework.runner import StudyRun, document, main as run_main, title_facts, write_outputs
+from .framework.scenario import Scenario
 from .worlds import study_world
 
 STUDY = "runtime"
@@ -70,9 +70,10 @@ ROUTE_STEPS = {"smoke": (30.0, 5), "default": (200.0, 2000), "paper": (200.0, 20
 # Closed-loop hybrid steps measured: (episodes, steps per episode).
 CLOSED_LOOP_STEPS = {"smoke": (1, 4), "default": (4, 30), "paper": (10, 50)}
 PARALLEL_TARGET = 1.8  # docs/design.md §8: 2 worker processes >= 1.8 x one
-# Of closed_loop's evaluation phase, the speed-up times every k-th scenario of each world and method:
-# the ratio depends on the mix of episodes, not on their number, and the whole default phase took
-# 77 min (1 worker, then 2; docs/performance.md), most of this study's time.
+# Of closed_loop's evaluation phase, the speed-up times every k-th start of each world: every method
+# keeps its share of the episodes. The whole default phase took 77 min (462 episodes, 1 worker then
+# 2; docs/performance.md), most of this study's time; a quarter keeps the mix, though pool start-up
+# and the last episodes weigh more in a shorter phase.
 PARALLEL_EVERY = {"smoke": 1, "default": 4, "paper": 1}
 PARALLEL_RATIO = "closed_loop's evaluation phase on 2 worker processes: speed-up over 1"
 WORLDS = ("robot", "driving")  # what this study measures
@@ -285,28 +286,28 @@ def _closed_loop_hybrid(policy, episodes: int, steps: int) -> tuple[float, float
     return float(hybrid_iterations / max(cold_iterations, 1)), float(wall), summary
 
 
-def every_kth_scenario(tasks: Sequence[EpisodeTask], k: int) -> list[EpisodeTask]:
-    """The tasks of every ``k``-th scenario of each (world, method, seed), in their order: each
-    method and world keeps its share of the episodes."""
-    seen: Counter = Counter()
+def every_kth_start(starts: Sequence[Scenario], k: int) -> list[Scenario]:
+    """The 1st, (k+1)-th, (2k+1)-th, ... start of each world, in their order."""
+    if k < 1:
+        raise ValueError(f"every_kth_start: k must be >= 1, got {k}")
+    taken: Counter = Counter()
     kept = []
-    for task in tasks:
-        group = (task.scenario.world, task.method, task.seed)
-        if seen[group] % k == 0:
-            kept.append(task)
-        seen[group] += 1
+    for start in starts:
+        if taken[start.world] % k == 0:
+            kept.append(start)
+        taken[start.world] += 1
     return kept
 
 
 def _parallel_speedup(run: StudyRun) -> dict:
     """Wall time of ``closed_loop``'s evaluation phase at this profile (every method's episodes in
-    both worlds, seed 0, the expert's included; at the default profile every 4th scenario of each,
-    :data:`PARALLEL_EVERY`) on a pool of one worker process and on a pool of two, each pool's
+    both worlds, seed 0, the expert's included; at the default profile on every 4th start of each
+    world, :data:`PARALLEL_EVERY`) on a pool of one worker process and on a pool of two, each pool's
     start-up included. (One worker is a pool here, not this process, so that both arms run the
     same episodes in the same kind of process: 2 worker processes against 1.)"""
-    starts = [scenario for scenario in closed_loop_scenarios(run.options.profile) if scenario.world in WORLDS]
+    starts = every_kth_start([scenario for scenario in closed_loop_scenarios(run.options.profile)
+                              if scenario.world in WORLDS], PARALLEL_EVERY[run.options.profile])
     tasks, _ = episode_tasks(run, starts, run.options.methods, run.options.trained_methods, with_expert=True)
-    tasks = every_kth_scenario(tasks, PARALLEL_EVERY[run.options.profile])
     walls = {}
     for workers in (1, 2):
         started = time.perf_counter()

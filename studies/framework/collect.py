@@ -81,27 +81,37 @@ def seed_table(world: str, section: Mapping[str, Any], study: str) -> Table | No
     caption = (f"Between training seeds, {world} world: each seed's mean over its episodes, then the mean of those "
                "and its 95 % Student-t interval over the seeds (in the metric's range). The episodes of one model "
                "fail together, so this, not the interval over all episodes, is a configuration's uncertainty.")
-    return Table(f"{study}_seeds_{world}", caption, ("method", "seeds", *[f"{label} [%]" if scale == 100.0 else label
-                                                                     for label, _, scale in columns]), tuple(rows))
+    return Table(f"{study}_seeds_{world}", caption, ("method", "seeds", *[_header(label, scale) for label, _, scale in columns]),
+                 tuple(rows))
+
+
+def _header(label: str, scale: float) -> str:
+    """A summary column's header: a rate shown in % (scale 100) says so."""
+    return f"{label} [%]" if scale == 100.0 else label
 
 
 def short_table(world: str, section: Mapping[str, Any], study: str) -> Table:
     """Methods as rows, the world's first two summary metrics (its headline rate and its partner)
-    with their 95 % intervals over all episodes and seeds, beside the paper's values
-    (:attr:`~studies.worlds.base.StudyWorld.paper_values`; "–" where the paper has no such row)."""
+    with their 95 % intervals over the episodes of every seed pooled, beside the paper's values
+    (:attr:`~studies.worlds.base.StudyWorld.paper_values`; "–" where the paper has no such row, and
+    no paper column in a world the paper has not). The interval between training seeds, wider
+    where the seeds differ, is :func:`seed_table`'s."""
     suite = study_world(world)
     columns = suite.summary_columns[:2]
+    headers = [_header(label, scale) for label, _, scale in columns]
     rows = []
     for method, entry in section["methods"].items():
-        paper = suite.paper_values.get(method)
-        rows.append((method_label(method), *[Interval.of(entry["metrics"].get(metric), scale, signed=False)
-                                                   for _, metric, scale in columns],
-                     "–" if paper is None else " / ".join(f"{value:g}" for value in paper)))
-    headers = [f"{label} [%]" if scale == 100.0 else label for label, _, scale in columns]
-    caption = (f"In short, {world} world: {headers[0]} and {headers[1]}, mean and 95 % interval over every episode "
-               "and seed (Wilson for a rate, Student t for a score), and the paper's values.")
-    return Table(f"{study}_short_{world}", caption, ("method", *headers, f"paper {' / '.join(headers)}"), tuple(rows),
-                 digits=1)
+        row = (method_label(method), *[Interval.of(entry["metrics"].get(metric), scale, signed=False)
+                                       for _, metric, scale in columns])
+        if suite.paper_values:
+            paper = suite.paper_values.get(method)
+            row += ("–" if paper is None else " / ".join(f"{value:g}" for value in paper),)
+        rows.append(row)
+    caption = (f"In short, {world} world: {headers[0]} and {headers[1]}, mean and 95 % interval over the episodes of "
+               "every seed pooled (Wilson for a rate, Student t for a score; between the seeds, see the seed table)"
+               + (", and the paper's values." if suite.paper_values else "."))
+    paper_column = (f"paper {' / '.join(headers)}",) if suite.paper_values else ()
+    return Table(f"{study}_short_{world}", caption, ("method", *headers, *paper_column), tuple(rows), digits=1)
 
 
 def metric_table(name: str, caption: str, section: Mapping[str, Any],

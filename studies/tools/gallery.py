@@ -30,7 +30,10 @@ def gallery(runs: Sequence[Path], out: Path, dpi: int = DPI, only: Sequence[str]
             prefix: str | None = None) -> list[Path]:
     """Write every figure of every run (or those named in ``only``) as ``PREFIX-FIGURE.png`` under
     ``out``, PREFIX the run's study unless ``prefix`` is given. Raises :class:`UsageError` before
-    writing anything when a run has no report record or two runs would write one file."""
+    writing anything when a run has no report record, two runs would write one file, or ``prefix``
+    is not a plain name."""
+    if prefix is not None and not re.fullmatch(r"[A-Za-z0-9_]+", prefix):
+        raise UsageError(f"--prefix: letters, digits and underscores only, got {prefix!r}")
     reports, sources = [], {}
     for run in runs:
         path = run / "results.json"
@@ -66,13 +69,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=file_path, default=Path("docs/figures"), help="default: docs/figures")
     parser.add_argument("--dpi", type=int, default=DPI)
     parser.add_argument("--figures", nargs="+", default=(), metavar="NAME", help="only these figures")
-    parser.add_argument("--prefix", help="the files' prefix in place of the study's name, e.g. table1")
+    parser.add_argument("--prefix", help="the files' prefix in place of the study's name, for every RUN, e.g. table1")
     args = parser.parse_args(argv)
     try:
         if args.dpi < 10:
             raise UsageError(f"--dpi: must be >= 10, got {args.dpi}")
-        if args.prefix is not None and not re.fullmatch(r"[A-Za-z0-9_]+", args.prefix):
-            raise UsageError(f"--prefix: letters, digits and underscores only, got {args.prefix!r}")
         written = gallery(args.runs, args.out, args.dpi, args.figures, args.prefix)
     except UsageError as error:
         print(f"error: {one_line(str(error))}", file=sys.stderr)

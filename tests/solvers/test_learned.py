@@ -207,9 +207,23 @@ def test_a_hybrid_whose_dcil_plan_fails_reports_that_failure_and_no_solver_itera
     failed = replace(hybrid.learned.plan(instance), status=SolveStatus.NUMERICAL_ERROR)
     assert failed.iterations == hybrid.learned.correction_steps > 0
     monkeypatch.setattr(hybrid.learned, "plan", lambda instance: failed)
+
+    def never(*args):
+        raise AssertionError("the solver ran on a failed DCIL plan")
+
+    for solver in (hybrid.solver, hybrid.solver_with_duals):
+        monkeypatch.setattr(solver, "plan", never)
     plan = hybrid.plan(instance)
     assert plan.status is SolveStatus.NUMERICAL_ERROR and not plan.fallback_used
-    assert plan.iterations == 0 and plan.diagnostics["solver_status"] == "not run"
+    assert plan.iterations == 0 and plan.diagnostics["solver_status"] == "not_run"
+    assert plan.diagnostics["multipliers"] == "none" and plan.diagnostics["dcil_time_s"] == failed.solve_time_s
+    # The QP safety layer on a correcting model's failed plan: no QP, no iterations either.
+    layered = make_planner("qp", policy=policy)
+    monkeypatch.setattr(layered.proposer, "plan", lambda instance: failed)
+    monkeypatch.setattr(layered.layer, "plan", never)
+    plan = layered.plan(instance)
+    assert plan.status is SolveStatus.NUMERICAL_ERROR and plan.iterations == 0
+    assert plan.diagnostics["qp_status"] == "not_run"
 
 
 def test_hybrid_uses_the_multipliers_of_a_previous_solution():

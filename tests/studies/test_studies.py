@@ -11,13 +11,13 @@ import pypdf
 import pytest
 
 from dcil_opt.methods import PLANNER_METHODS, TRAINED_METHODS
+from reports import method_label
 from studies import closed_loop, infeasible_start, loss_ablation, runtime
-from studies.framework.episodes import MODEL_OF, EpisodeTask
+from studies.framework.episodes import MODEL_OF
 from studies.framework.pairing import key_metrics
 from studies.framework.results import validate
 from studies.framework.runner import ALL_WORLDS
 from studies.worlds import study_world
-from reports import method_label
 
 from .conftest import STUDIES
 
@@ -185,16 +185,16 @@ def test_runtime_prints_every_ratio(smoke_runs):
     assert speedup["measured"] == pytest.approx(speedup["wall_s"]["1"] / speedup["wall_s"]["2"])
 
 
-def test_the_speedup_at_the_default_profile_keeps_every_methods_share_of_the_episodes():
-    scenarios = [study_world(world).scenario(seed) for world in ("robot", "driving") for seed in range(8)]
-    tasks = [EpisodeTask(scenario, method, seed=seed) for scenario in scenarios for method in ("expert", "ipopt", "qp")
-             for seed in ((0, 1) if method == "qp" else (0,))]
-    kept = runtime.every_kth_scenario(tasks, runtime.PARALLEL_EVERY["default"])
-    assert len(kept) == len(tasks) // 4 and runtime.every_kth_scenario(tasks, 1) == tasks
-    groups = {(t.scenario.world, t.method, t.seed) for t in tasks}
-    for group in groups:
-        mine = [t for t in tasks if (t.scenario.world, t.method, t.seed) == group]
-        assert [t for t in kept if (t.scenario.world, t.method, t.seed) == group] == mine[::4]
+def test_the_speedup_at_the_default_profile_times_every_fourth_start_of_each_world():
+    starts = [study_world("robot").scenario(seed) for seed in range(30)] + \
+             [study_world("driving").scenario(seed) for seed in range(12)]
+    kept = runtime.every_kth_start(starts, runtime.PARALLEL_EVERY["default"])
+    # 8 of the 30 robot episodes and 3 of the 12 routes: with 13 methods and the expert, 154 episodes.
+    assert [(s.world, s.seed) for s in kept] == [("robot", seed) for seed in range(0, 30, 4)] + \
+           [("driving", seed) for seed in (0, 4, 8)]
+    assert runtime.every_kth_start(starts, 1) == starts
+    with pytest.raises(ValueError, match="k must be >= 1"):
+        runtime.every_kth_start(starts, 0)
 
 
 def test_worlds_narrows_a_study_to_one_world(smoke_runs, study_cache, tmp_path):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -174,6 +175,30 @@ def test_two_processes_on_one_cache_build_the_data_and_train_the_model_once(tmp_
     assert rows[0][2] == rows[1][2]
     assert len(list(tmp_path.glob("dataset-*.npz"))) == 1 and len(list((tmp_path / "models").glob("*.pt"))) == 1
     assert not list(tmp_path.rglob("*.tmp"))
+
+
+@pytest.mark.slow
+def test_two_studies_at_once_on_one_cache_train_their_shared_model_once(tmp_path):
+    """infeasible_start and closed_loop started together on one empty cache: both need robot DCIL;
+    one trains it, the other takes the trained file from the cache (after waiting for the first's
+    lock, or after it finished: which, the processes' timing decides; the lock itself is pinned by
+    the test above, with both processes released at one instant), and both plan with that file."""
+    cache = tmp_path / "cache"
+    commands = [[sys.executable, "-m", f"studies.{study}", "--profile", "smoke", "--worlds", "robot", "--methods",
+                 "dcil", "--cache", str(cache), "--retrain", "--executor", "serial", "--out", str(tmp_path / study)]
+                for study in ("infeasible_start", "closed_loop")]
+    processes = [subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                 for command in commands]
+    outputs = [process.communicate(timeout=600) for process in processes]
+    assert all(process.returncode == 0 for process in processes), [err[-2000:] for _, err in outputs]
+    found = [re.search(r"^model robot/seed0/dcil: (\S+) (.+) \(sha256 ", out, re.MULTILINE) for out, _ in outputs]
+    assert all(found), [out[-2000:] for out, _ in outputs]
+    assert sorted(match.group(1) for match in found) == ["cache", "trained"]
+    assert len({match.group(2) for match in found}) == 1  # the same file
+    assert len(list((cache / "models").glob("*.pt"))) == 1 and not list(cache.rglob("*.tmp"))
+    digests = {json.loads((tmp_path / study / "results.json").read_text())["config"]["models"]["robot/seed0/dcil"]["sha256"]
+               for study in ("infeasible_start", "closed_loop")}
+    assert len(digests) == 1
 
 
 def test_path_prints_the_verified_file_a_method_plans_with(smoke_zoo, capsys):
