@@ -30,11 +30,11 @@ def gallery(runs: Sequence[Path], out: Path, dpi: int = DPI, only: Sequence[str]
             prefix: str | None = None) -> list[Path]:
     """Write every figure of every run (or those named in ``only``) as ``PREFIX-FIGURE.png`` under
     ``out``, PREFIX the run's study unless ``prefix`` is given. Raises :class:`UsageError` before
-    writing anything when a run has no report record, two runs would write one file, or ``prefix``
-    is not a plain name."""
+    writing anything when a run has no report record, two runs would write one file, a name in
+    ``only`` is no run's figure, or ``prefix`` is not a plain name."""
     if prefix is not None and not re.fullmatch(r"[A-Za-z0-9_]+", prefix):
         raise UsageError(f"--prefix: letters, digits and underscores only, got {prefix!r}")
-    reports, sources = [], {}
+    reports, sources, available = [], {}, set()
     for run in runs:
         path = run / "results.json"
         try:
@@ -51,6 +51,10 @@ def gallery(runs: Sequence[Path], out: Path, dpi: int = DPI, only: Sequence[str]
                                  "give them in separate calls, or --prefix")
             sources[target] = run
             reports.append((item, target))
+        available.update(item.name for item in report.figures)
+    unknown = sorted(set(only) - available)
+    if unknown:
+        raise UsageError(f"--figures: no RUN has a figure {unknown[0]!r}; they have {sorted(available)}")
     written = []
     with report_style():
         for item, target in reports:

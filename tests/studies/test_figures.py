@@ -140,3 +140,5 @@ def test_the_gallery_takes_a_prefix_and_refuses_two_runs_writing_one_file(smoke_
     assert "both write runtime-latency.png" in capsys.readouterr().err and not (tmp_path / "twice").exists()
     assert studies.tools.gallery.main([run, "--out", str(tmp_path), "--prefix", "../up"]) == 2
     assert "--prefix" in capsys.readouterr().err
+    assert studies.tools.gallery.main([run, "--out", str(tmp_path / "none"), "--figures", "latncy"]) == 2
+    assert "'latncy'" in capsys.readouterr().err and not (tmp_path / "none").exists()
