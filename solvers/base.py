@@ -76,6 +76,10 @@ PlannerFactory = Callable[..., Planner]
 _REGISTRY: dict[str, PlannerFactory] = {}
 # The catalogue's backends by the module that registers them on import: a name is imported only
 # when asked for, so that ``python -m solvers ipopt`` loads no torch (learned planners).
+# diagnostics["solver_status"] (the hybrid) or ["qp_status"] (the QP layer on a model) when the learned
+# plan it starts from failed: no solve was run.
+NOT_RUN = "not_run"
+
 _BUILTIN_MODULES = {name: spec.backend_module for name, spec in METHODS.items() if spec.backend_module}
 MODEL_METHODS = tuple(name for name, spec in METHODS.items() if spec.needs_model)  # a model is required
 # A model is optional (qp: the safety layer on that model's plan, or on the warm start without one).

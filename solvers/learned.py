@@ -32,7 +32,7 @@ from dcil_opt.methods import METHODS, POLICY_METHODS, PolicyOutput
 from dcil_opt.policy import Policy
 from dcil_opt.training import load_checkpoint
 
-from .base import PlannerBase, register
+from .base import NOT_RUN, PlannerBase, register
 from .fatrop import FatropOptions, FatropPlanner
 from .ipopt import IpoptOptions, IpoptPlanner, SoftConstraints
 from .multipliers import sqp_multipliers
@@ -141,9 +141,6 @@ class LearnedPlanner(PlannerBase):
                               diagnostics={"network_time_s": network_time / len(instances),
                                            "completion_time_s": completion_time / len(instances)}))
         return plans
-
-
-NOT_RUN = "not_run"  # diagnostics["solver_status"] of a hybrid whose DCIL plan failed: no solve
 
 
 class HybridPlanner(PlannerBase):

@@ -23,7 +23,7 @@ import numpy as np
 from dcil_opt import Plan, ProblemInstance, SolveStatus, TrajectoryNLP, World
 
 from . import deadline
-from .base import PlannerBase, default_guess, plan_vector, register
+from .base import NOT_RUN, PlannerBase, default_guess, plan_vector, register
 from .qp_backends import QP_BACKENDS, LinearisedQp, QpAnswer, QpData, QpSettings
 
 # Linearisations with entries beyond this are a numerical error: far from any meaningful geometry
@@ -155,7 +155,7 @@ class SafetyLayeredPlanner(PlannerBase):
         if not proposal.status.is_success:
             # Nothing to project: the model's failure, and no QP iteration (a correcting model's
             # steps are not the layer's iterations).
-            return replace(proposal, iterations=0, diagnostics={**proposal.diagnostics, "qp_status": "not_run",
+            return replace(proposal, iterations=0, diagnostics={**proposal.diagnostics, "qp_status": NOT_RUN,
                                                                 "learned_method": self.proposer.name})
         corrected = self.layer.plan(instance, proposal)
         diagnostics = {**corrected.diagnostics, "learned_violations": dict(proposal.violations),

@@ -34,7 +34,7 @@ def gallery(runs: Sequence[Path], out: Path, dpi: int = DPI, only: Sequence[str]
     ``only`` is no run's figure, or ``prefix`` is not a plain name."""
     if prefix is not None and not re.fullmatch(r"[A-Za-z0-9_]+", prefix):
         raise UsageError(f"--prefix: letters, digits and underscores only, got {prefix!r}")
-    reports, sources, available = [], {}, set()
+    planned, sources, available = [], {}, set()
     for run in runs:
         path = run / "results.json"
         try:
@@ -50,14 +50,14 @@ def gallery(runs: Sequence[Path], out: Path, dpi: int = DPI, only: Sequence[str]
                 raise UsageError(f"RUN: {str(sources[target])!r} and {str(run)!r} would both write {target.name}; "
                                  "give them in separate calls, or --prefix")
             sources[target] = run
-            reports.append((item, target))
+            planned.append((item, target))
         available.update(item.name for item in report.figures)
     unknown = sorted(set(only) - available)
     if unknown:
         raise UsageError(f"--figures: no RUN has a figure {unknown[0]!r}; they have {sorted(available)}")
     written = []
     with report_style():
-        for item, target in reports:
+        for item, target in planned:
             figure = item.spec.draw()
             target.parent.mkdir(parents=True, exist_ok=True)
             with atomic_path(target) as temporary:
