@@ -239,7 +239,7 @@ class StudyRun:
         with self.phase("data"):
             for spec in dict.fromkeys(s.dataset for s in setups):
                 prepare_training_data(spec, cache, self.options.progress, self.executor,
-                                      learner=episode_module.learner_factory(cache, spec.world))
+                                      learner=episode_module.learner_factory(cache, spec.world, self.options.zoo))
         with self.phase("training"):
             zoo = None if self.options.zoo is None else str(self.options.zoo)
             jobs = [TrainingJob(setup, str(cache), zoo) for setup in setups]

@@ -95,7 +95,7 @@ def trained_stages(setup: TrainingSetup, cache: str | Path, progress: bool = Fal
     final = stored_model(chain_stages(setup)[-1][0], cache, zoo)
     if final is not None:
         return [final]
-    learner = learner_factory(cache, setup.dataset.world)
+    learner = learner_factory(cache, setup.dataset.world, zoo)
 
     def stage(stage_setup: TrainingSetup) -> TrainedModel:
         prepare_training_data(stage_setup.dataset, cache, progress, learner=learner)

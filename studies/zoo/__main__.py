@@ -6,6 +6,9 @@
 - ``build``: train what is missing, chain by chain, and publish each finished model into the zoo
   with its manifest entry; ``--budget-min N`` starts no stage after N minutes (see
   ``studies.zoo.build``), then prints what is left.
+- ``--dagger-episodes N [--dagger-rounds R]`` (status, build): the chains with a DAgger stage of N
+  on-policy episodes per round in place of the profile's. Their models go into the zoo beside the
+  ones the studies use now, so a change of the profile is trained in pieces before it is made.
 - ``canaries``: train the smoke-size canaries and compare them with ``models/canaries.json``
   (``--write`` records them instead).
 - ``path WORLD METHOD``: print the verified file of the zoo model a planner method plans with (DKM's
@@ -25,7 +28,7 @@ from dcil_opt.validation import file_path, one_line
 
 from ..framework.executors import EXECUTORS, Executor
 from ..framework.models import DEFAULT_CACHE
-from ..framework.profiles import PROFILES
+from ..framework.profiles import PROFILES, DaggerStage
 from ..framework.runner import EXIT_USAGE, OneLineParser, UsageError
 from ..worlds import STUDY_WORLDS
 from .build import build
@@ -50,6 +53,10 @@ def build_parser() -> argparse.ArgumentParser:
         sub.add_argument("--norms", nargs="+", choices=("unsquared", "squared"), default=["unsquared"],
                          help="soft-loss norms; squared: the loss ablation's SL and DCIL (default: unsquared)")
         sub.add_argument("--zoo", type=file_path, default=DEFAULT_ZOO, help="the zoo folder (default: models/)")
+        sub.add_argument("--dagger-episodes", type=int, default=None, metavar="N",
+                         help="a DAgger stage of N on-policy episodes per round in place of the profile's")
+        sub.add_argument("--dagger-rounds", type=int, default=1, metavar="R",
+                         help="with --dagger-episodes: its rounds (default 1)")
         if name == "build":
             sub.add_argument("--budget-min", type=float, default=None, metavar="N",
                              help="start no training stage after N minutes (one in progress finishes)")
@@ -80,6 +87,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise UsageError(f"--workers: must be >= 1, got {args.workers}")
         if any(seed < 0 for seed in getattr(args, "seeds", ())):
             raise UsageError(f"--seeds: must be >= 0, got {args.seeds}")
+        if getattr(args, "dagger_episodes", None) is not None and args.dagger_episodes < 1:
+            raise UsageError(f"--dagger-episodes: must be >= 1, got {args.dagger_episodes}")
+        if getattr(args, "dagger_rounds", 1) < 1:
+            raise UsageError(f"--dagger-rounds: must be >= 1, got {args.dagger_rounds}")
         return {"status": _status, "build": _build, "canaries": _canaries, "path": _path}[args.command](args)
     except (UsageError, ZooIntegrityError) as error:
         print(f"error: {one_line(str(error))}", file=sys.stderr)
@@ -90,26 +101,30 @@ def _slots(args: argparse.Namespace):
     return study_slots(args.profile, sorted(set(args.seeds)), args.worlds, args.methods, args.norms)
 
 
+def _dagger(args: argparse.Namespace) -> DaggerStage | None:
+    return None if args.dagger_episodes is None else DaggerStage(args.dagger_episodes, rounds=args.dagger_rounds)
+
+
 def _status(args: argparse.Namespace) -> int:
-    for line in status_lines(args.zoo, slot_status(Zoo(args.zoo), _slots(args))):
+    for line in status_lines(args.zoo, slot_status(Zoo(args.zoo), _slots(args), _dagger(args))):
         print(line)
     return 0
 
 
 def _build(args: argparse.Namespace) -> int:
     zoo = Zoo(args.zoo)
-    wanted = [s for s in slot_status(zoo, _slots(args)) if s.state is not SlotState.PRESENT]
+    wanted = [s for s in slot_status(zoo, _slots(args), _dagger(args)) if s.state is not SlotState.PRESENT]
     started = time.perf_counter()
     print(f"zoo build: {len(wanted)} model(s) to train" + (f", budget {args.budget_min:g} min" if args.budget_min else ""),
           flush=True)
     with Executor(args.executor, args.workers, not args.quiet) as executor:
         outcomes = build([s.slot for s in wanted], args.cache, args.zoo, executor, args.budget_min,
-                         progress=not args.quiet)
+                         progress=not args.quiet, dagger=_dagger(args))
     for outcome in outcomes:
         state = "published" if outcome.published else f"stopped at the budget after {outcome.stages_done} of {outcome.stages} stages"
         print(f"{outcome.slot.name}: {state} ({outcome.wall_s / 60:.1f} min)")
     print(f"zoo build finished in {(time.perf_counter() - started) / 60:.1f} min")
-    for line in status_lines(args.zoo, slot_status(zoo, _slots(args))):
+    for line in status_lines(args.zoo, slot_status(zoo, _slots(args), _dagger(args))):
         print(line)
     return 0
 

@@ -5,7 +5,8 @@ expert data sets that several chains share are rolled out first, on the whole ex
 chain's model is published into the zoo at once, with its manifest entry, by the worker that
 trained it. The budget is checked before every stage: at the budget no new stage starts, a stage
 in training finishes, and a chain stopped between stages keeps its finished stages in the cache
-(on this machine), where the next build goes on from them.
+(on this machine), where the next build goes on from them. A stage that the zoo holds (the first
+stage of a chain that a DAgger stage lengthens) is taken from there.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from dcil_opt.methods import METHODS
 
 from ..framework.episodes import learner_factory
 from ..framework.executors import Executor
+from ..framework.profiles import DaggerStage
 from ..framework.models import (ModelSource, TrainedModel, chain_stages, prepare_training_data, stored_model,
                                 trained_model)
 from ..framework.results import plain
@@ -38,6 +40,7 @@ class ChainTask:
     deadline: float  # time.time() after which no stage starts
     device: str = "cpu"
     progress: bool = False
+    dagger: DaggerStage | None = None  # in place of the profile's (studies.zoo.slots.slot_setup)
 
 
 @dataclass(frozen=True)
@@ -54,33 +57,41 @@ def build_chain(task: ChainTask) -> ChainOutcome:
     """Train the chain of ``task.slot`` (each stage from the cache when it is there) and publish its
     last model; stops before a stage that would start after the deadline."""
     started = time.perf_counter()
-    setup = slot_setup(task.slot, task.device)
+    setup = slot_setup(task.slot, task.device, task.dagger)
     stages = chain_stages(setup)
-    cache = Path(task.cache)
-    learner = learner_factory(cache, task.slot.world)
+    cache, zoo = Path(task.cache), Zoo(task.zoo)
+    learner = learner_factory(cache, task.slot.world, task.zoo)
     models: list[TrainedModel] = []
-    all_trained_here = True
+    # The chain's time: this run's, plus the measured chain time of a stage taken from the zoo; unknown
+    # (None) when a stage came from the cache, trained by a run that did not time it.
+    wall_before: float | None = 0.0
     for stage, _ in stages:
-        found = stored_model(stage, cache, zoo=None)
+        found = stored_model(stage, cache, zoo=task.zoo)
         if found is None:
             if time.time() > task.deadline:
                 return ChainOutcome(task.slot, False, len(models), len(stages), time.perf_counter() - started)
             prepare_training_data(stage.dataset, cache, task.progress, learner=learner)
             found = trained_model(stage, cache, task.progress, zoo=None)
-        all_trained_here &= found.source is ModelSource.TRAINED
+        if found.source is ModelSource.ZOO and wall_before is not None:
+            earlier = zoo.entry(found.key).chain_wall_s
+            wall_before = None if earlier is None else wall_before + earlier
+        elif found.source is ModelSource.CACHE:
+            wall_before = None
         models.append(found)
     wall = time.perf_counter() - started
-    entry = zoo_entry(task.slot, models[-1], [key for _, key in stages], wall if all_trained_here else None)
-    Zoo(task.zoo).publish(models[-1].path, entry)
+    entry = zoo_entry(task.slot, models[-1], [key for _, key in stages], None if wall_before is None else wall_before + wall,
+                      task.dagger)
+    zoo.publish(models[-1].path, entry)
     return ChainOutcome(task.slot, True, len(models), len(stages), wall, entry.key)
 
 
-def zoo_entry(slot: ZooSlot, model: TrainedModel, stages: Sequence[str], chain_wall_s: float | None) -> ZooEntry:
+def zoo_entry(slot: ZooSlot, model: TrainedModel, stages: Sequence[str], chain_wall_s: float | None,
+              dagger: DaggerStage | None = None) -> ZooEntry:
     """The manifest entry of ``model`` (a chain's last stage, in the cache) for ``slot``, from the
     provenance its trainer stored in the checkpoint."""
     extra, log, weights = checkpoint_provenance(model.path)
     best = min(log, key=lambda row: row["val_loss"])
-    setup = slot_setup(slot)
+    setup = slot_setup(slot, dagger=dagger)
     training = {k: v for k, v in setup.training.as_record().items() if k != "progress"}
     return ZooEntry(
         key=model.key, slot=slot, file=slot.file_name(model.key), sha256=model.sha256,
@@ -95,13 +106,15 @@ def zoo_entry(slot: ZooSlot, model: TrainedModel, stages: Sequence[str], chain_w
 
 
 def build(slots: Sequence[ZooSlot], cache: Path, zoo: Path, executor: Executor, budget_min: float | None,
-          device: str = "cpu", progress: bool = False) -> list[ChainOutcome]:
-    """Train and publish ``slots``' models within ``budget_min`` minutes (None: no budget)."""
+          device: str = "cpu", progress: bool = False, dagger: DaggerStage | None = None) -> list[ChainOutcome]:
+    """Train and publish ``slots``' models within ``budget_min`` minutes (None: no budget), with
+    ``dagger`` in place of the profile's DAgger stage if given."""
     deadline = float("inf") if budget_min is None else time.time() + 60 * budget_min
-    # The expert data sets first, each once, on the whole executor (the methods of a world and seed share one).
-    for spec in dict.fromkeys(chain_stages(slot_setup(s, device))[0][0].dataset for s in slots):
+    # The expert data sets first, each once, on the whole executor (the methods of a world and seed
+    # share one; a DAgger round's data set extends its expert one).
+    for spec in dict.fromkeys(chain_stages(slot_setup(s, device, dagger))[0][0].dataset for s in slots):
         if time.time() > deadline:
             break
-        prepare_training_data(spec, cache, progress, executor, learner=learner_factory(cache, spec.world))
-    tasks = [ChainTask(slot, str(cache), str(zoo), deadline, device, progress) for slot in slots]
+        prepare_training_data(spec, cache, progress, executor, learner=learner_factory(cache, spec.world, zoo))
+    tasks = [ChainTask(slot, str(cache), str(zoo), deadline, device, progress, dagger) for slot in slots]
     return executor.map(build_chain, tasks, "zoo chains")

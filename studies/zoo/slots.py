@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import statistics
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -11,7 +11,7 @@ from typing import Iterable, Sequence
 from dcil_opt.methods import TRAINED_METHODS
 
 from ..framework.models import chain_stages
-from ..framework.profiles import TrainingSetup, training_setup, with_norm
+from ..framework.profiles import DaggerStage, TrainingSetup, training_setup, with_norm
 from ..worlds import STUDY_WORLDS
 from .store import Zoo, ZooEntry, ZooIntegrityError, ZooSlot
 
@@ -34,16 +34,20 @@ class SlotStatus:
     state: SlotState
     entry: ZooEntry | None  # the current key's entry (present, damaged) or the slot's older one (stale)
     detail: str = ""
+    stages: int = 1  # of the chain the current code trains for the slot
 
 
-def slot_setup(slot: ZooSlot, device: str = "cpu") -> TrainingSetup:
-    """The training setup of ``slot`` at the current code (its whole chain)."""
-    return with_norm(training_setup(slot.world, slot.method, slot.profile, slot.seed, device), slot.norm)
+def slot_setup(slot: ZooSlot, device: str = "cpu", dagger: DaggerStage | None = None) -> TrainingSetup:
+    """The training setup of ``slot`` at the current code (its whole chain). ``dagger``: this DAgger
+    stage in place of the profile's (None: the profile's), to train a change of the profile into the
+    zoo in pieces, beside the models the studies use, before the profile takes it."""
+    setup = with_norm(training_setup(slot.world, slot.method, slot.profile, slot.seed, device), slot.norm)
+    return setup if dagger is None else replace(setup, dagger=dagger)
 
 
-def slot_key(slot: ZooSlot) -> str:
-    """The key of the slot's model: its chain's last stage's."""
-    return chain_stages(slot_setup(slot))[-1][1]
+def slot_key(slot: ZooSlot, dagger: DaggerStage | None = None) -> str:
+    """The key of the slot's model: its chain's last stage's (``dagger`` as in :func:`slot_setup`)."""
+    return chain_stages(slot_setup(slot, dagger=dagger))[-1][1]
 
 
 def study_slots(profile: str = "default", seeds: Sequence[int] = ZOO_SEEDS,
@@ -56,37 +60,40 @@ def study_slots(profile: str = "default", seeds: Sequence[int] = ZOO_SEEDS,
             for method in methods if norm == "unsquared" or method in LOSS_ABLATION_METHODS]
 
 
-def slot_status(zoo: Zoo, slots: Iterable[ZooSlot]) -> list[SlotStatus]:
-    """The state of each slot in ``zoo`` (every present file's hash is checked)."""
+def slot_status(zoo: Zoo, slots: Iterable[ZooSlot], dagger: DaggerStage | None = None) -> list[SlotStatus]:
+    """The state of each slot in ``zoo`` (every present file's hash is checked; ``dagger`` as in
+    :func:`slot_setup`)."""
     entries = zoo.entries()
     result = []
     for slot in slots:
-        key = slot_key(slot)
+        chain = chain_stages(slot_setup(slot, dagger=dagger))
+        key, stages = chain[-1][1], len(chain)
         entry = entries.get(key)
         if entry is not None:
             try:
                 zoo.verified_path(entry)
-                result.append(SlotStatus(slot, key, SlotState.PRESENT, entry))
+                result.append(SlotStatus(slot, key, SlotState.PRESENT, entry, stages=stages))
             except ZooIntegrityError as error:
-                result.append(SlotStatus(slot, key, SlotState.DAMAGED, entry, str(error)))
+                result.append(SlotStatus(slot, key, SlotState.DAMAGED, entry, str(error), stages))
             continue
         older = [e for e in entries.values() if e.slot == slot]
         if older:
             result.append(SlotStatus(slot, key, SlotState.STALE, older[0],
-                                     f"holds {older[0].key} (trained at {older[0].commit[:10]})"))
+                                     f"holds {older[0].key} (trained at {older[0].commit[:10]})", stages))
         else:
-            result.append(SlotStatus(slot, key, SlotState.MISSING, None))
+            result.append(SlotStatus(slot, key, SlotState.MISSING, None, stages=stages))
     return result
 
 
-def estimated_minutes(zoo: Zoo, slot: ZooSlot) -> float | None:
-    """The measured chain time of the slot's world, method and norm at its profile (the median over
-    the zoo's models of other seeds; the loss norm does not change a step's cost, so the other
-    norm's when this one has none), in minutes; None before any was measured."""
+def estimated_minutes(zoo: Zoo, slot: ZooSlot, stages: int = 1) -> float | None:
+    """The measured time of a chain of ``stages`` stages of the slot's world, method and norm at its
+    profile (the median over the zoo's models of other seeds; the loss norm does not change a
+    step's cost, so the other norm's when this one has none), in minutes; None before any was
+    measured."""
     def times(same_norm: bool) -> list[float]:
         return [e.chain_wall_s for e in zoo if e.chain_wall_s is not None and e.slot.world == slot.world
                 and e.slot.method == slot.method and e.slot.profile == slot.profile
-                and (e.slot.norm == slot.norm) == same_norm]
+                and len(e.stages) == stages and (e.slot.norm == slot.norm) == same_norm]
     measured = times(True) or times(False)
     return statistics.median(measured) / 60 if measured else None
 
@@ -101,14 +108,14 @@ def status_lines(zoo_folder: str | Path, statuses: Sequence[SlotStatus]) -> list
         chain = f"{entry.chain_wall_s / 60:.1f}" if entry is not None and entry.chain_wall_s is not None else ""
         note = status.detail
         if status.state is not SlotState.PRESENT and not note:
-            estimate = estimated_minutes(zoo, status.slot)
+            estimate = estimated_minutes(zoo, status.slot, status.stages)
             note = "estimate: " + (f"{estimate:.0f} min on one core" if estimate is not None else "none measured yet")
         lines.append(f"{status.slot.name:<34} {status.state.value:<8} {status.key:<20} {commit:<10} {chain:>11}  {note}")
     counts = {state: sum(s.state is state for s in statuses) for state in SlotState}
     lines.append(", ".join(f"{n} {state.value}" for state, n in counts.items()) + f" of {len(statuses)}")
     left = [s for s in statuses if s.state is not SlotState.PRESENT]
     if left:
-        estimates = [estimated_minutes(zoo, s.slot) for s in left]
+        estimates = [estimated_minutes(zoo, s.slot, s.stages) for s in left]
         known = [e for e in estimates if e is not None]
         unknown = len(estimates) - len(known)
         lines.append(f"left: {len(left)} model(s), about {sum(known) / 60:.1f} core-hours by the chains measured so far"

@@ -150,8 +150,10 @@ class Zoo:
 
     def publish(self, source: str | Path, entry: ZooEntry) -> Path:
         """Copy the checkpoint ``source`` in as ``entry`` (whose ``sha256`` must be the file's)
-        and record it, replacing the slot's earlier entry if the slot had one of another key.
-        Both files are replaced atomically under the zoo's lock."""
+        and record it, replacing the slot's earlier entries of other keys, except the stages of
+        ``entry``'s chain (the first model of a chain that a DAgger stage lengthens stays: the studies
+        may still plan with it, and a rebuild of the chain starts from it). Both files are replaced
+        atomically under the zoo's lock."""
         if file_sha256(source) != entry.sha256:
             raise ZooIntegrityError(f"zoo: {str(source)!r} changed before it was published")
         with self.lock():
@@ -159,7 +161,8 @@ class Zoo:
             with atomic_path(target) as temporary:
                 shutil.copyfile(source, temporary)
             entries = self.entries()
-            replaced = [e for e in entries.values() if e.slot == entry.slot and e.key != entry.key]
+            replaced = [e for e in entries.values()
+                        if e.slot == entry.slot and e.key != entry.key and e.key not in entry.stages]
             for old in replaced:  # a stale model of the same slot: its file goes with its entry
                 del entries[old.key]
             entries[entry.key] = entry
@@ -174,7 +177,7 @@ class Zoo:
 
     def _write(self, entries: Mapping[str, ZooEntry]) -> None:
         ordered = sorted(entries.values(), key=lambda e: (e.slot.world, e.slot.profile, e.slot.method,
-                                                          e.slot.norm, e.slot.seed))
+                                                          e.slot.norm, e.slot.seed, len(e.stages)))
         document = {"format": MANIFEST_FORMAT, "models": {e.key: e.as_record() for e in ordered}}
         write_atomic(self.manifest_path, json.dumps(document, indent=1) + "\n")
 

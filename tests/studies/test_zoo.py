@@ -22,7 +22,9 @@ from dcil_opt.methods import METHODS
 from studies import closed_loop
 from studies.framework.executors import Executor
 from studies.framework.models import ModelSource, chain_stages, model_path, stored_model, trained_model
-from studies.framework.profiles import training_setup
+from studies.framework import models as models_module
+from studies.framework.profiles import DaggerStage, training_setup
+from studies.worlds.robot import RobotStudy
 from studies.zoo.canaries import platform_record
 from studies.zoo import Zoo, ZooIntegrityError, ZooSlot
 from studies.zoo.__main__ import main as zoo_main
@@ -140,9 +142,36 @@ def test_the_budget_stops_the_build_between_models(tmp_path):
     assert not outcome.published and outcome.stages_done == 0 and Zoo(tmp_path / "zoo").entries() == {}
 
 
+def test_a_dagger_stage_is_built_beside_the_model_the_studies_use(smoke_zoo, tmp_path, monkeypatch):
+    """``--dagger-episodes``: the first stage comes from the zoo (not trained again) and drives the
+    round; the round's model is published beside it, under the key the profile would give it."""
+    zoo = tmp_path / "zoo"
+    shutil.copytree(smoke_zoo, zoo)
+    [first] = Zoo(zoo).entries().values()
+    trained = []
+    real_train = models_module._train_into_cache
+    monkeypatch.setattr(models_module, "_train_into_cache",
+                        lambda setup, *args: trained.append(setup) or real_train(setup, *args))
+    assert zoo_main(["build", "--profile", "smoke", "--seeds", "0", "--worlds", "robot", "--methods", "il",
+                     "--zoo", str(zoo), "--cache", str(tmp_path / "cache"), "--executor", "serial", "--quiet",
+                     "--dagger-episodes", "1"]) == 0
+    assert [setup.dataset.on_policy.model_key for setup in trained] == [first.key]  # the round alone
+    dagger = DaggerStage(1)
+    [status] = slot_status(Zoo(zoo), [SLOT], dagger)
+    assert status.state is SlotState.PRESENT and status.entry.stages == (first.key, status.key)
+    assert status.entry.chain_wall_s > first.chain_wall_s  # the first stage's measured time, and the round's
+    assert Zoo(zoo).verified_path(first).exists() and slot_status(Zoo(zoo), [SLOT])[0].key == first.key
+    sizes = dict(RobotStudy.sizes)  # the key the profile gives the chain once it has that stage
+    sizes["smoke"] = dataclasses.replace(sizes["smoke"], dagger_episodes=1)
+    monkeypatch.setattr(RobotStudy, "sizes", sizes)
+    assert slot_key(SLOT) == status.key
+
+
 def test_bad_flags_exit_2_with_one_line(capsys):
     assert zoo_main(["build", "--budget-min", "0"]) == 2
     assert zoo_main(["status", "--methods", "expert"]) == 2
+    assert zoo_main(["status", "--dagger-episodes", "0"]) == 2
+    assert zoo_main(["build", "--dagger-episodes", "5", "--dagger-rounds", "0"]) == 2
     assert zoo_main(["nonsense"]) == 2
     assert all(line.startswith("error: ") for line in capsys.readouterr().err.splitlines())
 
@@ -151,7 +180,9 @@ CONCURRENT = """
 import sys, time
 from sims.datasets import build_dataset
 from studies.framework.models import trained_model
-from studies.framework.profiles import training_setup
+from studies.framework import models as models_module
+from studies.framework.profiles import DaggerStage, training_setup
+from studies.worlds.robot import RobotStudy
 setup = training_setup("robot", "dkm", "smoke", 0)
 start = float(sys.argv[2])
 while time.time() < start:
