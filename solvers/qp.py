@@ -1,4 +1,4 @@
-"""Linearised QP safety layer: project a plan onto the linearised feasible set with OSQP.
+"""Linearised QP safety layer: project a plan onto the linearised feasible set with OSQP or DAQP.
 
 Given a plan y_hat (a learned planner's output, the warm start), solve
 
@@ -6,8 +6,9 @@ Given a plan y_hat (a learned planner's output, the warm start), solve
 
 around the linearisation point y_l = y_hat; ``sqp_iterations > 1`` re-linearises around the last
 answer (the objective stays the distance to y_hat). OSQP is called directly, set up once per
-structure and updated in place (:mod:`solvers.qp_backends`); ``QpOptions.backend="cvxpy"`` solves
-the same QP through cvxpy, the reference the direct path is tested against. The objective is
+structure and updated in place; ``QpOptions.backend="daqp"`` (the studies') solves the same QP
+condensed onto the controls with DAQP; ``"cvxpy"`` solves it through cvxpy, the reference both
+direct paths are tested against (:mod:`solvers.qp_backends`). The objective is
 written as ||y||^2 - 2 y_hat'y: sum_squares(y - y_hat) in cvxpy added n_y variables and
 equalities, which took OSQP ~10x the iterations on robot plans.
 """
@@ -96,8 +97,7 @@ class QpSafetyLayer(PlannerBase):
             if not status.is_success:
                 break
             point = answer.y
-        g = np.asarray(nlp.casadi.inequalities(point, p)).ravel()
-        h = np.asarray(nlp.casadi.equalities(point, p)).ravel()
+        _, h, g = (np.asarray(value).ravel() for value in nlp.casadi.evaluation(point, p))
         diagnostics: dict[str, Any] = {"qp_statuses": rounds, "solver_time_s": solver_time}
         if not status.is_success:
             # The returned trajectory is the last accepted point (the input if no round succeeded).

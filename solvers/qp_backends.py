@@ -9,24 +9,26 @@ Both solve, for the data of one linearisation,
 - :class:`OsqpQp` sets OSQP up once per structure, with A = [J_h; J_g] in CSC form whose pattern
   is fixed, and later only updates its values, q and the bounds in place: OSQP's own work is what
   a call costs.
-- :class:`DaqpQp` hands the same data to DAQP, a dual active-set method, through CasADi's conic
-  interface: it ends on an active set and solves it exactly, so it needs no polishing; CasADi does
-  not report its iterations.
+- :class:`DaqpQp` condenses the same QP onto the controls (the linearised dynamics give the
+  states) and hands it to DAQP, a dual active-set method: it ends on an active set and solves it
+  exactly, so it needs no polishing.
 - :class:`CvxpyQp` is a DPP cvxpy problem with the same data as parameters; cvxpy's per-call
   canonicalisation costs several times OSQP's own time. It is kept to check the direct one against.
 """
 
 from __future__ import annotations
 
+import time
 import warnings
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, replace
 from typing import Any
 
-import casadi as ca
+import daqp
 import numpy as np
 import osqp
 import scipy.sparse as sp
+from scipy.linalg import solve_triangular
 
 from dcil_opt import SolveStatus, TrajectoryNLP
 
@@ -118,32 +120,24 @@ OSQP_STATUS = {
 }
 
 
-class StackedQp(LinearisedQp):
-    """A backend that takes A = [J_h; J_g] as one sparse matrix with bounds lower <= A y <= upper."""
+class OsqpQp(LinearisedQp):
+    """OSQP called directly on A = [J_h; J_g] (one sparse matrix, lower <= A y <= upper): set up on
+    the first call, values updated in place afterwards."""
 
     def __init__(self, nlp: TrajectoryNLP):
         super().__init__(nlp)
         self.constraints = SparseAssembly.of(np.concatenate([self.pattern_h[0], self.pattern_g[0] + self.n_h]),
                                              np.concatenate([self.pattern_h[1], self.pattern_g[1]]),
-                                             (self.n_h + self.n_g, self.n_y))  # A = [J_h; J_g]
+                                             (self.n_h + self.n_g, self.n_y))
         self._lower_g = np.full(self.n_g, -np.inf)
-
-    def _bounds(self, data: QpData) -> tuple[np.ndarray, np.ndarray]:
-        return (np.concatenate([-data.offset_h, self._lower_g]), np.concatenate([-data.offset_h, -data.offset_g]))
-
-
-class OsqpQp(StackedQp):
-    """OSQP called directly: set up on the first call, values updated in place afterwards."""
-
-    def __init__(self, nlp: TrajectoryNLP):
-        super().__init__(nlp)
         self._solver: osqp.OSQP | None = None
         self._setup_key: QpSettings | None = None  # the settings it was set up with, but the time limit
 
     def solve(self, data: QpData, settings: QpSettings) -> QpAnswer:
         values = np.concatenate([data.jac_h, data.jac_g])
         q = -2.0 * data.target
-        lower, upper = self._bounds(data)
+        lower = np.concatenate([-data.offset_h, self._lower_g])
+        upper = np.concatenate([-data.offset_h, -data.offset_g])
         # A call's time limit is what remains of its caller's deadline: updated, not a reason to set up anew.
         setup_key = replace(settings, time_limit_s=0.0)
         set_up = self._solver is None or setup_key != self._setup_key
@@ -182,38 +176,78 @@ def _own_time(info: Any, set_up: bool) -> float:
 # -1 infeasible, -4 iteration limit; the others (cycling, unbounded, non-convex, a singular active
 # set) are numerical failures.
 DAQP_STATUS = {1: SolveStatus.SOLVED, 2: SolveStatus.SOLVED, -1: SolveStatus.INFEASIBLE, -4: SolveStatus.MAX_ITER}
+DAQP_INFINITY = 1e30  # DAQP's "no bound"
 
 
-class DaqpQp(StackedQp):
-    """DAQP through CasADi's ``conic``: one solver per iteration limit, the pattern fixed. Of
-    :class:`QpSettings` it takes the iteration limit alone: an active-set method ends on an exact
-    solution of its active set (no tolerances to loosen, nothing to polish), and DAQP has no time
-    limit, so ``max_iter`` bounds a call. CasADi does not report its iterations (0 here)."""
+def condensing_layout(nlp: TrajectoryNLP, pattern_h: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The positions in y of the states, in the order of h's rows, and of the controls. Raises
+    ``ValueError`` unless h has one row per state and its Jacobian ``pattern_h`` is lower triangular
+    in the states (what :class:`DaqpQp`'s triangular solve needs)."""
+    states, controls = (np.asarray(part, float).ravel().astype(int)
+                        for part in nlp.variables.split(np.arange(nlp.n_y, dtype=float)))
+    if len(states) != nlp.n_h:
+        raise ValueError(f"DaqpQp: {nlp.n_h} equality rows for {len(states)} states; the condensing needs h to be "
+                         "the initial state and the dynamics")
+    position = np.full(nlp.n_y, -1)
+    position[states] = np.arange(len(states))
+    rows, columns = pattern_h
+    on_states = position[columns] >= 0
+    if np.any(position[columns[on_states]] > rows[on_states]):
+        raise ValueError("DaqpQp: h's Jacobian in the states is not lower triangular in the states' order")
+    return states, controls
+
+
+class DaqpQp(LinearisedQp):
+    """DAQP, a dual active-set method, called directly on the QP condensed onto the controls.
+
+    The linearised h (the initial state, then x_{k+1} - f(x_k, u_k)) gives the states from the
+    controls, x = M u + m: its block in the states is lower triangular (row i holds state i and
+    the ones before it), so M and m come from one triangular solve. What is left is a dense QP in
+    the H n_u controls with the inequality rows alone, min ||M u + m - x_hat||^2 + ||u - u_hat||^2
+    s.t. J_g (x(u), u) + offset_g <= 0: the same optimum as the stacked QP (tested against cvxpy),
+    without the n_h equalities that an active-set method would add one per iteration. Through
+    CasADi's ``conic`` the same DAQP spent most of a call converting its inputs (0.5 of 0.7 ms on
+    driving plans), so its Python interface is called instead. Of :class:`QpSettings` it takes the
+    iteration limit alone: an active-set method ends on an exact solution of its active set (no
+    tolerances to loosen, nothing to polish), and DAQP has no time limit, so ``max_iter`` bounds a
+    call. A call's own time is the condensing and DAQP's."""
 
     def __init__(self, nlp: TrajectoryNLP):
         super().__init__(nlp)
-        pattern = self.constraints.template
-        self._a_sparsity = ca.Sparsity(*pattern.shape, pattern.indptr.tolist(), pattern.indices.tolist())
-        self._hessian = ca.DM(sp.identity(self.n_y, format="csc") * 2.0)
-        self._solvers: dict[int, ca.Function] = {}
-
-    def _solver(self, iteration_limit: int) -> ca.Function:
-        if iteration_limit not in self._solvers:
-            self._solvers[iteration_limit] = ca.conic(
-                "daqp", "daqp", {"h": self._hessian.sparsity(), "a": self._a_sparsity},
-                {"daqp": {"iter_limit": iteration_limit}, "error_on_fail": False})
-        return self._solvers[iteration_limit]
+        self._states, self._controls = condensing_layout(nlp, self.pattern_h)
+        self._lower = np.full(self.n_g, -DAQP_INFINITY)
+        self._sense = np.zeros(self.n_g, dtype=np.intc)
+        self._identity = np.eye(len(self._controls))
 
     def solve(self, data: QpData, settings: QpSettings) -> QpAnswer:
-        solver = self._solver(settings.max_iter)
-        lower, upper = self._bounds(data)
-        a = ca.DM(self._a_sparsity, self.constraints.data(np.concatenate([data.jac_h, data.jac_g])))
-        result = solver(h=self._hessian, g=-2.0 * data.target, a=a, lba=lower, uba=upper)
-        stats = solver.stats()
-        flag = int(stats["return_status"])
-        status = DAQP_STATUS.get(flag, SolveStatus.NUMERICAL_ERROR)
-        y = np.asarray(result["x"], float).ravel() if status.is_success else None
-        return QpAnswer(status, f"daqp exit flag {flag}", y, 0, float(stats["t_wall_solver"]))
+        started = time.perf_counter()
+        states, controls = self._states, self._controls
+        jac_h = np.zeros((self.n_h, self.n_y))
+        jac_h[self.pattern_h] = data.jac_h
+        jac_g = np.zeros((self.n_g, self.n_y))
+        jac_g[self.pattern_g] = data.jac_g
+        jac_hx = jac_h[:, states]
+        if not np.all(np.abs(np.diag(jac_hx)) > 1e-12):
+            return QpAnswer(SolveStatus.NUMERICAL_ERROR, "singular dynamics linearisation", None, 0,
+                            time.perf_counter() - started)
+        n_u = len(controls)
+        solved = solve_triangular(jac_hx, np.column_stack([jac_h[:, controls], data.offset_h]), lower=True,
+                                  check_finite=False)
+        sensitivity, offset = -solved[:, :n_u], -solved[:, n_u]  # x = sensitivity @ u + offset
+        hessian = 2.0 * (sensitivity.T @ sensitivity + self._identity)
+        gradient = 2.0 * (sensitivity.T @ (offset - data.target[states]) - data.target[controls])
+        jac_gx = jac_g[:, states]
+        rows = jac_gx @ sensitivity + jac_g[:, controls]
+        upper = -(jac_gx @ offset + data.offset_g)
+        u, _, flag, info = daqp.solve(hessian, gradient, rows, upper, self._lower, self._sense,
+                                      iter_limit=settings.max_iter)
+        status = DAQP_STATUS.get(int(flag), SolveStatus.NUMERICAL_ERROR)
+        y = None
+        if status.is_success:
+            y = np.empty(self.n_y)
+            y[controls] = u
+            y[states] = sensitivity @ u + offset
+        return QpAnswer(status, f"daqp exit flag {int(flag)}", y, int(info["iterations"]), time.perf_counter() - started)
 
 
 class CvxpyQp(LinearisedQp):

@@ -149,7 +149,7 @@ def level_table(world: str, levels: Mapping[str, Any]) -> Table:
                "of the planner's wall time per step pooled over the episodes, the steps where the failure policy or "
                "the planner's fallback acted, the most iterations (or correction steps) of one step, and whether the "
                "level is on a Pareto front. A FATROP solver on the driving lanes' candidate segments may solve up to "
-               "three times in one step (the iterations summed); DAQP, the QP layer's backend, reports none (0).")
+               "three times in one step (the iterations summed).")
     return Table(f"budget_{world}", caption, ("method", "knob", "level", *[label for label, *_ in quality_columns],
                                               "p50 [ms]", "p95 [ms]", "fallback [% steps]", "max iter", "Pareto"),
                  tuple(rows))

@@ -47,8 +47,8 @@ STUDY_IPOPT = IpoptOptions(max_iter=60, max_cpu_time_s=2.0)
 # OSQP's default cap (20 000 iterations) made an infeasible driving QP cost 0.7 s per step. In the
 # studies it stops at 2000 iterations and 1e-4 tolerances (1e-4 m on a constraint), which about
 # halves the iterations of a solve; a capped solve is a failed status (the layer then falls back).
-# DAQP (an active-set method) solves the same QPs as OSQP to 1e-11 in about half its own time on
-# the zoo's DKM driving plans (0.41 against 0.73 ms p50) and a quarter on robot ones; the same cap.
+# DAQP (an active-set method, on the QP condensed onto the controls) solves the same QPs as OSQP in
+# a fraction of its time (studies.benchmarks.solver); the same cap bounds its iterations.
 STUDY_QP = QpOptions(max_iter=2000, eps_abs=1e-4, eps_rel=1e-4, backend="daqp")
 # FATROP has no time limit of its own: the same iteration cap as IPOPT's bounds each solve. It searches
 # the driving lane boundaries on 3 candidate segments per point (solvers.candidates: the NLP's optimum,

@@ -9,7 +9,8 @@ import pytest
 from dcil_opt import NUMPY, Plan, SolveStatus
 from solvers import QpOptions, QpSafetyLayer, make_planner
 from solvers.qp import _product
-from solvers.qp_backends import OsqpQp, SparseAssembly, jacobian_pattern
+from dcil_opt.worlds import WORLDS
+from solvers.qp_backends import OsqpQp, SparseAssembly, condensing_layout, jacobian_pattern
 
 
 def perturbed(plan: Plan, scale: float, seed: int = 0) -> Plan:
@@ -154,3 +155,30 @@ def test_osqp_own_time_counts_its_setup_only_on_the_call_that_set_it_up():
     info = SimpleNamespace(setup_time=3.0, update_time=0.5, solve_time=0.25, polish_time=0.125)
     assert _own_time(info, set_up=True) == 3.375
     assert _own_time(info, set_up=False) == 0.875
+
+
+def test_daqp_counts_its_iterations_and_its_cap_binds(robot_instance):
+    """DAQP's condensed QP reports its active-set iterations (16 on this plan, whose constraints
+    it pushes across); capped at them the solve is a MAX_ITER status that reports the cap, capped
+    one above them it is the uncapped answer (the budget study's knob)."""
+    instance = robot_instance
+    start = perturbed(make_planner("ipopt").plan(instance), 1e-1, seed=5)
+    free = QpSafetyLayer(QpOptions(backend="daqp")).plan(instance, start)
+    assert free.status is SolveStatus.SOLVED and free.iterations >= 5
+    capped = QpSafetyLayer(QpOptions(backend="daqp", max_iter=free.iterations)).plan(instance, start)
+    assert capped.status is SolveStatus.MAX_ITER and capped.diagnostics["qp_statuses"] == ["daqp exit flag -4"]
+    assert capped.iterations == free.iterations
+    enough = QpSafetyLayer(QpOptions(backend="daqp", max_iter=free.iterations + 1)).plan(instance, start)
+    np.testing.assert_array_equal(enough.controls, free.controls)
+
+
+def test_daqp_condenses_every_worlds_nlp():
+    """The condensing needs h to be the initial state and the dynamics, lower triangular in the
+    states: every world's NLP is; rows in another order are refused."""
+    for world in WORLDS.values():
+        nlp = world().nlp()
+        pattern = jacobian_pattern(nlp.casadi.jacobian_equalities)
+        states, controls = condensing_layout(nlp, pattern)
+        assert sorted(np.r_[states, controls]) == list(range(nlp.n_y))
+        with pytest.raises(ValueError, match="not lower triangular"):
+            condensing_layout(nlp, (nlp.n_h - 1 - pattern[0], pattern[1]))
