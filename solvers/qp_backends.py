@@ -1,6 +1,6 @@
 """The QP safety layer's linearised QP, solved by OSQP or DAQP directly or through cvxpy (the reference).
 
-Both solve, for the data of one linearisation,
+Each solves, for the data of one linearisation,
 
     min_y ||y||^2 - 2 y_hat'y   s.t.   J_h y + offset_h = 0,   J_g y + offset_g <= 0
 
@@ -13,7 +13,7 @@ Both solve, for the data of one linearisation,
   states) and hands it to DAQP, a dual active-set method: it ends on an active set and solves it
   exactly, so it needs no polishing.
 - :class:`CvxpyQp` is a DPP cvxpy problem with the same data as parameters; cvxpy's per-call
-  canonicalisation costs several times OSQP's own time. It is kept to check the direct one against.
+  canonicalisation costs several times OSQP's own time. It is kept to check the direct ones against.
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ class QpAnswer:
     message: str
     y: np.ndarray | None  # None unless the status is a success
     iterations: int
-    solve_time_s: float  # OSQP's own (setup or update, and solve), s
+    solve_time_s: float  # the backend's own, s: OSQP's setup or update and solve; DAQP's condensing and solve
 
 
 def jacobian_pattern(function) -> tuple[np.ndarray, np.ndarray]:
@@ -173,9 +173,10 @@ def _own_time(info: Any, set_up: bool) -> float:
 
 
 # DAQP's exit flags (daqp.dev): 1 optimal, 2 optimal with soft constraints relaxed (none here),
-# -1 infeasible, -4 iteration limit; the others (cycling, unbounded, non-convex, a singular active
+# -1 infeasible, -4 iteration limit, -7 time limit; the others (cycling, unbounded, non-convex, a singular active
 # set) are numerical failures.
-DAQP_STATUS = {1: SolveStatus.SOLVED, 2: SolveStatus.SOLVED, -1: SolveStatus.INFEASIBLE, -4: SolveStatus.MAX_ITER}
+DAQP_STATUS = {1: SolveStatus.SOLVED, 2: SolveStatus.SOLVED, -1: SolveStatus.INFEASIBLE, -4: SolveStatus.MAX_ITER,
+               -7: SolveStatus.TIME_LIMIT}
 DAQP_INFINITY = 1e30  # DAQP's "no bound"
 
 
@@ -194,6 +195,9 @@ def condensing_layout(nlp: TrajectoryNLP, pattern_h: tuple[np.ndarray, np.ndarra
     on_states = position[columns] >= 0
     if np.any(position[columns[on_states]] > rows[on_states]):
         raise ValueError("DaqpQp: h's Jacobian in the states is not lower triangular in the states' order")
+    diagonal = set(zip(rows[on_states].tolist(), position[columns[on_states]].tolist()))
+    if any((i, i) not in diagonal for i in range(len(states))):
+        raise ValueError("DaqpQp: h's Jacobian has no entry for some row's own state")
     return states, controls
 
 
@@ -209,8 +213,9 @@ class DaqpQp(LinearisedQp):
     CasADi's ``conic`` the same DAQP spent most of a call converting its inputs (0.5 of 0.7 ms on
     driving plans), so its Python interface is called instead. Of :class:`QpSettings` it takes the
     iteration limit alone: an active-set method ends on an exact solution of its active set (no
-    tolerances to loosen, nothing to polish), and DAQP has no time limit, so ``max_iter`` bounds a
-    call. A call's own time is the condensing and DAQP's."""
+    tolerances to loosen, nothing to polish) and its time limit. DAQP counts its last optimality check
+    as an iteration: a solve that took k iterations needs a cap of k + 1. A call's own time is the
+    condensing and DAQP's."""
 
     def __init__(self, nlp: TrajectoryNLP):
         super().__init__(nlp)
@@ -240,7 +245,7 @@ class DaqpQp(LinearisedQp):
         rows = jac_gx @ sensitivity + jac_g[:, controls]
         upper = -(jac_gx @ offset + data.offset_g)
         u, _, flag, info = daqp.solve(hessian, gradient, rows, upper, self._lower, self._sense,
-                                      iter_limit=settings.max_iter)
+                                      iter_limit=settings.max_iter, time_limit=settings.time_limit_s)
         status = DAQP_STATUS.get(int(flag), SolveStatus.NUMERICAL_ERROR)
         y = None
         if status.is_success:

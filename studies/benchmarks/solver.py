@@ -105,7 +105,7 @@ def qp_backends(batch: Sequence[ProblemInstance], optima: Sequence[Plan], noise:
         own = np.median([a.diagnostics["solver_time_s"] for a in answers])
         difference = largest_state_difference(answers, timed["cvxpy"][1])
         iterations = np.median([a.iterations for a in answers])
-        print(f"  qp layer, {backend:<6} {_ms(walls)}   (the QP solver's own p50 {1e3 * own:.3f} ms, "
+        print(f"  qp layer, {backend:<6} {_ms(walls)}   (the backend's own p50 {1e3 * own:.3f} ms, "
               f"{iterations:g} iterations median, "
               f"{solved}/{len(batch)} solved; "
               f"largest state difference from cvxpy {difference:.1e})")

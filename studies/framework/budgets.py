@@ -38,7 +38,8 @@ SOLVER_ITERATIONS = BudgetKnob("max_iter", "iterations", {
 # FATROP cannot stop after exactly one iteration (solvers.fatrop.fatrop_iteration_limit).
 HYBRID_ITERATIONS = BudgetKnob("max_iter after DCIL", "iterations", {
     "smoke": (0, 10), "default": (0, 2, 5, 10, 60), "paper": (0, 2, 3, 5, 10, 60)})
-# The QP layer's cap on its active-set iterations (DAQP; the studies' cap is 2000).
+# The QP layer's cap on its active-set iterations (DAQP, which counts its last optimality check: a
+# solve of k iterations needs a cap of k + 1; the studies' cap is 2000).
 QP_ITERATIONS = BudgetKnob("QP max_iter", "iterations", {
     "smoke": (1, 2000), "default": (1, 3, 10, 30, 100, 2000), "paper": (1, 3, 10, 30, 100, 2000)})
 # Gradient steps of the correction after the network and the completion (the studies train with 5).

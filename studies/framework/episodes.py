@@ -28,9 +28,8 @@ from sims.worlds import sim_world
 from solvers import FatropOptions, IpoptOptions, QpOptions, make_planner
 
 from ..worlds import study_world
-from ..zoo import DEFAULT_ZOO, Zoo
 from .budgets import budgeted_planner_options, check_budget
-from .models import load_policy, model_path
+from .models import load_policy, stored_checkpoint
 from .records import EpisodeRow, EpisodeTiming
 from .scenario import Scenario
 
@@ -129,23 +128,20 @@ def planner_controller(world: str, method: str, checkpoint: str | None = None, b
     return PlannerController(planner, sim_world(world).tracker(), FailurePolicy.BRAKE)
 
 
-def learner_factory(cache: str | Path, world: str, zoo: str | Path | None = DEFAULT_ZOO) -> LearnerFactory:
+def learner_factory(cache: str | Path, world: str, zoo: str | Path | None) -> LearnerFactory:
     """What builds the learner of a data set's on-policy episodes: the trained model that
     :class:`~sims.on_policy.OnPolicyEpisodes` names, from the cache, else from the zoo at ``zoo``
-    (None: not looked in; a file whose hash is not its manifest's raises), in the closed loop of
-    the studies (picklable, for the executors' workers)."""
+    (None: not looked in; :func:`~studies.framework.models.stored_checkpoint`), in the closed loop
+    of the studies (picklable, for the executors' workers)."""
     return partial(_learner, str(cache), world, None if zoo is None else str(zoo))
 
 
 def _learner(cache: str, world: str, zoo: str | None, episodes: OnPolicyEpisodes):
-    path = model_path(cache, episodes.method, episodes.model_key)
-    entry = None if path.exists() or zoo is None else Zoo(zoo).entry(episodes.model_key)
-    if entry is not None:
-        path = Zoo(zoo).verified_path(entry)
-    if not path.exists():
+    found = stored_checkpoint(episodes.model_key, episodes.method, world, cache, zoo)
+    if found is None:
         raise ValueError(f"DatasetSpec.on_policy: no {episodes.method!r} model {episodes.model_key} in the cache "
                          f"{cache}" + ("" if zoo is None else f" or the zoo {zoo}"))
-    return planner_controller(world, episodes.method, str(path))
+    return planner_controller(world, episodes.method, str(found.path))
 
 
 def study_planner(method: str, policy=None, budget: int | None = None):

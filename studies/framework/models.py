@@ -245,17 +245,23 @@ def chain_stages(setup: TrainingSetup) -> list[tuple[TrainingSetup, str]]:
 
 
 def stored_model(setup: TrainingSetup, cache: str | Path, zoo: str | Path | None = DEFAULT_ZOO) -> TrainedModel | None:
-    """The model of ``setup`` (one stage) if it is already trained: from the cache, else from the
-    zoo at ``zoo`` (None: the zoo is not looked in), else None. Builds no data. A cached checkpoint
-    that does not load counts as missing (it is retrained); a zoo file whose hash is not its
-    manifest's raises :class:`~studies.zoo.ZooIntegrityError` and is never loaded."""
-    key = model_key(setup.dataset.key(), setup.training)
-    world = world_of(setup.dataset.world)
-    path = model_path(cache, setup.training.method, key)
+    """The model of ``setup`` (one stage) if it is already trained (:func:`stored_checkpoint`)."""
+    return stored_checkpoint(model_key(setup.dataset.key(), setup.training), setup.training.method,
+                             setup.dataset.world, cache, zoo)
+
+
+def stored_checkpoint(key: str, method: str, world_name: str, cache: str | Path,
+                      zoo: str | Path | None = DEFAULT_ZOO) -> TrainedModel | None:
+    """The ``method`` model of key ``key`` in ``world_name`` if it is already trained: from the
+    cache, else from the zoo at ``zoo`` (None: the zoo is not looked in), else None. Builds no data.
+    A cached checkpoint that does not load counts as missing (it is retrained); a zoo file whose
+    hash is not its manifest's raises :class:`~studies.zoo.ZooIntegrityError` and is never loaded."""
+    world = world_of(world_name)
+    path = model_path(cache, method, key)
     if path.exists():
         try:
             _, _, log = load_checkpoint(path, world)
-            return TrainedModel(path, key, setup.training.method, tuple(log), ModelSource.CACHE, file_sha256(path),
+            return TrainedModel(path, key, method, tuple(log), ModelSource.CACHE, file_sha256(path),
                                 checkpoint_weights_digest(path))
         except ValueError:
             pass  # damaged: retrained
@@ -264,8 +270,7 @@ def stored_model(setup: TrainingSetup, cache: str | Path, zoo: str | Path | None
         return None
     path = Zoo(zoo).verified_path(entry)
     _, _, log = load_checkpoint(path, world)
-    return TrainedModel(path, key, setup.training.method, tuple(log), ModelSource.ZOO, entry.sha256,
-                        entry.weights_sha256)
+    return TrainedModel(path, key, method, tuple(log), ModelSource.ZOO, entry.sha256, entry.weights_sha256)
 
 
 def trained_model(setup: TrainingSetup, cache: Path, progress: bool = False,

@@ -209,7 +209,7 @@ def _dagger_round(args: argparse.Namespace, setups: Sequence[TrainingSetup], sta
     for setup, models in zip(setups, stages):
         setup = setup.dagger_round(keys[args.dagger_driver or models[0].method], args.dagger_driver)
         splits = prepare_training_data(setup.dataset, cache, executor=executor,
-                                       learner=learner_factory(cache, args.world))
+                                       learner=learner_factory(cache, args.world, None))
         print(f"{name} data {models[0].method} {splits.key}: train {len(splits.train)} / validation "
               f"{len(splits.validation)} samples", flush=True)
         round_setups.append(setup)

@@ -55,7 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
         sub.add_argument("--zoo", type=file_path, default=DEFAULT_ZOO, help="the zoo folder (default: models/)")
         sub.add_argument("--dagger-episodes", type=int, default=None, metavar="N",
                          help="a DAgger stage of N on-policy episodes per round in place of the profile's")
-        sub.add_argument("--dagger-rounds", type=int, default=1, metavar="R",
+        sub.add_argument("--dagger-rounds", type=int, default=None, metavar="R",
                          help="with --dagger-episodes: its rounds (default 1)")
         if name == "build":
             sub.add_argument("--budget-min", type=float, default=None, metavar="N",
@@ -89,8 +89,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise UsageError(f"--seeds: must be >= 0, got {args.seeds}")
         if getattr(args, "dagger_episodes", None) is not None and args.dagger_episodes < 1:
             raise UsageError(f"--dagger-episodes: must be >= 1, got {args.dagger_episodes}")
-        if getattr(args, "dagger_rounds", 1) < 1:
-            raise UsageError(f"--dagger-rounds: must be >= 1, got {args.dagger_rounds}")
+        if getattr(args, "dagger_rounds", None) is not None:
+            if args.dagger_episodes is None:
+                raise UsageError("--dagger-rounds: only with --dagger-episodes")
+            if args.dagger_rounds < 1:
+                raise UsageError(f"--dagger-rounds: must be >= 1, got {args.dagger_rounds}")
         return {"status": _status, "build": _build, "canaries": _canaries, "path": _path}[args.command](args)
     except (UsageError, ZooIntegrityError) as error:
         print(f"error: {one_line(str(error))}", file=sys.stderr)
@@ -102,7 +105,7 @@ def _slots(args: argparse.Namespace):
 
 
 def _dagger(args: argparse.Namespace) -> DaggerStage | None:
-    return None if args.dagger_episodes is None else DaggerStage(args.dagger_episodes, rounds=args.dagger_rounds)
+    return None if args.dagger_episodes is None else DaggerStage(args.dagger_episodes, rounds=args.dagger_rounds or 1)
 
 
 def _status(args: argparse.Namespace) -> int:

@@ -21,13 +21,13 @@ from dcil_opt.methods import METHODS
 
 from ..framework.episodes import learner_factory
 from ..framework.executors import Executor
-from ..framework.profiles import DaggerStage
+from ..framework.profiles import DaggerStage, TrainingSetup
 from ..framework.models import (ModelSource, TrainedModel, chain_stages, prepare_training_data, stored_model,
                                 trained_model)
 from ..framework.results import plain
 from .canaries import platform_record
 from .slots import slot_setup
-from .store import Zoo, ZooEntry, ZooSlot
+from .store import Zoo, ZooEntry, ZooIntegrityError, ZooSlot
 
 
 @dataclass(frozen=True)
@@ -54,35 +54,44 @@ class ChainOutcome:
 
 
 def build_chain(task: ChainTask) -> ChainOutcome:
-    """Train the chain of ``task.slot`` (each stage from the cache when it is there) and publish its
-    last model; stops before a stage that would start after the deadline."""
+    """Train the chain of ``task.slot`` (each stage before the last from the cache or the zoo when it
+    is there) and publish its last model; stops before a stage that would start after the deadline."""
     started = time.perf_counter()
     setup = slot_setup(task.slot, task.device, task.dagger)
     stages = chain_stages(setup)
     cache, zoo = Path(task.cache), Zoo(task.zoo)
     learner = learner_factory(cache, task.slot.world, task.zoo)
     models: list[TrainedModel] = []
-    # The chain's time: this run's, plus the measured chain time of a stage taken from the zoo; unknown
-    # (None) when a stage came from the cache, trained by a run that did not time it.
-    wall_before: float | None = 0.0
-    for stage, _ in stages:
-        found = stored_model(stage, cache, zoo=task.zoo)
+    # The chain's time: this run's, plus the chain time of the latest stage found trained (its zoo
+    # entry's, which covers the stages before it); unknown (None) for a stage in the cache that the
+    # zoo does not hold, trained by a run that did not time it.
+    earlier_wall: float | None = 0.0
+    for index, (stage, _) in enumerate(stages):
+        found = _earlier_stage(stage, cache, task.zoo) if index < len(stages) - 1 else stored_model(stage, cache, None)
         if found is None:
             if time.time() > task.deadline:
                 return ChainOutcome(task.slot, False, len(models), len(stages), time.perf_counter() - started)
             prepare_training_data(stage.dataset, cache, task.progress, learner=learner)
             found = trained_model(stage, cache, task.progress, zoo=None)
-        if found.source is ModelSource.ZOO and wall_before is not None:
-            earlier = zoo.entry(found.key).chain_wall_s
-            wall_before = None if earlier is None else wall_before + earlier
-        elif found.source is ModelSource.CACHE:
-            wall_before = None
+        if found.source is not ModelSource.TRAINED:
+            entry = zoo.entry(found.key)
+            earlier_wall = entry.chain_wall_s if entry is not None and entry.sha256 == found.sha256 else None
         models.append(found)
     wall = time.perf_counter() - started
-    entry = zoo_entry(task.slot, models[-1], [key for _, key in stages], None if wall_before is None else wall_before + wall,
-                      task.dagger)
-    zoo.publish(models[-1].path, entry)
+    entry = zoo_entry(task.slot, models[-1], [key for _, key in stages],
+                      None if earlier_wall is None else earlier_wall + wall, task.dagger)
+    # A chain trained beside the profile's (a DAgger stage in its place) replaces nothing.
+    zoo.publish(models[-1].path, entry, replace_older=task.dagger is None)
     return ChainOutcome(task.slot, True, len(models), len(stages), wall, entry.key)
+
+
+def _earlier_stage(stage: TrainingSetup, cache: Path, zoo: str) -> TrainedModel | None:
+    """A stage before a chain's last, already trained: from the cache, else from the zoo; a zoo file
+    whose hash is not its manifest's counts as missing here (the stage is trained again)."""
+    try:
+        return stored_model(stage, cache, zoo)
+    except ZooIntegrityError:
+        return stored_model(stage, cache, None)
 
 
 def zoo_entry(slot: ZooSlot, model: TrainedModel, stages: Sequence[str], chain_wall_s: float | None,

@@ -32,9 +32,9 @@ class SlotStatus:
     slot: ZooSlot
     key: str  # what the current code trains for the slot
     state: SlotState
+    stages: int  # of the chain the current code trains for the slot
     entry: ZooEntry | None  # the current key's entry (present, damaged) or the slot's older one (stale)
     detail: str = ""
-    stages: int = 1  # of the chain the current code trains for the slot
 
 
 def slot_setup(slot: ZooSlot, device: str = "cpu", dagger: DaggerStage | None = None) -> TrainingSetup:
@@ -66,22 +66,23 @@ def slot_status(zoo: Zoo, slots: Iterable[ZooSlot], dagger: DaggerStage | None =
     entries = zoo.entries()
     result = []
     for slot in slots:
-        chain = chain_stages(slot_setup(slot, dagger=dagger))
-        key, stages = chain[-1][1], len(chain)
+        chain = [key for _, key in chain_stages(slot_setup(slot, dagger=dagger))]
+        key, stages = chain[-1], len(chain)
         entry = entries.get(key)
         if entry is not None:
             try:
                 zoo.verified_path(entry)
-                result.append(SlotStatus(slot, key, SlotState.PRESENT, entry, stages=stages))
+                result.append(SlotStatus(slot, key, SlotState.PRESENT, stages, entry))
             except ZooIntegrityError as error:
-                result.append(SlotStatus(slot, key, SlotState.DAMAGED, entry, str(error), stages))
+                result.append(SlotStatus(slot, key, SlotState.DAMAGED, stages, entry, str(error)))
             continue
-        older = [e for e in entries.values() if e.slot == slot]
+        # A model of the slot that is an earlier stage of its chain is not stale: the chain goes on from it.
+        older = [e for e in entries.values() if e.slot == slot and e.key not in chain]
         if older:
-            result.append(SlotStatus(slot, key, SlotState.STALE, older[0],
-                                     f"holds {older[0].key} (trained at {older[0].commit[:10]})", stages))
+            result.append(SlotStatus(slot, key, SlotState.STALE, stages, older[0],
+                                     f"holds {older[0].key} (trained at {older[0].commit[:10]})"))
         else:
-            result.append(SlotStatus(slot, key, SlotState.MISSING, None, stages=stages))
+            result.append(SlotStatus(slot, key, SlotState.MISSING, stages, None))
     return result
 
 

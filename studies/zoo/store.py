@@ -148,12 +148,13 @@ class Zoo:
                                     "with python -m studies.zoo build, or run with --retrain)")
         return path
 
-    def publish(self, source: str | Path, entry: ZooEntry) -> Path:
+    def publish(self, source: str | Path, entry: ZooEntry, replace_older: bool = True) -> Path:
         """Copy the checkpoint ``source`` in as ``entry`` (whose ``sha256`` must be the file's)
-        and record it, replacing the slot's earlier entries of other keys, except the stages of
-        ``entry``'s chain (the first model of a chain that a DAgger stage lengthens stays: the studies
-        may still plan with it, and a rebuild of the chain starts from it). Both files are replaced
-        atomically under the zoo's lock."""
+        and record it. With ``replace_older`` the slot's earlier entries of other keys go, except
+        the stages of ``entry``'s chain (the first model of a chain that a DAgger stage lengthens
+        stays: a rebuild of the chain starts from it); without, every other entry stays (a chain
+        trained beside the ones the studies use, ``build --dagger-episodes``). Both files are
+        replaced atomically under the zoo's lock."""
         if file_sha256(source) != entry.sha256:
             raise ZooIntegrityError(f"zoo: {str(source)!r} changed before it was published")
         with self.lock():
@@ -161,8 +162,8 @@ class Zoo:
             with atomic_path(target) as temporary:
                 shutil.copyfile(source, temporary)
             entries = self.entries()
-            replaced = [e for e in entries.values()
-                        if e.slot == entry.slot and e.key != entry.key and e.key not in entry.stages]
+            replaced = [e for e in entries.values() if replace_older and e.slot == entry.slot
+                        and e.key != entry.key and e.key not in entry.stages]
             for old in replaced:  # a stale model of the same slot: its file goes with its entry
                 del entries[old.key]
             entries[entry.key] = entry

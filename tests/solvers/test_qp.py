@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import casadi as ca
 import numpy as np
 import pytest
 
 from dcil_opt import NUMPY, Plan, SolveStatus
+from dcil_opt.worlds import WORLDS
 from solvers import QpOptions, QpSafetyLayer, make_planner
 from solvers.qp import _product
-from dcil_opt.worlds import WORLDS
 from solvers.qp_backends import OsqpQp, SparseAssembly, condensing_layout, jacobian_pattern
 
 
@@ -182,3 +184,10 @@ def test_daqp_condenses_every_worlds_nlp():
         assert sorted(np.r_[states, controls]) == list(range(nlp.n_y))
         with pytest.raises(ValueError, match="not lower triangular"):
             condensing_layout(nlp, (nlp.n_h - 1 - pattern[0], pattern[1]))
+        rows, columns = pattern
+        first_row = rows == 0  # x_0's first component: its row holds only its own state
+        with pytest.raises(ValueError, match="no entry for some row's own state"):
+            condensing_layout(nlp, (rows[~first_row], columns[~first_row]))
+        more_rows = SimpleNamespace(n_y=nlp.n_y, n_h=nlp.n_h + 1, variables=nlp.variables)
+        with pytest.raises(ValueError, match="equality rows for"):
+            condensing_layout(more_rows, pattern)

@@ -94,7 +94,7 @@ def test_studies_train_bad_flags_are_one_line_and_exit_2(argv, field, capsys):
 def test_dagger_episodes_are_driven_by_the_trained_model_from_the_cache(study_cache):
     setup = training_setup("robot", "sl", "smoke", 0)
     model = trained_model(setup, study_cache)
-    learner = learner_factory(study_cache, "robot")
+    learner = learner_factory(study_cache, "robot", None)
     on_policy = OnPolicyEpisodes("sl", model.key, n_episodes=1)
     assert learner(on_policy).planner.name == "sl"
     spec = dataclasses.replace(setup.dataset, sample_every=40, on_policy=on_policy)

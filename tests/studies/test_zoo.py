@@ -144,27 +144,58 @@ def test_the_budget_stops_the_build_between_models(tmp_path):
 
 def test_a_dagger_stage_is_built_beside_the_model_the_studies_use(smoke_zoo, tmp_path, monkeypatch):
     """``--dagger-episodes``: the first stage comes from the zoo (not trained again) and drives the
-    round; the round's model is published beside it, under the key the profile would give it."""
+    round; the round's model is published beside it, under the key the profile would give it, and
+    a second such build replaces neither; a plain publish of the chain keeps its first stage."""
     zoo = tmp_path / "zoo"
     shutil.copytree(smoke_zoo, zoo)
     [first] = Zoo(zoo).entries().values()
+    one, two = DaggerStage(1), DaggerStage(2)
+    assert slot_status(Zoo(zoo), [SLOT], one)[0].state is SlotState.MISSING  # not stale: the chain starts from it
     trained = []
     real_train = models_module._train_into_cache
     monkeypatch.setattr(models_module, "_train_into_cache",
                         lambda setup, *args: trained.append(setup) or real_train(setup, *args))
-    assert zoo_main(["build", "--profile", "smoke", "--seeds", "0", "--worlds", "robot", "--methods", "il",
-                     "--zoo", str(zoo), "--cache", str(tmp_path / "cache"), "--executor", "serial", "--quiet",
-                     "--dagger-episodes", "1"]) == 0
+    arguments = ["build", "--profile", "smoke", "--seeds", "0", "--worlds", "robot", "--methods", "il", "--zoo", str(zoo),
+                 "--cache", str(tmp_path / "cache"), "--executor", "serial", "--quiet", "--dagger-episodes"]
+    assert zoo_main([*arguments, "1"]) == 0
     assert [setup.dataset.on_policy.model_key for setup in trained] == [first.key]  # the round alone
-    dagger = DaggerStage(1)
-    [status] = slot_status(Zoo(zoo), [SLOT], dagger)
-    assert status.state is SlotState.PRESENT and status.entry.stages == (first.key, status.key)
-    assert status.entry.chain_wall_s > first.chain_wall_s  # the first stage's measured time, and the round's
+    [status] = slot_status(Zoo(zoo), [SLOT], one)
+    round_entry = status.entry
+    assert status.state is SlotState.PRESENT and round_entry.stages == (first.key, status.key)
+    # The first stage's measured chain, then this build's roll-outs and training.
+    assert round_entry.chain_wall_s >= first.chain_wall_s + round_entry.training_wall_s
     assert Zoo(zoo).verified_path(first).exists() and slot_status(Zoo(zoo), [SLOT])[0].key == first.key
+    assert zoo_main([*arguments, "2"]) == 0
+    second = slot_status(Zoo(zoo), [SLOT], two)[0].entry
+    assert set(Zoo(zoo).entries()) == {first.key, round_entry.key, second.key}
+    Zoo(zoo).publish(Zoo(zoo).verified_path(round_entry), round_entry)  # a plain build's publish
+    assert set(Zoo(zoo).entries()) == {first.key, round_entry.key}
+    assert not (zoo / second.file).exists()
     sizes = dict(RobotStudy.sizes)  # the key the profile gives the chain once it has that stage
     sizes["smoke"] = dataclasses.replace(sizes["smoke"], dagger_episodes=1)
     monkeypatch.setattr(RobotStudy, "sizes", sizes)
     assert slot_key(SLOT) == status.key
+
+
+def test_a_damaged_model_is_rebuilt_and_a_damaged_first_stage_retrained(smoke_zoo, tmp_path):
+    """``zoo build`` repairs a slot whose file was altered (it trains its model again instead of
+    refusing it), and a chain whose first stage's zoo file was altered trains that stage again."""
+    zoo = tmp_path / "zoo"
+    shutil.copytree(smoke_zoo, zoo)
+    [first] = Zoo(zoo).entries().values()
+    with open(zoo / first.file, "ab") as handle:
+        handle.write(b"tampered")
+    arguments = ["build", "--profile", "smoke", "--seeds", "0", "--worlds", "robot", "--methods", "il", "--zoo", str(zoo),
+                 "--executor", "serial", "--quiet"]
+    assert zoo_main([*arguments, "--cache", str(tmp_path / "cache-a"), "--dagger-episodes", "1"]) == 0
+    [round_status] = slot_status(Zoo(zoo), [SLOT], DaggerStage(1))
+    assert round_status.state is SlotState.PRESENT and round_status.entry.stages[0] == first.key
+    assert model_path(tmp_path / "cache-a", "il", first.key).exists()  # trained again, not loaded
+    assert round_status.entry.chain_wall_s >= round_status.entry.training_wall_s  # the whole chain, here
+    assert slot_status(Zoo(zoo), [SLOT])[0].state is SlotState.DAMAGED
+    assert zoo_main([*arguments, "--cache", str(tmp_path / "cache-b")]) == 0
+    [repaired] = slot_status(Zoo(zoo), [SLOT])
+    assert repaired.state is SlotState.PRESENT and repaired.entry.weights_sha256 == first.weights_sha256
 
 
 def test_bad_flags_exit_2_with_one_line(capsys):
@@ -172,6 +203,7 @@ def test_bad_flags_exit_2_with_one_line(capsys):
     assert zoo_main(["status", "--methods", "expert"]) == 2
     assert zoo_main(["status", "--dagger-episodes", "0"]) == 2
     assert zoo_main(["build", "--dagger-episodes", "5", "--dagger-rounds", "0"]) == 2
+    assert zoo_main(["status", "--dagger-rounds", "2"]) == 2
     assert zoo_main(["nonsense"]) == 2
     assert all(line.startswith("error: ") for line in capsys.readouterr().err.splitlines())
 
@@ -180,9 +212,7 @@ CONCURRENT = """
 import sys, time
 from sims.datasets import build_dataset
 from studies.framework.models import trained_model
-from studies.framework import models as models_module
-from studies.framework.profiles import DaggerStage, training_setup
-from studies.worlds.robot import RobotStudy
+from studies.framework.profiles import training_setup
 setup = training_setup("robot", "dkm", "smoke", 0)
 start = float(sys.argv[2])
 while time.time() < start:
