@@ -1,8 +1,10 @@
 """Two arms of ``studies.tools.diagnose`` runs compared episode by episode and seed by seed:
 ``python -m studies.tools.compare --treatment A0.json A1.json A2.json --control B0.json B1.json B2.json``.
 
-Each file is one ``diagnose --out`` document, that is one training seed of one configuration. The
-rows of the two arms pair on (training seed, episode). Printed per arm: the world's rate (robot
+Each file is one ``diagnose --out`` document, that is one training seed of one configuration, or
+a study's ``results.json`` of one world (e.g. ``closed_loop --worlds robot``: all its training
+seeds, the rows of the method ``--label``; two commits' Tables I compared). The rows of the two
+arms pair on (training seed, episode). Printed per arm: the world's rate (robot
 goals, driving success) per seed, pooled over the episode-seed pairs with Wilson's interval and
 over the seeds with Student t (the seed as the unit, :func:`studies.framework.results.summarise_seeds`), the
 world's score the same way, and how the episodes ended; then the paired differences, treatment
@@ -49,25 +51,49 @@ def load_arm(paths: Sequence[Path], label: str, option: str) -> tuple[str, Rows]
     a :class:`UsageError` naming the file and field where one is missing or two share a seed."""
     world, rows, seeds = None, {}, {}
     for path in paths:
-        try:
-            document = json.loads(path.read_text())
-            seed, name = int(document["flags"]["seed"]), str(document["flags"]["world"])
-        except (OSError, ValueError) as error:
-            raise UsageError(f"{option} {path}: not a readable diagnose document ({error})") from error
-        except (KeyError, TypeError) as error:
-            raise UsageError(f"{option} {path}: no flags.seed / flags.world (not a diagnose --out document)") from error
-        if name not in STUDY_WORLDS:
-            raise UsageError(f"{option} {path}: flags.world {name!r} is not one of {', '.join(STUDY_WORLDS)}")
+        name, labelled = _document_rows(path, label, option)
         if world not in (None, name):
             raise UsageError(f"{option} {path}: world {name!r}, the arm's other documents are {world!r}")
-        if seed in seeds:
-            raise UsageError(f"{option} {path}: training seed {seed} is also that of {seeds[seed]}")
+        for seed in sorted({int(row["seed"]) for row in labelled}):
+            if seed in seeds:
+                raise UsageError(f"{option} {path}: training seed {seed} is also that of {seeds[seed]}")
+            seeds[seed] = path
+        world = name
+        rows.update({(int(row["seed"]), str(row["episode_id"])): row for row in labelled})
+    return str(world), rows
+
+
+def _document_rows(path: Path, label: str, option: str) -> tuple[str, list[dict[str, Any]]]:
+    """The world of one document and its rows labelled ``label``, each with its training seed."""
+    try:
+        document = json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        raise UsageError(f"{option} {path}: not a readable diagnose document or results.json ({error})") from error
+    if isinstance(document, dict) and isinstance(document.get("worlds"), dict):  # a study's results.json
+        if len(document["worlds"]) != 1:
+            raise UsageError(f"{option} {path}: a results.json of {len(document['worlds'])} worlds; compare one "
+                             "world's (a study run with --worlds WORLD)")
+        [(name, section)] = document["worlds"].items()
+        _check_world(name, "worlds", path, option)
+        labelled = section.get("methods", {}).get(label, {}).get("episodes")
+        if not labelled:
+            raise UsageError(f"{option} {path}: no rows labelled {label!r}; it has {sorted(section.get('methods', {}))}")
+    else:
+        try:
+            seed, name = int(document["flags"]["seed"]), str(document["flags"]["world"])
+        except (KeyError, TypeError, ValueError) as error:
+            raise UsageError(f"{option} {path}: no flags.seed / flags.world (not a diagnose --out document)") from error
+        _check_world(name, "flags.world", path, option)
         labelled = document.get("rows", {}).get(label)
         if not labelled:
             raise UsageError(f"{option} {path}: no rows labelled {label!r}; it has {sorted(document.get('rows', {}))}")
-        world, seeds[seed] = name, path
-        rows.update({(seed, str(row["episode_id"])): dict(row, seed=seed) for row in labelled})
-    return str(world), rows
+        labelled = [dict(row, seed=seed) for row in labelled]
+    return name, labelled
+
+
+def _check_world(name: str, field: str, path: Path, option: str) -> None:
+    if name not in STUDY_WORLDS:
+        raise UsageError(f"{option} {path}: {field} {name!r} is not one of {', '.join(STUDY_WORLDS)}")
 
 
 def arm_summary(rows: Sequence[Mapping[str, Any]], world: str) -> dict[str, Any]:

@@ -94,3 +94,30 @@ def test_bad_input_names_the_file_and_field(tmp_path, capsys, case, message):
     assert compare.main(["--treatment", *treatment, "--control", *control, "--label", label]) == 2
     error = capsys.readouterr().err
     assert error.startswith("error: --treatment") and message in error and "t0.json" in error
+
+
+def _results_json(path, arm: dict[int, list[bool]], label: str = "dcil") -> str:
+    """A study's results.json of the driving world holding ``arm``'s rows (every seed in one file)."""
+    rows = [{"episode_id": f"route{i}", "seed": seed, "success": ok, "driving_score": 90.0 if ok else 30.0 + 5 * i,
+             "outcome": "goal" if ok else "collision", "failure": "goal" if ok else "left_lane_in_curve"}
+            for seed, successes in arm.items() for i, ok in enumerate(successes)]
+    path.write_text(json.dumps({"study": "closed_loop", "worlds": {"driving": {"methods": {label: {"episodes": rows}}}}}))
+    return str(path)
+
+
+def test_a_studys_results_json_is_an_arm_of_every_seed(tmp_path):
+    """Two commits' closed_loop results.json compared: the same pairs and numbers as the per-seed
+    diagnose documents of the same rows."""
+    from_documents, from_results = tmp_path / "documents.json", tmp_path / "results.json"
+    treatment, control = _arms(tmp_path)
+    assert compare.main(["--treatment", *treatment, "--control", *control, "--label", "dcil/dagger",
+                         "--out", str(from_documents)]) == 0
+    assert compare.main(["--treatment", _results_json(tmp_path / "t.json", TREATMENT),
+                         "--control", _results_json(tmp_path / "c.json", CONTROL), "--label", "dcil",
+                         "--out", str(from_results)]) == 0
+    assert json.loads(from_results.read_text()) == json.loads(from_documents.read_text())
+    two_worlds = tmp_path / "two.json"
+    two_worlds.write_text(json.dumps({"worlds": {"robot": {}, "driving": {}}}))
+    assert compare.main(["--treatment", str(two_worlds), "--control", str(tmp_path / "c.json"), "--label", "dcil"]) == 2
+    assert compare.main(["--treatment", str(tmp_path / "t.json"), "--control", str(tmp_path / "c.json"),
+                         "--label", "sl"]) == 2
