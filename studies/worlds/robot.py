@@ -35,9 +35,11 @@ class RobotStudy(MarginStartWorld):
     # default: many episodes sampled sparsely. With 40 episodes every 2nd step (2.9k samples), or
     # 120 every step (23k), the validation loss was lowest after 1-6 epochs (memorised scenes)
     # and DCIL reached 12 / 15 of 20 unseen goals with 5 / 3 collisions; 600 every 5th step
-    # (24k) kept improving to epoch 6 and, with the final approach labelled, reached 20 / 20.
+    # (24k) kept improving to epoch 6 and, with the final approach labelled, reached 20 / 20. Then
+    # one DAgger round of 120 episodes per method, driven by its own first model: at three seeds the
+    # expert data alone left DCIL at 84 % of Table I's goals; one seed with the round reached 90 %.
     sizes: ClassVar[dict[str, ProfileSizes]] = {"smoke": ProfileSizes(6, 3, 48, 3),
-                                                "default": ProfileSizes(600, 5, 64, 15),
+                                                "default": ProfileSizes(600, 5, 64, 15, dagger_episodes=120),
                                                 "paper": ProfileSizes(838, 1, 128, 100)}
     metrics = ("goal_reached", "collision", "duration_s", "kcv_count", "kcv_percent", "planner_error")
     rate, score = "goal_reached", "duration_s"
