@@ -22,6 +22,7 @@ import time
 import warnings
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from typing import Any
 
 import daqp
@@ -29,6 +30,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 from scipy.linalg import solve_triangular
+from threadpoolctl import ThreadpoolController
 
 from dcil_opt import SolveStatus, TrajectoryNLP
 
@@ -180,6 +182,11 @@ DAQP_STATUS = {1: SolveStatus.SOLVED, 2: SolveStatus.SOLVED, -1: SolveStatus.INF
 DAQP_INFINITY = 1e30  # DAQP's "no bound"
 
 
+@lru_cache(maxsize=1)
+def _blas_threads() -> ThreadpoolController:
+    return ThreadpoolController()
+
+
 def condensing_layout(nlp: TrajectoryNLP, pattern_h: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """The positions in y of the states, in the order of h's rows, and of the controls. Raises
     ``ValueError`` unless h has one row per state and its Jacobian ``pattern_h`` is lower triangular
@@ -225,6 +232,12 @@ class DaqpQp(LinearisedQp):
         self._identity = np.eye(len(self._controls))
 
     def solve(self, data: QpData, settings: QpSettings) -> QpAnswer:
+        # The condensing's products are small (301 x 84 by 84 x 40 in driving). On two BLAS threads,
+        # woken after a network's forward pass, they took 8 ms of what is a 0.4 ms solve on one.
+        with _blas_threads().limit(limits=1, user_api="blas"):
+            return self._solve(data, settings)
+
+    def _solve(self, data: QpData, settings: QpSettings) -> QpAnswer:
         started = time.perf_counter()
         states, controls = self._states, self._controls
         jac_h = np.zeros((self.n_h, self.n_y))
