@@ -216,13 +216,7 @@ class DaqpQp(LinearisedQp):
     the ones before it), so M and m come from one triangular solve. What is left is a dense QP in
     the H n_u controls with the inequality rows alone, min ||M u + m - x_hat||^2 + ||u - u_hat||^2
     s.t. J_g (x(u), u) + offset_g <= 0: the same optimum as the stacked QP (tested against cvxpy),
-    without the n_h equalities that an active-set method would add one per iteration. Through
-    CasADi's ``conic`` the same DAQP spent most of a call converting its inputs (0.5 of 0.7 ms on
-    driving plans), so its Python interface is called instead. Of :class:`QpSettings` it takes the
-    iteration limit alone: an active-set method ends on an exact solution of its active set (no
-    tolerances to loosen, nothing to polish) and its time limit. DAQP counts its last optimality check
-    as an iteration: a solve that took k iterations needs a cap of k + 1. A call's own time is the
-    condensing and DAQP's."""
+    "daqp>=0.11",  # the QP layer's active-set solver, called on the condensed QP through its own interface
 
     def __init__(self, nlp: TrajectoryNLP):
         super().__init__(nlp)
