@@ -216,7 +216,13 @@ class DaqpQp(LinearisedQp):
     the ones before it), so M and m come from one triangular solve. What is left is a dense QP in
     the H n_u controls with the inequality rows alone, min ||M u + m - x_hat||^2 + ||u - u_hat||^2
     s.t. J_g (x(u), u) + offset_g <= 0: the same optimum as the stacked QP (tested against cvxpy),
-    "daqp>=0.11",  # the QP layer's active-set solver, called on the condensed QP through its own interface
+    without the n_h equalities that an active-set method would add one per iteration. The stacked
+    QP through CasADi's ``conic`` took 0.80 ms per driving solve (about 0.3 of it converting the
+    inputs); condensed and handed to DAQP's own Python interface, 0.38 ms (docs/performance.md). Of
+    :class:`QpSettings` it takes the iteration and time limits: an active-set method ends on an
+    exact solution of its active set (no tolerances to loosen, nothing to polish). DAQP counts its
+    last optimality check as an iteration: a solve that took k iterations needs a cap of k + 1. A
+    call's own time is the condensing and DAQP's."""
 
     def __init__(self, nlp: TrajectoryNLP):
         super().__init__(nlp)
