@@ -109,7 +109,8 @@ class LinearisedQp(ABC):
 
     @abstractmethod
     def solve(self, data: QpData, settings: QpSettings) -> QpAnswer:
-        """Solve with ``data``, warm-started from this structure's previous answer."""
+        """Solve with ``data``; a backend may start from this structure's previous answer (OSQP and
+        cvxpy do; DAQP solves each call from scratch)."""
 
 
 OSQP_STATUS = {
